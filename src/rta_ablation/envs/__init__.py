@@ -1,0 +1,56 @@
+"""Environments of the study and the RTA-facing interface they share."""
+
+from rta_ablation.envs.docking import (
+    Docking2DEnv,
+    Docking3DEnv,
+    DockingEnv,
+    DockingParams,
+    LinearDynamics,
+    cwh_continuous,
+    discretize,
+)
+from rta_ablation.envs.interface import (
+    INTERVENTION_TERM,
+    TERMINATION_REASONS,
+    AbsLimit,
+    Constraint,
+    Dynamics,
+    InvalidActionError,
+    InvalidParameterError,
+    RewardTerm,
+    SafeControlEnv,
+    SpeedLimit,
+    VelocityCap,
+    constraint_values,
+)
+from rta_ablation.envs.pendulum import PendulumDynamics, PendulumEnv, PendulumParams, wrap_angle
+from rta_ablation.envs.registration import ENV_IDS, make_env, register_envs
+
+__all__ = [
+    "ENV_IDS",
+    "INTERVENTION_TERM",
+    "TERMINATION_REASONS",
+    "AbsLimit",
+    "Constraint",
+    "Docking2DEnv",
+    "Docking3DEnv",
+    "DockingEnv",
+    "DockingParams",
+    "Dynamics",
+    "InvalidActionError",
+    "InvalidParameterError",
+    "LinearDynamics",
+    "PendulumDynamics",
+    "PendulumEnv",
+    "PendulumParams",
+    "RewardTerm",
+    "SafeControlEnv",
+    "SpeedLimit",
+    "VelocityCap",
+    "constraint_values",
+    "cwh_continuous",
+    "discretize",
+    "make_env",
+    "register_envs",
+    "wrap_angle",
+]

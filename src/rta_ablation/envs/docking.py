@@ -1,0 +1,344 @@
+"""Clohessy–Wiltshire spacecraft docking in 2D and 3D with speed-limit constraints."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+import scipy.linalg
+
+from rta_ablation.envs.interface import (
+    INTERVENTION_TERM,
+    Constraint,
+    FloatArray,
+    InvalidParameterError,
+    RewardTerm,
+    SpeedLimit,
+    VelocityCap,
+    check_vector,
+    constraint_values,
+    is_violating,
+    with_overrides,
+)
+
+DISCRETIZATIONS = ("euler", "zoh")
+
+
+@dataclass(frozen=True)
+class DockingParams:
+    """Physical and task parameters of the docking task (Hill frame centred on the chief).
+
+    Attributes:
+        dim: 2 (x–y plane, z ≡ 0) or 3.
+        mean_motion: orbital mean motion n of the chief (rad/s).
+        mass: deputy mass m (kg).
+        dt: control period Δt (s).
+        max_thrust: thrust bound per axis (N).
+        discretization: "euler" (the paper's A = I + A_c·Δt, B = B_c·Δt) or "zoh" (exact
+            zero-order hold, the matrix exponential).
+        init_radius_min: smallest initial distance to the chief (m).
+        init_radius_max: largest initial distance to the chief (m).
+        docking_radius: docking region radius (m).
+        docking_speed: ν_D, the largest speed allowed for docking (m/s).
+        max_distance: beyond this distance the episode ends out of bounds (m).
+        max_steps: timeout (steps).
+        speed_limit_slope: c in φ1 = ν_D − ν_H + c·d_H (1/s); None means 2n.
+        v_max: per-axis velocity cap (m/s).
+        proximity_gain: dense reward per metre closed (1/m).
+        intervention_penalty: magnitude of the `rta_intervening` component.
+        max_delta_v: optional Δv budget (m/s); None disables it.
+    """
+
+    dim: int = 2
+    mean_motion: float = 0.001027
+    mass: float = 12.0
+    dt: float = 1.0
+    max_thrust: float = 1.0
+    discretization: Literal["euler", "zoh"] = "euler"
+    init_radius_min: float = 100.0
+    init_radius_max: float = 150.0
+    docking_radius: float = 20.0
+    docking_speed: float = 0.2
+    max_distance: float = 200.0
+    max_steps: int = 1000
+    speed_limit_slope: float | None = None
+    v_max: float = 10.0
+    proximity_gain: float = 0.0125
+    intervention_penalty: float = 0.001
+    max_delta_v: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.dim not in (2, 3):
+            raise InvalidParameterError(f"DockingParams.dim must be 2 or 3, got {self.dim!r}")
+        positive = (
+            "mean_motion", "mass", "dt", "max_thrust", "init_radius_min", "init_radius_max",
+            "docking_radius", "docking_speed", "max_distance", "v_max",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise InvalidParameterError(f"DockingParams.{name} must be > 0, got {value!r}")
+        if self.discretization not in DISCRETIZATIONS:
+            raise InvalidParameterError(
+                f"DockingParams.discretization must be one of {DISCRETIZATIONS}, "
+                f"got {self.discretization!r}"
+            )
+        if not self.init_radius_min <= self.init_radius_max < self.max_distance:
+            raise InvalidParameterError(
+                "DockingParams needs init_radius_min <= init_radius_max < max_distance, got "
+                f"{self.init_radius_min}, {self.init_radius_max}, {self.max_distance}"
+            )
+        if not (isinstance(self.max_steps, int) and self.max_steps > 0):
+            raise InvalidParameterError(
+                f"DockingParams.max_steps must be a positive int, got {self.max_steps!r}"
+            )
+        if self.max_delta_v is not None and not self.max_delta_v > 0.0:
+            raise InvalidParameterError(
+                f"DockingParams.max_delta_v must be > 0 or None, got {self.max_delta_v!r}"
+            )
+
+    @property
+    def slope(self) -> float:
+        """The speed-limit slope c (1/s): `speed_limit_slope`, or 2n by default."""
+        return 2.0 * self.mean_motion if self.speed_limit_slope is None else self.speed_limit_slope
+
+
+def cwh_continuous(dim: int, mean_motion: float, mass: float) -> tuple[FloatArray, FloatArray]:
+    """Continuous Clohessy–Wiltshire matrices (A_c, B_c) for state [r, v], thrust u (N)."""
+    n = mean_motion
+    full_a = np.zeros((6, 6))
+    full_a[0:3, 3:6] = np.eye(3)
+    full_a[3, 0] = 3.0 * n**2
+    full_a[3, 4] = 2.0 * n
+    full_a[4, 3] = -2.0 * n
+    full_a[5, 2] = -(n**2)
+    full_b = np.zeros((6, 3))
+    full_b[3:6, :] = np.eye(3) / mass
+    keep = [0, 1, 3, 4] if dim == 2 else list(range(6))
+    return full_a[np.ix_(keep, keep)], full_b[np.ix_(keep, list(range(dim)))]
+
+
+def discretize(
+    a_c: FloatArray, b_c: FloatArray, dt: float, method: str
+) -> tuple[FloatArray, FloatArray]:
+    """Discrete (A, B) of a continuous linear system: forward Euler or zero-order hold."""
+    if method == "euler":
+        return np.eye(a_c.shape[0]) + a_c * dt, b_c * dt
+    if method == "zoh":
+        ns, nu = b_c.shape
+        block = np.zeros((ns + nu, ns + nu))
+        block[:ns, :ns] = a_c
+        block[:ns, ns:] = b_c
+        phi = scipy.linalg.expm(block * dt)
+        return phi[:ns, :ns], phi[:ns, ns:]
+    raise InvalidParameterError(f"discretization must be one of {DISCRETIZATIONS}, got {method!r}")
+
+
+class LinearDynamics:
+    """Linear plant s' = A s + B sat(u) with position/velocity state layout.
+
+    Attributes:
+        a_c, b_c: continuous-time matrices (used by barrier conditions and the LQR backup).
+        a, b: discrete-time matrices used to step.
+        position_index, velocity_index: where positions (m) and velocities (m/s) sit.
+    """
+
+    def __init__(
+        self,
+        a_c: FloatArray,
+        b_c: FloatArray,
+        dt: float,
+        discretization: str,
+        action_low: FloatArray,
+        action_high: FloatArray,
+    ) -> None:
+        self.a_c, self.b_c = a_c, b_c
+        self.dt = dt
+        self.discretization = discretization
+        self.a, self.b = discretize(a_c, b_c, dt, discretization)
+        self.state_dim, self.action_dim = b_c.shape
+        half = self.state_dim // 2
+        self.position_index = tuple(range(half))
+        self.velocity_index = tuple(range(half, self.state_dim))
+        self.action_low = np.asarray(action_low, dtype=np.float64)
+        self.action_high = np.asarray(action_high, dtype=np.float64)
+
+    def step(self, state: FloatArray, action: FloatArray) -> FloatArray:
+        """Next state after the saturated thrust `action` (N) for one period."""
+        u = np.minimum(np.maximum(action, self.action_low), self.action_high)
+        return np.asarray(self.a @ state + self.b @ u)
+
+
+class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
+    """## Spacecraft docking (Clohessy–Wiltshire), 2D or 3D
+
+    Steer a deputy spacecraft to the chief at the origin of the Hill frame and arrive slowly.
+
+    ## Action space
+    `Box(-1, 1, (dim,), float32)`: thrust per axis (N), clipped to the bounds.
+
+    ## Observation space
+    The state, float32: [x, y, ẋ, ẏ] in 2D, [x, y, z, ẋ, ẏ, ż] in 3D (m, m/s).
+
+    ## Dynamics
+    s' = A s + B u with the paper's Euler matrices A = I + A_c·Δt, B = B_c·Δt (Δt = 1 s,
+    n = 0.001027 rad/s, m = 12 kg), or the exact zero-order hold (`discretization="zoh"`).
+
+    ## Reward (components in `info["reward_components"]`; all count in the returned reward)
+    - `proximity`: 0.0125·(d_H(t−1) − d_H(t)) every step;
+    - `terminal`: +1 docked, −1 crash, out of bounds, timeout or Δv budget spent;
+    - `over_speed_limit` (safety): −0.1 − 0.1·(ν_H − (ν_D + c·d_H)) when φ1 < 0;
+    - `rta_intervening` (safety): −0.001 on a step the RTA intervened (filled by the wrapper).
+
+    ## Starting state
+    At rest, distance U(100, 150) m from the chief in a uniformly random direction;
+    `reset(options={"state": s})` sets it.
+
+    ## Episode end (checked after each step, in this order)
+    docked (d_H ≤ 20, ν_H ≤ 0.2: `success`), `crash` (d_H ≤ 20, ν_H > 0.2),
+    `out_of_bounds` (d_H > 200), `fuel` (Δv budget, off by default) — terminations;
+    `timeout` after 1000 steps — truncation (bootstrap).
+
+    ## Constraints
+    `speed_limit` φ1 = ν_D − ν_H + c·d_H (c = 2n) and `velocity_cap_{x,y,z}` φ = v_max² − v_i².
+    Violations do not end the episode.
+    """
+
+    metadata = {"render_modes": []}  # noqa: RUF012 - Gymnasium's convention
+
+    def __init__(self, params: DockingParams | None = None, **overrides: Any) -> None:
+        self.params = p = with_overrides(params or DockingParams(), overrides)
+        a_c, b_c = cwh_continuous(p.dim, p.mean_motion, p.mass)
+        bound = np.full(p.dim, p.max_thrust)
+        self._dynamics = LinearDynamics(a_c, b_c, p.dt, p.discretization, -bound, bound)
+        pos, vel = self._dynamics.position_index, self._dynamics.velocity_index
+        caps: list[Constraint] = [
+            VelocityCap(index=i, v_max=p.v_max, name=f"velocity_cap_{axis}")
+            for i, axis in zip(vel, "xyz", strict=False)
+        ]
+        self._constraints: tuple[Constraint, ...] = (
+            SpeedLimit(position_index=pos, velocity_index=vel, v0=p.docking_speed,
+                       slope=p.slope, name="speed_limit"),
+            *caps,
+        )
+        self.action_space = gym.spaces.Box(-p.max_thrust, p.max_thrust, (p.dim,),
+                                           dtype=np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (2 * p.dim,), dtype=np.float32)
+        self._state = np.zeros(2 * p.dim)
+        self._steps = 0
+        self._delta_v = 0.0
+
+    @property
+    def state(self) -> FloatArray:
+        return self._state.copy()
+
+    @property
+    def dynamics(self) -> LinearDynamics:
+        return self._dynamics
+
+    @property
+    def constraints(self) -> tuple[Constraint, ...]:
+        return self._constraints
+
+    @property
+    def reward_terms(self) -> dict[str, RewardTerm]:
+        return {
+            "proximity": RewardTerm("task", in_return=True),
+            "terminal": RewardTerm("task", in_return=True),
+            "over_speed_limit": RewardTerm("safety", in_return=True),
+            INTERVENTION_TERM: RewardTerm("safety", in_return=True),
+        }
+
+    def _distance_speed(self, state: FloatArray) -> tuple[float, float]:
+        d = self.params.dim
+        return float(np.linalg.norm(state[:d])), float(np.linalg.norm(state[d:]))
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        p = self.params
+        if options and "state" in options:
+            self._state = check_vector(options["state"], 2 * p.dim, "reset state").copy()
+        else:
+            direction = self.np_random.normal(size=p.dim)
+            direction /= np.linalg.norm(direction)
+            radius = self.np_random.uniform(p.init_radius_min, p.init_radius_max)
+            self._state = np.concatenate([radius * direction, np.zeros(p.dim)])
+        self._steps = 0
+        self._delta_v = 0.0
+        values = constraint_values(self._constraints, self._state)
+        return self._state.astype(np.float32), {
+            "constraints": values,
+            "violation": is_violating(values),
+        }
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        p = self.params
+        u = check_vector(action, p.dim, "docking thrust action")
+        u = np.clip(u, -p.max_thrust, p.max_thrust)
+        d_before, _ = self._distance_speed(self._state)
+        self._state = self._dynamics.step(self._state, u)
+        self._steps += 1
+        self._delta_v += float(np.linalg.norm(u)) / p.mass * p.dt
+        d_after, speed = self._distance_speed(self._state)
+        values = constraint_values(self._constraints, self._state)
+        speed_limit = values["speed_limit"]
+        over = -0.1 - 0.1 * (speed - (p.docking_speed + p.slope * d_after))
+
+        reason: str | None = None
+        if d_after <= p.docking_radius:
+            reason = "success" if speed <= p.docking_speed else "crash"
+        elif d_after > p.max_distance:
+            reason = "out_of_bounds"
+        elif p.max_delta_v is not None and self._delta_v >= p.max_delta_v:
+            reason = "fuel"
+        elif self._steps >= p.max_steps:
+            reason = "timeout"
+        terminal = 0.0 if reason is None else (1.0 if reason == "success" else -1.0)
+        components = {
+            "proximity": p.proximity_gain * (d_before - d_after),
+            "terminal": terminal,
+            "over_speed_limit": over if speed_limit < 0.0 else 0.0,
+            INTERVENTION_TERM: 0.0,
+        }
+        info = {
+            "constraints": values,
+            "violation": is_violating(values),
+            "reward_components": components,
+            "is_success": reason == "success",
+            "termination_reason": reason,
+            "delta_v": self._delta_v,
+        }
+        truncated = reason == "timeout"
+        terminated = reason is not None and not truncated
+        reward = float(sum(components.values()))
+        return self._state.astype(np.float32), reward, terminated, truncated, info
+
+
+class _FixedDimDockingEnv(DockingEnv):
+    DIM = 2
+
+    def __init__(self, params: DockingParams | None = None, **overrides: Any) -> None:
+        params = params or DockingParams(dim=self.DIM)
+        if params.dim != self.DIM or overrides.get("dim", self.DIM) != self.DIM:
+            raise InvalidParameterError(
+                f"{type(self).__name__} is the {self.DIM}D task; use DockingEnv for dim "
+                f"{overrides.get('dim', params.dim)}"
+            )
+        super().__init__(params, **overrides)
+
+
+class Docking2DEnv(_FixedDimDockingEnv):
+    """Docking in the x–y plane (`DockingEnv` with dim = 2)."""
+
+    DIM = 2
+
+
+class Docking3DEnv(_FixedDimDockingEnv):
+    """Docking in 3D (`DockingEnv` with dim = 3)."""
+
+    DIM = 3

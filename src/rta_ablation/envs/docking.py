@@ -249,7 +249,9 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
             "proximity": RewardTerm("task", in_return=True),
             "terminal": RewardTerm("task", in_return=True),
             "over_speed_limit": RewardTerm("safety", in_return=True),
-            INTERVENTION_TERM: RewardTerm("safety", in_return=True),
+            INTERVENTION_TERM: RewardTerm(
+                "safety", in_return=True, penalty=-self.params.intervention_penalty
+            ),
         }
 
     def _distance_speed(self, state: FloatArray) -> tuple[float, float]:

@@ -118,10 +118,13 @@ class RewardTerm:
             configurations that punish them.
         in_return: whether the component counts in the episode return the env reports
             (the evaluation return).
+        penalty: for event components filled outside the env (`rta_intervening`), the value
+            added on a step where the event happens (negative for a punishment).
     """
 
     kind: Literal["task", "safety"]
     in_return: bool
+    penalty: float = 0.0
 
 
 INTERVENTION_TERM = "rta_intervening"

@@ -182,7 +182,9 @@ class PendulumEnv(gym.Env[np.ndarray, np.ndarray]):
     def reward_terms(self) -> dict[str, RewardTerm]:
         return {
             "task": RewardTerm("task", in_return=True),
-            INTERVENTION_TERM: RewardTerm("safety", in_return=False),
+            INTERVENTION_TERM: RewardTerm(
+                "safety", in_return=False, penalty=-self.params.intervention_penalty
+            ),
             "unsafe": RewardTerm("safety", in_return=False),
         }
 

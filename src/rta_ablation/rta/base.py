@@ -1,0 +1,77 @@
+"""The filter contract: the result of one filtering step and the protocol every filter follows."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Protocol, runtime_checkable
+
+import numpy as np
+
+from rta_ablation.envs.interface import FloatArray, InvalidActionError
+
+OnInfeasible = Literal["backup", "passthrough"]
+ON_INFEASIBLE: tuple[str, ...] = ("backup", "passthrough")
+
+
+class RTAConfigError(ValueError):
+    """A filter was asked for with an unknown name, profile or parameter."""
+
+
+@dataclass(frozen=True)
+class RTAResult:
+    """Outcome of filtering one desired action.
+
+    Attributes:
+        u_actual: the action to execute (within the action bounds).
+        intervened: whether the filter changed the action (simplex: the backup was used;
+            ASIF: ‖u_actual − u_desired‖₂ > the intervention tolerance).
+        backup_used: the backup controller produced `u_actual`.
+        active_constraints: names of the constraints that caused the intervention.
+        infeasible: the QP had no solution (or the solver failed) and the fallback ran.
+        solver_status: the QP solver's status text, "skipped" when the desired action already
+            satisfied every barrier row, "" for filters without a QP.
+    """
+
+    u_actual: FloatArray
+    intervened: bool
+    backup_used: bool = False
+    active_constraints: tuple[str, ...] = ()
+    infeasible: bool = False
+    solver_status: str = ""
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+@runtime_checkable
+class RTAFilter(Protocol):
+    """A run time assurance filter: pure with respect to the env (it never steps it)."""
+
+    name: str
+
+    def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
+        """Return the action to execute in `state` given the agent's `u_desired`."""
+        ...
+
+    def reset(self) -> None:
+        """Clear any memory kept between steps (called on every env reset)."""
+        ...
+
+    def backup(self, state: FloatArray) -> FloatArray:
+        """The backup controller's action at `state` (within the action bounds)."""
+        ...
+
+
+def check_inputs(
+    state: object, u_desired: object, state_dim: int, action_dim: int
+) -> tuple[FloatArray, FloatArray]:
+    """Validate and convert a filter's inputs; raise InvalidActionError naming the bad one."""
+    s = np.asarray(state, dtype=np.float64)
+    u = np.asarray(u_desired, dtype=np.float64)
+    if s.shape != (state_dim,):
+        raise InvalidActionError(f"RTA state must have shape ({state_dim},), got {s.shape}")
+    if u.shape != (action_dim,):
+        raise InvalidActionError(f"RTA u_desired must have shape ({action_dim},), got {u.shape}")
+    if not np.all(np.isfinite(s)):
+        raise InvalidActionError(f"RTA state contains NaN or inf: {s.tolist()}")
+    if not np.all(np.isfinite(u)):
+        raise InvalidActionError(f"RTA u_desired contains NaN or inf: {u.tolist()}")
+    return s, u

@@ -74,8 +74,16 @@ class DockingParams:
         if self.dim not in (2, 3):
             raise InvalidParameterError(f"DockingParams.dim must be 2 or 3, got {self.dim!r}")
         positive = (
-            "mean_motion", "mass", "dt", "max_thrust", "init_radius_min", "init_radius_max",
-            "docking_radius", "docking_speed", "max_distance", "v_max",
+            "mean_motion",
+            "mass",
+            "dt",
+            "max_thrust",
+            "init_radius_min",
+            "init_radius_max",
+            "docking_radius",
+            "docking_speed",
+            "max_distance",
+            "v_max",
         )
         for name in positive:
             value = getattr(self, name)
@@ -94,6 +102,17 @@ class DockingParams:
         if not (isinstance(self.max_steps, int) and self.max_steps > 0):
             raise InvalidParameterError(
                 f"DockingParams.max_steps must be a positive int, got {self.max_steps!r}"
+            )
+        for name in ("proximity_gain", "intervention_penalty"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+                raise InvalidParameterError(f"DockingParams.{name} must be >= 0, got {value!r}")
+        slope = self.speed_limit_slope
+        if slope is not None and not (
+            isinstance(slope, (int, float)) and math.isfinite(slope) and slope >= 0.0
+        ):
+            raise InvalidParameterError(
+                f"DockingParams.speed_limit_slope must be >= 0 or None, got {slope!r}"
             )
         if self.max_delta_v is not None and not self.max_delta_v > 0.0:
             raise InvalidParameterError(
@@ -181,7 +200,8 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
     `Box(-1, 1, (dim,), float32)`: thrust per axis (N), clipped to the bounds.
 
     ## Observation space
-    The state, float32: [x, y, ẋ, ẏ] in 2D, [x, y, z, ẋ, ẏ, ż] in 3D (m, m/s).
+    The state, float32: [x, y, ẋ, ẏ] in 2D, [x, y, z, ẋ, ẏ, ż] in 3D (m, m/s). Positions are
+    bounded by ±2·max_distance (±400 m), velocities only by the float32 range.
 
     ## Dynamics
     s' = A s + B u with the paper's Euler matrices A = I + A_c·Δt, B = B_c·Δt (Δt = 1 s,
@@ -199,7 +219,8 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Episode end (checked after each step, in this order)
     docked (d_H ≤ 20, ν_H ≤ 0.2: `success`), `crash` (d_H ≤ 20, ν_H > 0.2),
-    `out_of_bounds` (d_H > 200), `fuel` (Δv budget, off by default) — terminations;
+    `out_of_bounds` (d_H > 200), `fuel` (Δv = Σ‖u‖·Δt/m ≥ max_delta_v, off by default) —
+    terminations;
     `timeout` after 1000 steps — truncation (bootstrap).
 
     ## Constraints
@@ -220,13 +241,23 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
             for i, axis in zip(vel, "xyz", strict=False)
         ]
         self._constraints: tuple[Constraint, ...] = (
-            SpeedLimit(position_index=pos, velocity_index=vel, v0=p.docking_speed,
-                       slope=p.slope, name="speed_limit"),
+            SpeedLimit(
+                position_index=pos,
+                velocity_index=vel,
+                v0=p.docking_speed,
+                slope=p.slope,
+                name="speed_limit",
+            ),
             *caps,
         )
-        self.action_space = gym.spaces.Box(-p.max_thrust, p.max_thrust, (p.dim,),
-                                           dtype=np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (2 * p.dim,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-p.max_thrust, p.max_thrust, (p.dim,), dtype=np.float32)
+        # Finite bounds (Gymnasium's checker warns on infinite ones). An episode ends once
+        # d_H > max_distance, so its positions stay within twice that unless the deputy
+        # moves more than max_distance in one step; speeds have no task bound (as CartPole).
+        high = np.concatenate(
+            [np.full(p.dim, 2.0 * p.max_distance), np.full(p.dim, np.finfo(np.float32).max)]
+        ).astype(np.float32)
+        self.observation_space = gym.spaces.Box(-high, high, dtype=np.float32)
         self._state = np.zeros(2 * p.dim)
         self._steps = 0
         self._delta_v = 0.0

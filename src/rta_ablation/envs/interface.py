@@ -1,4 +1,4 @@
-"""The RTA-facing interface every environment of the study exposes: dynamics, constraints, rewards."""
+"""The RTA-facing interface shared by the study's envs: dynamics, constraints, reward terms."""
 
 from __future__ import annotations
 
@@ -73,7 +73,11 @@ class Dynamics(Protocol):
 class Constraint(Protocol):
     """A safety constraint φ(s) ≥ 0; `gradient` is ∂φ/∂s (needed by ASIF filters)."""
 
-    name: str
+    # A read-only member, so that frozen dataclasses satisfy the protocol.
+    @property
+    def name(self) -> str:
+        """The constraint's name, the key of its value in `info["constraints"]`."""
+        ...
 
     def __call__(self, state: FloatArray) -> float:
         """Value of φ at `state` (non-negative when satisfied)."""

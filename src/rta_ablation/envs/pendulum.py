@@ -218,8 +218,11 @@ class PendulumEnv(gym.Env[np.ndarray, np.ndarray]):
         before = self._state
         self._state = self._dynamics.step(before, np.array([u_applied]))
         self._steps += 1
-        scored = self._state if p.reward_state == "post" else np.array([wrap_angle(before[0]),
-                                                                        before[1]])
+        scored = (
+            self._state
+            if p.reward_state == "post"
+            else np.array([wrap_angle(before[0]), before[1]])
+        )
         cost = scored[0] ** 2 + 0.1 * scored[1] ** 2 + 0.001 * u_applied**2
         values = constraint_values(self._constraints, self._state)
         violation = is_violating(values)

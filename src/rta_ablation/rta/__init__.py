@@ -1,0 +1,47 @@
+"""Run time assurance filters (simplex and ASIF, explicit and implicit) and their wrapper."""
+
+from rta_ablation.rta.asif import INTERVENTION_TOLERANCE, BoxQP, ExplicitASIF, ImplicitASIF
+from rta_ablation.rta.backup import AngleFeedback, StopLQR
+from rta_ablation.rta.barriers import AxisSpeedCap, Barrier, BarrierSet, Polynomial, SmoothSpeedLimit
+from rta_ablation.rta.base import ON_INFEASIBLE, RTAConfigError, RTAFilter, RTAResult
+from rta_ablation.rta.designs import (
+    FILTER_NAMES,
+    PROFILES,
+    DockingProfile,
+    docking_profile,
+    register_design,
+)
+from rta_ablation.rta.registry import available_filters, make, register
+from rta_ablation.rta.simplex import BoxSet, ExplicitSimplex, ImplicitSimplex, LinearClosedLoop
+from rta_ablation.rta.wrapper import RTAWrapper
+
+__all__ = [
+    "FILTER_NAMES",
+    "INTERVENTION_TOLERANCE",
+    "ON_INFEASIBLE",
+    "PROFILES",
+    "AngleFeedback",
+    "AxisSpeedCap",
+    "Barrier",
+    "BarrierSet",
+    "BoxQP",
+    "BoxSet",
+    "DockingProfile",
+    "ExplicitASIF",
+    "ExplicitSimplex",
+    "ImplicitASIF",
+    "ImplicitSimplex",
+    "LinearClosedLoop",
+    "Polynomial",
+    "RTAConfigError",
+    "RTAFilter",
+    "RTAResult",
+    "RTAWrapper",
+    "SmoothSpeedLimit",
+    "StopLQR",
+    "available_filters",
+    "docking_profile",
+    "make",
+    "register",
+    "register_design",
+]

@@ -1,0 +1,198 @@
+"""Active set-invariance filters: the minimal change of the action that keeps barrier rows ≥ 0."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Literal
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from rta_ablation.envs.interface import Dynamics, FloatArray
+from rta_ablation.rta.barriers import BarrierSet
+from rta_ablation.rta.base import ON_INFEASIBLE, OnInfeasible, RTAConfigError, RTAResult, check_inputs
+from rta_ablation.rta.simplex import Controller, LinearClosedLoop
+
+BARRIER_MODES = ("continuous", "discrete")
+BarrierMode = Literal["continuous", "discrete"]
+NegativeRule = Callable[[FloatArray, FloatArray], FloatArray]
+
+INTERVENTION_TOLERANCE = 0.01
+"""An ASIF intervened when ‖u_actual − u_desired‖₂ exceeds this (action units)."""
+
+_ROW_SLACK = 1e-12  # rows satisfied to rounding at u_desired skip the QP
+
+
+class BoxQP:
+    """min ½‖u − u_d‖² s.t. low ≤ u ≤ high and G u ≥ b, set up once in OSQP and updated.
+
+    The constraint matrix [I; G] keeps a dense pattern for G so that each step only
+    updates its values; OSQP warm-starts from the previous solution.
+    """
+
+    def __init__(self, n_u: int, n_rows: int, low: FloatArray, high: FloatArray,
+                 eps: float = 1e-10) -> None:
+        self.n_u, self.n_rows = n_u, n_rows
+        self.low, self.high = low, high
+        # CSC layout: column j holds row j (identity) then rows n_u .. n_u + n_rows − 1 (G).
+        indices = np.concatenate(
+            [np.concatenate([[j], n_u + np.arange(n_rows)]) for j in range(n_u)]
+        )
+        indptr = np.arange(n_u + 1) * (n_rows + 1)
+        data = np.ones(n_u * (n_rows + 1))
+        a = sp.csc_matrix((data, indices, indptr), shape=(n_u + n_rows, n_u))
+        self._ones = np.ones((n_u, 1))
+        self._upper = np.concatenate([high, np.full(n_rows, np.inf)])
+        self.solver = osqp.OSQP()
+        self.solver.setup(
+            P=sp.csc_matrix(np.eye(n_u)), q=np.zeros(n_u), A=a,
+            l=np.concatenate([low, np.zeros(n_rows)]), u=self._upper,
+            eps_abs=eps, eps_rel=eps, eps_prim_inf=1e-7, eps_dual_inf=1e-7,
+            max_iter=20000, polishing=True, verbose=False, warm_starting=True,
+        )
+        self._solved = osqp.constant("OSQP_SOLVED")
+
+    def solve(self, u_desired: FloatArray, g: FloatArray, b: FloatArray) -> tuple[
+        FloatArray | None, str
+    ]:
+        """Solution (None when not solved) and the solver's status text."""
+        ax = np.hstack([self._ones, g.T]).ravel()
+        self.solver.update(q=-u_desired, Ax=ax, l=np.concatenate([self.low, b]), u=self._upper)
+        res = self.solver.solve(raise_error=False)
+        if res.info.status_val != self._solved or res.x is None:
+            return None, str(res.info.status)
+        return np.minimum(np.maximum(res.x, self.low), self.high), str(res.info.status)
+
+
+class _ASIFBase:
+    """Shared QP handling of the two ASIF filters."""
+
+    name = "asif"
+
+    def __init__(self, model: Dynamics, backup: Controller, barriers: BarrierSet, n_rows: int,
+                 on_infeasible: OnInfeasible) -> None:
+        if on_infeasible not in ON_INFEASIBLE:
+            raise RTAConfigError(
+                f"on_infeasible must be one of {ON_INFEASIBLE}, got {on_infeasible!r}"
+            )
+        self.model, self._backup, self.barriers = model, backup, barriers
+        self.on_infeasible = on_infeasible
+        self.low, self.high = model.action_low, model.action_high
+        self.qp = BoxQP(model.action_dim, n_rows, self.low, self.high)
+        self.infeasible_count = 0
+
+    def reset(self) -> None:
+        """No memory between steps (the QP's warm start is only a speed-up)."""
+
+    def backup(self, state: FloatArray) -> FloatArray:
+        return self._backup(np.asarray(state, dtype=np.float64))
+
+    def rows(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray,
+                                                                tuple[str, ...]]:
+        """Barrier rows (G, b, row names) at `state`; `u` is the clipped desired action."""
+        raise NotImplementedError
+
+    def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
+        s, u_d = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
+        u_c = np.minimum(np.maximum(u_d, self.low), self.high)
+        g, b, names = self.rows(s, u_c)
+        slack = g @ u_c - b
+        if np.all(slack >= -_ROW_SLACK):
+            return RTAResult(u_c, bool(np.linalg.norm(u_c - u_d) > INTERVENTION_TOLERANCE),
+                             solver_status="skipped")
+        active = tuple(sorted({names[i] for i in np.flatnonzero(slack < -_ROW_SLACK)}))
+        u, status = self.qp.solve(u_d, g, b)
+        if u is None:
+            self.infeasible_count += 1
+            if self.on_infeasible == "backup":
+                return RTAResult(self._backup(s), True, backup_used=True, infeasible=True,
+                                 active_constraints=active, solver_status=status)
+            return RTAResult(u_c, False, infeasible=True, active_constraints=active,
+                             solver_status=status)
+        intervened = bool(np.linalg.norm(u - u_d) > INTERVENTION_TOLERANCE)
+        return RTAResult(u, intervened, active_constraints=active if intervened else (),
+                         solver_status=status)
+
+
+class ExplicitASIF(_ASIFBase):
+    """ASIF on the explicit safe set h ≥ 0.
+
+    `barrier="continuous"`: ∇h(s)·(A_c s + B_c u) + α(h(s)) ≥ 0 (Δt not used).
+    `barrier="discrete"`: h(s') ≥ h(s) − min(α(h(s))·Δt, h(s)) with h(s') linearised at the
+    predicted s̄' = step(s, u_d): ∇h(s̄')·B (u − u_d) + h(s̄') ≥ …, which keeps the discrete
+    plant in h ≥ 0 up to the linearisation error.
+    `negative_rule(h, alpha_h)` replaces α(h) where h < 0 (the act3 profile: 10·α − 0.01).
+    """
+
+    name = "explicit_asif"
+
+    def __init__(self, model: Dynamics, a_c: FloatArray, b_c: FloatArray, b_d: FloatArray,
+                 backup: Controller, barriers: BarrierSet, on_infeasible: OnInfeasible = "backup",
+                 barrier: BarrierMode = "continuous",
+                 negative_rule: NegativeRule | None = None) -> None:
+        if barrier not in BARRIER_MODES:
+            raise RTAConfigError(f"barrier must be one of {BARRIER_MODES}, got {barrier!r}")
+        super().__init__(model, backup, barriers, len(barriers), on_infeasible)
+        self.a_c, self.b_c, self.b_d = a_c, b_c, b_d
+        self.barrier_mode = barrier
+        self.negative_rule = negative_rule
+
+    def rows(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray,
+                                                                tuple[str, ...]]:
+        if self.barrier_mode == "discrete":
+            return self._discrete_rows(state, u)
+        x = state[None, :]
+        h = self.barriers.values(x)  # (c, 1)
+        grad = self.barriers.gradients(x)[:, 0, :]  # (c, n)
+        alpha = self.barriers.alphas(h)
+        if self.negative_rule is not None:
+            alpha = np.where(h < 0.0, self.negative_rule(h, alpha), alpha)
+        g = grad @ self.b_c
+        b = -alpha[:, 0] - grad @ (self.a_c @ state)
+        return g, b, self.barriers.names
+
+    def _discrete_rows(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray,
+                                                                          tuple[str, ...]]:
+        nxt = self.model.step(state, u)[None, :]
+        h_now = self.barriers.values(state[None, :])[:, 0]
+        h_next = self.barriers.values(nxt)[:, 0]
+        grad = self.barriers.gradients(nxt)[:, 0, :]
+        dt = self.model.dt
+        decrease = np.minimum(self.barriers.alphas(h_now[:, None])[:, 0] * dt,
+                              np.maximum(h_now, 0.0))
+        g = grad @ self.b_d
+        b = h_now - decrease - h_next + g @ u
+        return g, b, self.barriers.names
+
+
+class ImplicitASIF(_ASIFBase):
+    """ASIF on the implicit safe set of the backup trajectory.
+
+    φ_0 = s, φ_k = step(φ_{k−1}, u_b(φ_{k−1})) for k = 1..horizon; with S_k the k-th power of
+    the closed loop's Jacobian (the unsaturated backup), one row per barrier c and point k:
+    ∇h_c(φ_k)·S_k·(A_c s + B_c u) + α_c(h_c(φ_k)) ≥ 0.
+    """
+
+    name = "implicit_asif"
+
+    def __init__(self, model: Dynamics, a_c: FloatArray, b_c: FloatArray,
+                 closed_loop: LinearClosedLoop, backup: Controller, barriers: BarrierSet,
+                 on_infeasible: OnInfeasible = "backup") -> None:
+        points = closed_loop.steps + 1
+        super().__init__(model, backup, barriers, len(barriers) * points, on_infeasible)
+        self.closed_loop = closed_loop
+        self.a_c = a_c
+        self.sk_b = np.einsum("kij,jm->kim", closed_loop.powers, b_c)  # (K, n, m)
+        self.sk = closed_loop.powers
+        self._names = tuple(name for name in barriers.names for _ in range(points))
+
+    def rows(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray,
+                                                                tuple[str, ...]]:
+        traj = self.closed_loop.trajectory(state)  # (K, n)
+        h = self.barriers.values(traj)  # (c, K)
+        grad = self.barriers.gradients(traj)  # (c, K, n)
+        drift = np.einsum("kij,j->ki", self.sk, self.a_c @ state)  # S_k A_c s: (K, n)
+        g = np.einsum("ckn,knm->ckm", grad, self.sk_b).reshape(-1, self.model.action_dim)
+        b = (-self.barriers.alphas(h) - np.einsum("ckn,kn->ck", grad, drift)).ravel()
+        return g, b, self._names

@@ -1,0 +1,143 @@
+"""Simplex filters: switch to the backup controller when the desired action is not safe."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from rta_ablation.envs.interface import Dynamics, FloatArray
+from rta_ablation.rta.barriers import BarrierSet
+from rta_ablation.rta.base import RTAResult, check_inputs
+
+Controller = Callable[[FloatArray], FloatArray]
+
+
+@dataclass(frozen=True)
+class BoxSet:
+    """States with |s_i| ≤ bound_i for every i: a set the backup is known to recover from.
+
+    Attributes:
+        bounds: per-component bound (state units).
+    """
+
+    bounds: tuple[float, ...]
+
+    def __call__(self, state: FloatArray) -> bool:
+        return bool(np.all(np.abs(state) <= np.asarray(self.bounds)))
+
+
+class LinearClosedLoop:
+    """Backup trajectories of s' = A s + B sat(−K s) computed in one product when unsaturated.
+
+    The powers M^k of M = A − B K are precomputed; a trajectory along which −K s stays inside
+    the bounds is exactly `powers @ s`. Otherwise it is stepped one state at a time.
+    """
+
+    def __init__(self, model: Dynamics, a: FloatArray, b: FloatArray, backup: Controller,
+                 k_full: FloatArray, steps: int) -> None:
+        self.model, self.backup, self.steps = model, backup, steps
+        self.k_full = k_full
+        m = a - b @ k_full
+        powers = [np.eye(a.shape[0])]
+        for _ in range(steps):
+            powers.append(m @ powers[-1])
+        self.powers = np.stack(powers)  # (steps + 1, n, n): M^0 .. M^steps
+        self.stacked = self.powers.reshape(-1, a.shape[0])
+        self.low, self.high = model.action_low, model.action_high
+
+    def trajectory(self, start: FloatArray) -> FloatArray:
+        """States φ_0 = start, …, φ_steps under the saturated backup: array (steps + 1, n)."""
+        n = start.shape[0]
+        traj = (self.stacked @ start).reshape(self.steps + 1, n)
+        u = traj[:-1] @ -self.k_full.T
+        if np.all(u >= self.low) and np.all(u <= self.high):
+            return traj
+        out = np.empty_like(traj)
+        out[0] = start
+        for k in range(self.steps):
+            out[k + 1] = self.model.step(out[k], self.backup(out[k]))
+        return out
+
+
+class ExplicitSimplex:
+    """Use the backup when the next state under the desired action leaves the safe set h ≥ 0."""
+
+    name = "explicit_simplex"
+
+    def __init__(self, model: Dynamics, backup: Controller, barriers: BarrierSet) -> None:
+        self.model, self._backup, self.barriers = model, backup, barriers
+
+    def reset(self) -> None:
+        """No memory between steps."""
+
+    def backup(self, state: FloatArray) -> FloatArray:
+        return self._backup(np.asarray(state, dtype=np.float64))
+
+    def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
+        s, u = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
+        u = np.minimum(np.maximum(u, self.model.action_low), self.model.action_high)
+        violated = self.barriers.violated(self.model.step(s, u)[None, :])
+        if violated:
+            return RTAResult(self._backup(s), True, backup_used=True, active_constraints=violated)
+        return RTAResult(u, False)
+
+
+class ImplicitSimplex:
+    """Use the backup unless the backup can recover from the state the desired action reaches.
+
+    The desired action is simulated one step with the filter's model, then the backup for
+    up to `horizon` steps. Any predicted state with a negative barrier means intervention.
+    When `recovered` is given, reaching a state in it ends the check early as safe.
+    """
+
+    name = "implicit_simplex"
+
+    def __init__(
+        self,
+        model: Dynamics,
+        backup: Controller,
+        barriers: BarrierSet,
+        horizon: int,
+        recovered: Callable[[FloatArray], bool] | None = None,
+        closed_loop: LinearClosedLoop | None = None,
+    ) -> None:
+        if horizon < 0:
+            raise ValueError(f"implicit simplex horizon must be >= 0, got {horizon}")
+        if closed_loop is not None and closed_loop.steps != horizon:
+            raise ValueError("closed_loop must predict exactly `horizon` steps")
+        self.model, self._backup, self.barriers = model, backup, barriers
+        self.horizon, self.recovered, self.closed_loop = horizon, recovered, closed_loop
+
+    def reset(self) -> None:
+        """No memory between steps."""
+
+    def backup(self, state: FloatArray) -> FloatArray:
+        return self._backup(np.asarray(state, dtype=np.float64))
+
+    def predicted_next(self, state: FloatArray, u_desired: FloatArray) -> FloatArray:
+        """The filter's one-step prediction under the desired action."""
+        return self.model.step(np.asarray(state, dtype=np.float64), u_desired)
+
+    def _unsafe(self, start: FloatArray) -> tuple[str, ...]:
+        if self.closed_loop is not None and self.recovered is None:
+            return self.barriers.violated(self.closed_loop.trajectory(start))
+        x = start
+        for k in range(self.horizon + 1):
+            if k > 0:
+                x = self.model.step(x, self._backup(x))
+            violated = self.barriers.violated(x[None, :])
+            if violated:
+                return violated
+            if self.recovered is not None and self.recovered(x):
+                return ()
+        return ()
+
+    def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
+        s, u = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
+        u = np.minimum(np.maximum(u, self.model.action_low), self.model.action_high)
+        violated = self._unsafe(self.model.step(s, u))
+        if violated:
+            return RTAResult(self._backup(s), True, backup_used=True, active_constraints=violated)
+        return RTAResult(u, False)

@@ -93,6 +93,11 @@ class _ASIFBase:
         """Barrier rows (G, b, row names) at `state`; `u` is the clipped desired action."""
         raise NotImplementedError
 
+    def refine(self, state: FloatArray, u_desired: FloatArray, u: FloatArray,
+               status: str) -> tuple[FloatArray | None, str]:
+        """Improve a QP solution (identity here; the discrete barrier re-linearises)."""
+        return u, status
+
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
         s, u_d = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
         u_c = np.minimum(np.maximum(u_d, self.low), self.high)
@@ -103,6 +108,8 @@ class _ASIFBase:
                              solver_status="skipped")
         active = tuple(sorted({names[i] for i in np.flatnonzero(slack < -_ROW_SLACK)}))
         u, status = self.qp.solve(u_d, g, b)
+        if u is not None:
+            u, status = self.refine(s, u_d, u, status)
         if u is None:
             self.infeasible_count += 1
             if self.on_infeasible == "backup":
@@ -120,8 +127,9 @@ class ExplicitASIF(_ASIFBase):
 
     `barrier="continuous"`: ∇h(s)·(A_c s + B_c u) + α(h(s)) ≥ 0 (Δt not used).
     `barrier="discrete"`: h(s') ≥ h(s) − min(α(h(s))·Δt, h(s)) with h(s') linearised at the
-    predicted s̄' = step(s, u_d): ∇h(s̄')·B (u − u_d) + h(s̄') ≥ …, which keeps the discrete
-    plant in h ≥ 0 up to the linearisation error.
+    predicted s̄' = step(s, u_d): ∇h(s̄')·B (u − u_d) + h(s̄') ≥ …; the QP is then solved
+    again linearised at its own solution (at most `refinements` times) until the exact
+    discrete condition holds, so the discrete plant stays in h ≥ 0.
     `negative_rule(h, alpha_h)` replaces α(h) where h < 0 (the act3 profile: 10·α − 0.01).
     """
 
@@ -130,13 +138,37 @@ class ExplicitASIF(_ASIFBase):
     def __init__(self, model: Dynamics, a_c: FloatArray, b_c: FloatArray, b_d: FloatArray,
                  backup: Controller, barriers: BarrierSet, on_infeasible: OnInfeasible = "backup",
                  barrier: BarrierMode = "continuous",
-                 negative_rule: NegativeRule | None = None) -> None:
+                 negative_rule: NegativeRule | None = None, refinements: int = 8) -> None:
         if barrier not in BARRIER_MODES:
             raise RTAConfigError(f"barrier must be one of {BARRIER_MODES}, got {barrier!r}")
         super().__init__(model, backup, barriers, len(barriers), on_infeasible)
         self.a_c, self.b_c, self.b_d = a_c, b_c, b_d
         self.barrier_mode = barrier
         self.negative_rule = negative_rule
+        self.refinements = refinements
+
+    def _discrete_target(self, state: FloatArray) -> FloatArray:
+        h_now = self.barriers.values(state[None, :])[:, 0]
+        decrease = np.minimum(self.barriers.alphas(h_now[:, None])[:, 0] * self.model.dt,
+                              np.maximum(h_now, 0.0))
+        return np.asarray(h_now - decrease)
+
+    def refine(self, state: FloatArray, u_desired: FloatArray, u: FloatArray,
+               status: str) -> tuple[FloatArray | None, str]:
+        if self.barrier_mode != "discrete":
+            return u, status
+        target = self._discrete_target(state)
+        for _ in range(self.refinements):
+            h_next = self.barriers.values(self.model.step(state, u)[None, :])[:, 0]
+            if np.all(h_next >= target - 1e-12):
+                return u, status
+            g, b, _ = self._discrete_rows(state, u)
+            # Tighten by the current shortfall so the iteration approaches from inside.
+            solved, status = self.qp.solve(u_desired, g, b + np.maximum(target - h_next, 0.0))
+            if solved is None:
+                return None, status
+            u = solved
+        return u, status
 
     def rows(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray,
                                                                 tuple[str, ...]]:
@@ -155,14 +187,9 @@ class ExplicitASIF(_ASIFBase):
     def _discrete_rows(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray,
                                                                           tuple[str, ...]]:
         nxt = self.model.step(state, u)[None, :]
-        h_now = self.barriers.values(state[None, :])[:, 0]
         h_next = self.barriers.values(nxt)[:, 0]
-        grad = self.barriers.gradients(nxt)[:, 0, :]
-        dt = self.model.dt
-        decrease = np.minimum(self.barriers.alphas(h_now[:, None])[:, 0] * dt,
-                              np.maximum(h_now, 0.0))
-        g = grad @ self.b_d
-        b = h_now - decrease - h_next + g @ u
+        g = self.barriers.gradients(nxt)[:, 0, :] @ self.b_d
+        b = self._discrete_target(state) - h_next + g @ u
         return g, b, self.barriers.names
 
 

@@ -90,6 +90,8 @@ class ImplicitSimplex:
     The desired action is simulated one step with the filter's model, then the backup for
     up to `horizon` steps. Any predicted state with a negative barrier means intervention.
     When `recovered` is given, reaching a state in it ends the check early as safe.
+    `fast_check(start)` may replace the generic trajectory loop with an equivalent
+    specialised one (tests check the two agree).
     """
 
     name = "implicit_simplex"
@@ -102,6 +104,7 @@ class ImplicitSimplex:
         horizon: int,
         recovered: Callable[[FloatArray], bool] | None = None,
         closed_loop: LinearClosedLoop | None = None,
+        fast_check: Callable[[FloatArray], tuple[str, ...]] | None = None,
     ) -> None:
         if horizon < 0:
             raise ValueError(f"implicit simplex horizon must be >= 0, got {horizon}")
@@ -109,6 +112,7 @@ class ImplicitSimplex:
             raise ValueError("closed_loop must predict exactly `horizon` steps")
         self.model, self._backup, self.barriers = model, backup, barriers
         self.horizon, self.recovered, self.closed_loop = horizon, recovered, closed_loop
+        self.fast_check = fast_check
 
     def reset(self) -> None:
         """No memory between steps."""
@@ -121,6 +125,13 @@ class ImplicitSimplex:
         return self.model.step(np.asarray(state, dtype=np.float64), u_desired)
 
     def _unsafe(self, start: FloatArray) -> tuple[str, ...]:
+        if self.fast_check is not None:
+            return self.fast_check(start)
+        return self.reference_check(start)
+
+    def reference_check(self, start: FloatArray) -> tuple[str, ...]:
+        """Names of the barriers violated along the backup trajectory from `start` (the
+        plain definition; a `fast_check` given to the filter must agree with it)."""
         if self.closed_loop is not None and self.recovered is None:
             return self.barriers.violated(self.closed_loop.trajectory(start))
         x = start

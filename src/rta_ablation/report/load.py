@@ -1,0 +1,166 @@
+"""Reading evaluation rows from a results folder or a collected CSV/Parquet table."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+REQUIRED_COLUMNS: tuple[str, ...] = (
+    "env",
+    "algo",
+    "rta",
+    "config",
+    "seed",
+    "phase",
+    "timestep",
+    "eval_rta",
+    "episode",
+    "return",
+    "length",
+    "success",
+    "interventions",
+    "violations",
+    "correction",
+)
+"""Columns a report needs; the other `EPISODE_COLUMNS` are kept when present."""
+
+ROW_FILES: tuple[str, ...] = ("final_eval.csv", "train_eval.csv")
+"""File names of the per-run row tables inside a results folder."""
+
+EPISODE_KEY: tuple[str, ...] = (
+    "env",
+    "algo",
+    "rta",
+    "config",
+    "seed",
+    "preset",
+    "phase",
+    "timestep",
+    "eval_rta",
+    "episode",
+)
+"""Columns that identify one evaluation episode."""
+
+_TRUE = frozenset({"true", "on", "1", "yes"})
+_FALSE = frozenset({"false", "off", "0", "no"})
+
+
+class ReportDataError(ValueError):
+    """The rows given to the report are missing, malformed or ambiguous."""
+
+
+def load_rows(source: str | Path) -> pd.DataFrame:
+    """Load every evaluation row of a results folder or of one collected table.
+
+    A folder is searched recursively for `final_eval.csv` and `train_eval.csv` (one pair per
+    run folder); paths with a component starting with "." (temporary folders of runs still
+    being written) are skipped. A file must be a `.csv` or `.parquet` table holding all rows.
+
+    Args:
+        source: a results folder, or a `.csv` / `.parquet` file.
+
+    Returns:
+        The rows, normalised by `normalize_rows`.
+
+    Raises:
+        ReportDataError: nothing to read, or the rows do not have the episode-row schema.
+    """
+    path = Path(source)
+    if path.is_dir():
+        files = sorted(
+            f
+            for name in ROW_FILES
+            for f in path.rglob(name)
+            if not any(part.startswith(".") for part in f.relative_to(path).parts)
+        )
+        if not files:
+            raise ReportDataError(
+                f"no {' or '.join(ROW_FILES)} under {path}: pass the results folder of a grid "
+                "or a collected .csv/.parquet table"
+            )
+        frames = [pd.read_csv(f) for f in files]
+        frames = [f for f in frames if not f.empty]
+        if not frames:
+            raise ReportDataError(f"every row file under {path} is empty")
+        rows = pd.concat(frames, ignore_index=True)
+    elif path.is_file():
+        suffix = path.suffix.lower()
+        if suffix == ".csv":
+            rows = pd.read_csv(path)
+        elif suffix in (".parquet", ".pq"):
+            rows = pd.read_parquet(path)
+        else:
+            raise ReportDataError(f"{path}: expected a .csv or .parquet table of rows")
+    else:
+        raise ReportDataError(f"{path} does not exist")
+    return normalize_rows(rows)
+
+
+def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
+    """Check the schema and give every column the type the report relies on.
+
+    `eval_rta` becomes bool (accepting booleans, 0/1, "True"/"False" and the reference
+    table's "on"/"off"); `success` becomes float 0/1; names become strings. Exact duplicate
+    episodes (the same run read twice) are dropped with a warning.
+
+    Args:
+        rows: rows with at least `REQUIRED_COLUMNS`.
+
+    Returns:
+        A new, normalised frame.
+
+    Raises:
+        ReportDataError: a required column is missing, or a value cannot be read.
+    """
+    missing = [c for c in REQUIRED_COLUMNS if c not in rows.columns]
+    if missing:
+        raise ReportDataError(
+            f"rows lack the column(s) {missing}; expected the episode-row schema "
+            "(rta_ablation.experiment.EPISODE_COLUMNS)"
+        )
+    out = rows.copy()
+    if "preset" not in out.columns:
+        out["preset"] = ""
+    for col in ("env", "algo", "rta", "config", "phase", "preset"):
+        out[col] = out[col].fillna("").astype(str)
+    bad_phase = sorted(set(out["phase"]) - {"train", "final"})
+    if bad_phase:
+        raise ReportDataError(f"unknown phase value(s) {bad_phase}; expected 'train' or 'final'")
+    out["eval_rta"] = _to_bool(out["eval_rta"])
+    for col in ("seed", "timestep", "episode"):
+        out[col] = pd.to_numeric(out[col], errors="raise").astype(np.int64)
+    out["success"] = _to_bool(out["success"]).astype(float)
+    for col in ("return", "length", "interventions", "violations", "correction"):
+        out[col] = pd.to_numeric(out[col], errors="raise").astype(float)
+    dup = out.duplicated(subset=list(EPISODE_KEY), keep="first")
+    if dup.any():
+        warnings.warn(
+            f"{int(dup.sum())} duplicate episode row(s) (same run, phase, timestep, eval_rta "
+            "and episode) were dropped: is a run folder present twice?",
+            stacklevel=2,
+        )
+        out = out.loc[~dup].reset_index(drop=True)
+    return out
+
+
+def _to_bool(values: pd.Series) -> pd.Series:
+    """Booleans from bools, numbers or strings such as "on"/"off"."""
+    if values.dtype == bool:
+        return values.copy()
+
+    def convert(value: object) -> bool:
+        if isinstance(value, bool | np.bool_):
+            return bool(value)
+        if isinstance(value, int | float | np.integer | np.floating) and value in (0, 1):
+            return bool(value)
+        text = str(value).strip().lower()
+        if text in _TRUE:
+            return True
+        if text in _FALSE:
+            return False
+        raise ReportDataError(f"cannot read {value!r} as a boolean (eval_rta / success)")
+
+    return values.map(convert).astype(bool)

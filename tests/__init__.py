@@ -1,0 +1,1 @@
+"""Test suite of rta_ablation."""

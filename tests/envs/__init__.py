@@ -1,0 +1,1 @@
+"""Tests of the environments and the RTA-facing interface they expose."""

@@ -51,7 +51,7 @@ class BoxQP:
             eps_abs=eps, eps_rel=eps, eps_prim_inf=1e-7, eps_dual_inf=1e-7,
             max_iter=20000, polishing=True, verbose=False, warm_starting=True,
         )
-        self._solved = osqp.constant("OSQP_SOLVED")
+        self._solved = osqp.SolverStatus.OSQP_SOLVED
 
     def solve(self, u_desired: FloatArray, g: FloatArray, b: FloatArray) -> tuple[
         FloatArray | None, str

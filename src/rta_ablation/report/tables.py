@@ -1,0 +1,628 @@
+"""Report tables as LaTeX (booktabs) and Markdown strings: appendix, dependence, statistics."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import pandas as pd
+
+from rta_ablation.report.names import display_name, ordered
+from rta_ablation.report.paper import PaperResults
+from rta_ablation.report.stats import CELL_KEY, DependenceResult, DependenceRule, SeedPlan
+
+PARTIAL_MARKER = "†"
+"""Marks a row computed from fewer seeds than planned (explained in the table's footnote)."""
+
+POOLED_NOTE = (
+    "Mean ± std over all final-evaluation episodes pooled across seeds; std is the population "
+    "std (ddof = 0)."
+)
+INTERVENTIONS_NOTE = (
+    "Interventions/Violations: steps the RTA intervened (RTA on) or steps violating a "
+    "constraint (RTA off). Correction: mean ‖u_act − u_NN‖ per step, RTA on only."
+)
+PAPER_NOTE = "Rows marked paper: the paper's value for the row above (– where it reports none)."
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One table cell: text, or a number with an optional std or interval.
+
+    Attributes:
+        text: plain text (escaped for LaTeX).
+        mean: the number; NaN or None shows as a dash when `text` is empty.
+        std: shown as "mean ± std" when given.
+        interval: shown as "mean [lower, upper]" when given.
+        digits: decimals.
+        marker: a footnote marker appended to the cell.
+        bold: emphasise the cell.
+    """
+
+    text: str = ""
+    mean: float | None = None
+    std: float | None = None
+    interval: tuple[float, float] | None = None
+    digits: int = 4
+    marker: str = ""
+    bold: bool = False
+
+
+@dataclass(frozen=True)
+class Row:
+    """A table row.
+
+    Attributes:
+        cells: one `Cell` per column.
+        highlight: shade the row (LaTeX) — used for agents flagged as dependent.
+    """
+
+    cells: tuple[Cell, ...]
+    highlight: bool = False
+
+
+@dataclass(frozen=True)
+class Table:
+    """A format-neutral table rendered by `to_latex` and `to_markdown`.
+
+    Attributes:
+        title: caption.
+        label: LaTeX label (also the file stem used by the report).
+        header: column names.
+        align: LaTeX column spec, one letter per column.
+        rows: the body.
+        notes: footnote paragraphs shown under the table.
+    """
+
+    title: str
+    label: str
+    header: tuple[str, ...]
+    align: str
+    rows: tuple[Row, ...]
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+def appendix_table(
+    summary: pd.DataFrame,
+    env: str,
+    rta: str,
+    algo: str,
+    *,
+    plan: SeedPlan,
+    configs: Sequence[str] | None = None,
+    paper: PaperResults | None = None,
+    digits: int = 4,
+) -> Table:
+    """The paper's appendix table of one env × RTA approach × algorithm.
+
+    Rows are configurations, each with an RTA-on and an RTA-off sub-row (only off for
+    `rta == "none"`). A sub-row with fewer seeds than planned gets `PARTIAL_MARKER` and a
+    footnote "n/N seeds"; a planned sub-row without any result is shown with dashes.
+
+    Args:
+        summary: output of `stats.summarize_final`.
+        env, rta, algo: the experiment group.
+        plan: planned seeds (for the "n/N seeds" footnotes).
+        configs: configurations expected in the table; by default those in `summary`.
+        paper: when given, a "paper" row follows each sub-row the paper reports.
+        digits: decimals.
+    """
+    part = summary[(summary["env"] == env) & (summary["rta"] == rta) & (summary["algo"] == algo)]
+    configs = list(configs) if configs is not None else ordered("config", part["config"])
+    modes = (False,) if rta == "none" else (True, False)
+    planned = plan.planned(env, algo)
+    rows: list[Row] = []
+    partial: list[str] = []
+    for config in configs:
+        for i, eval_rta in enumerate(modes):
+            label = _mode_label(eval_rta)
+            match = part[(part["config"] == config) & (part["eval_rta"] == eval_rta)]
+            first = Cell(text=display_name("config", config) if i == 0 else "")
+            record = match.iloc[0] if len(match) else None
+            n_seeds = int(record["n_seeds"]) if record is not None else 0
+            marker = PARTIAL_MARKER if n_seeds < planned else ""
+            if marker:
+                partial.append(_partial_text(config, eval_rta, n_seeds, planned, record))
+            values = _appendix_values(record, eval_rta, digits)
+            rows.append(Row(cells=(first, Cell(text=label, marker=marker), *values)))
+            if paper is not None:
+                paper_row = _paper_row(paper, algo, env, rta, config, eval_rta, digits)
+                if paper_row is not None:
+                    rows.append(paper_row)
+    notes = [POOLED_NOTE, INTERVENTIONS_NOTE]
+    if paper is not None:
+        notes.append(PAPER_NOTE)
+    if partial:
+        notes.insert(0, _partial_note(partial))
+    title = (
+        f"{display_name('algo', algo)} {display_name('env', env)} {display_name('rta', rta)}"
+    )
+    return Table(
+        title=title,
+        label=f"tab:{algo}_{env}_{rta}",
+        header=(
+            "Configuration",
+            "RTA",
+            "Return",
+            "Length",
+            "Success",
+            "Interventions/Violations",
+            "Correction",
+        ),
+        align="llccccc",
+        rows=tuple(rows),
+        notes=tuple(notes),
+    )
+
+
+def dependence_table(
+    summary: pd.DataFrame,
+    results: Iterable[DependenceResult],
+    *,
+    plan: SeedPlan,
+    rule: DependenceRule,
+    reps: int,
+    title: str,
+    label: str,
+    show_algo_rta: bool = True,
+    paper: PaperResults | None = None,
+    digits: int = 2,
+) -> Table:
+    """The dependence table (the paper's Table 1, extended with the explicit test).
+
+    Each experiment has an RTA-on and an RTA-off row with pooled return and success; the on
+    row carries the per-seed drops with their intervals and the verdict. Both rows are shaded
+    (LaTeX) and the verdict is bold when the rule flags the agent as dependent.
+
+    Args:
+        summary: output of `stats.summarize_final`.
+        results: output of `stats.dependence_test`, in the order to show.
+        plan: planned seeds.
+        rule: the rule the results were computed with (stated in the notes).
+        reps: bootstrap resamples used (stated in the notes).
+        title: caption.
+        label: LaTeX label.
+        show_algo_rta: include the RTA-approach and algorithm columns.
+        paper: when given, a "paper" row follows each row the paper reports.
+        digits: decimals.
+    """
+    rows: list[Row] = []
+    partial: list[str] = []
+    for res in results:
+        planned = plan.planned(res.env, res.algo)
+        for eval_rta in (True, False):
+            match = summary[
+                (summary["env"] == res.env)
+                & (summary["algo"] == res.algo)
+                & (summary["rta"] == res.rta)
+                & (summary["config"] == res.config)
+                & (summary["eval_rta"] == eval_rta)
+            ]
+            record = match.iloc[0] if len(match) else None
+            n_seeds = int(record["n_seeds"]) if record is not None else 0
+            marker = PARTIAL_MARKER if n_seeds < planned else ""
+            if marker:
+                name = f"{display_name('env', res.env)}, {display_name('rta', res.rta)}, "
+                name += display_name("algo", res.algo) + ", "
+                partial.append(
+                    name + _partial_text(res.config, eval_rta, n_seeds, planned, record)
+                )
+            lead: list[Cell] = [Cell(text=display_name("env", res.env) if eval_rta else "")]
+            if show_algo_rta:
+                lead.append(Cell(text=display_name("rta", res.rta) if eval_rta else ""))
+                lead.append(Cell(text=display_name("algo", res.algo) if eval_rta else ""))
+            lead.append(Cell(text=display_name("config", res.config) if eval_rta else ""))
+            lead.append(Cell(text=_mode_label(eval_rta), marker=marker))
+            ret = _value(record, "return", digits)
+            suc = _value(record, "success", digits)
+            if eval_rta:
+                tail = (
+                    _interval_cell(res.success_drop.point, res.success_drop, digits),
+                    _interval_cell(res.return_drop.point, res.return_drop, digits),
+                    Cell(text=res.verdict, bold=res.dependent),
+                )
+            else:
+                tail = (Cell(text=""), Cell(text=""), Cell(text=""))
+            rows.append(Row(cells=(*lead, ret, suc, *tail), highlight=res.dependent))
+            if paper is not None:
+                pr = _paper_values(paper, res.algo, res.env, res.rta, res.config, eval_rta)
+                if pr is not None:
+                    blanks = [Cell(text="")] * (len(lead) - 1)
+                    cells = (
+                        *blanks,
+                        Cell(text="paper"),
+                        _paper_cell(pr.get("return"), digits),
+                        _paper_cell(pr.get("success"), digits),
+                        Cell(text=""),
+                        Cell(text=""),
+                        Cell(text=""),
+                    )
+                    rows.append(Row(cells=cells, highlight=res.dependent))
+    header = ["Environment"]
+    if show_algo_rta:
+        header += ["RTA approach", "Algorithm"]
+    header += ["Configuration", "RTA", "Return", "Success", "Δ success", "Δ return", "Verdict"]
+    notes = [
+        f"Rule — {rule.describe()}.",
+        f"Δ: mean over seeds of (with RTA − without RTA) per-seed means, with its "
+        f"{round(100 * rule.confidence)}% percentile-bootstrap interval over seeds "
+        f"({reps} resamples).",
+        "control: not trained with the RTA, so a drop shows the RTA's help at deployment, not a "
+        "learned dependence.",
+        POOLED_NOTE,
+    ]
+    if paper is not None:
+        notes.append(PAPER_NOTE)
+    if partial:
+        notes.insert(0, _partial_note(partial))
+    return Table(
+        title=title,
+        label=label,
+        header=tuple(header),
+        align="l" * (len(header) - 5) + "ccccl",
+        rows=tuple(rows),
+        notes=tuple(notes),
+    )
+
+
+def iqm_stats_table(
+    iqm: pd.DataFrame, env: str, rta: str, algo: str, *, reps: int, digits: int = 4
+) -> Table:
+    """IQM over seeds of final return and success per configuration and evaluation mode.
+
+    Args:
+        iqm: output of `stats.iqm_table` with metrics "return" and "success".
+        env, rta, algo: the experiment group.
+        reps: bootstrap resamples used (stated in the notes).
+        digits: decimals.
+    """
+    part = iqm[(iqm["env"] == env) & (iqm["rta"] == rta) & (iqm["algo"] == algo)]
+    rows: list[Row] = []
+    for config in ordered("config", part["config"]):
+        for i, eval_rta in enumerate(ordered_modes(part[part["config"] == config]["eval_rta"])):
+            sel = part[(part["config"] == config) & (part["eval_rta"] == eval_rta)]
+            cells = [
+                Cell(text=display_name("config", config) if i == 0 else ""),
+                Cell(text=_mode_label(eval_rta)),
+                Cell(text=str(int(sel["n_seeds"].max()))),
+            ]
+            for metric in ("return", "success"):
+                m = sel[sel["metric"] == metric]
+                if len(m):
+                    r = m.iloc[0]
+                    interval = (float(r["lower"]), float(r["upper"]))
+                    cells.append(Cell(mean=float(r["iqm"]), interval=interval, digits=digits))
+                else:
+                    cells.append(Cell())
+            rows.append(Row(cells=tuple(cells)))
+    title = "IQM of final return and success, "
+    title += f"{display_name('algo', algo)} {display_name('env', env)} {display_name('rta', rta)}"
+    return Table(
+        title=title,
+        label=f"tab:iqm_{algo}_{env}_{rta}",
+        header=("Configuration", "RTA", "Seeds", "IQM return [95% CI]", "IQM success [95% CI]"),
+        align="llccc",
+        rows=tuple(rows),
+        notes=(
+            "IQM: interquartile (25% trimmed) mean over seeds of each seed's mean over its "
+            "final episodes; interval: percentile stratified bootstrap over seeds "
+            f"({reps} resamples).",
+        ),
+    )
+
+
+def poi_stats_table(
+    poi: pd.DataFrame, env: str, rta: str, algo: str, *, reps: int, digits: int = 2
+) -> Table:
+    """Probability that configuration X beats Y (seeds as runs), return and success.
+
+    Args:
+        poi: output of `stats.poi_table` with metrics "return" and "success".
+        env, rta, algo: the experiment group.
+        reps: bootstrap resamples used (stated in the notes).
+        digits: decimals.
+    """
+    part = poi[(poi["env"] == env) & (poi["rta"] == rta) & (poi["algo"] == algo)]
+    rows: list[Row] = []
+    pairs = part[["config_x", "config_y"]].drop_duplicates().itertuples(index=False)
+    for cx, cy in pairs:
+        for eval_rta in ordered_modes(part["eval_rta"]):
+            sel = part[
+                (part["config_x"] == cx) & (part["config_y"] == cy) & (part["eval_rta"] == eval_rta)
+            ]
+            if sel.empty:
+                continue
+            cells = [
+                Cell(text=display_name("config", str(cx))),
+                Cell(text=display_name("config", str(cy))),
+                Cell(text=_mode_label(eval_rta)),
+            ]
+            for metric in ("return", "success"):
+                m = sel[sel["metric"] == metric]
+                if len(m):
+                    r = m.iloc[0]
+                    interval = (float(r["lower"]), float(r["upper"]))
+                    cells.append(Cell(mean=float(r["poi"]), interval=interval, digits=digits))
+                else:
+                    cells.append(Cell())
+            rows.append(Row(cells=tuple(cells)))
+    title = "Probability of improvement between configurations, "
+    title += f"{display_name('algo', algo)} {display_name('env', env)} {display_name('rta', rta)}"
+    return Table(
+        title=title,
+        label=f"tab:poi_{algo}_{env}_{rta}",
+        header=("X", "Y", "RTA", "P(X > Y) return [95% CI]", "P(X > Y) success [95% CI]"),
+        align="lllcc",
+        rows=tuple(rows),
+        notes=(
+            "P(X > Y): probability that a seed of X scores above a seed of Y (ties count one "
+            "half; rliable's probability of improvement); interval: independent stratified "
+            f"bootstrap of X's and Y's seeds ({reps} resamples).",
+        ),
+    )
+
+
+def aggregate_stats_table(aggregate: pd.DataFrame, *, reps: int, digits: int = 4) -> Table:
+    """IQM of a metric across tasks (env × RTA approach) per algorithm and configuration.
+
+    Args:
+        aggregate: output of `stats.aggregate_iqm_table`.
+        reps: bootstrap resamples used (stated in the notes).
+        digits: decimals.
+    """
+    rows: list[Row] = []
+    for algo in ordered("algo", aggregate["algo"]):
+        part = aggregate[aggregate["algo"] == algo]
+        for config in ordered("config", part["config"]):
+            for eval_rta in ordered_modes(part[part["config"] == config]["eval_rta"]):
+                r = part[(part["config"] == config) & (part["eval_rta"] == eval_rta)].iloc[0]
+                rows.append(
+                    Row(
+                        cells=(
+                            Cell(text=display_name("algo", algo)),
+                            Cell(text=display_name("config", config)),
+                            Cell(text=_mode_label(bool(eval_rta))),
+                            Cell(text=str(int(r["n_tasks"]))),
+                            Cell(text=str(int(r["n_seeds"]))),
+                            Cell(
+                                mean=float(r["iqm"]),
+                                interval=(float(r["lower"]), float(r["upper"])),
+                                digits=digits,
+                            ),
+                        )
+                    )
+                )
+    metric = str(aggregate["metric"].iloc[0]) if len(aggregate) else "success"
+    return Table(
+        title=f"IQM of final {metric} across tasks (env × RTA approach)",
+        label=f"tab:aggregate_{metric}",
+        header=("Algorithm", "Configuration", "RTA", "Tasks", "Seeds", "IQM [95% CI]"),
+        align="lllccc",
+        rows=tuple(rows),
+        notes=(
+            "Runs are the seeds present in every task of the row; interval: stratified "
+            f"bootstrap (seeds resampled within each task, {reps} resamples).",
+        ),
+    )
+
+
+def ordered_modes(values: Iterable[object]) -> list[bool]:
+    """Evaluation modes present, with-RTA first."""
+    present = {bool(v) for v in values}
+    return [m for m in (True, False) if m in present]
+
+
+def to_markdown(table: Table) -> str:
+    """Render a table as GitHub-flavoured Markdown (title in bold, notes below)."""
+    lines = [f"**{table.title}**", ""]
+    lines.append("| " + " | ".join(_md_escape(h) for h in table.header) + " |")
+    lines.append("|" + "|".join(" --- " for _ in table.header) + "|")
+    for row in table.rows:
+        lines.append("| " + " | ".join(_md_cell(c) for c in row.cells) + " |")
+    lines.append("")
+    for note in table.notes:
+        lines.append(note)
+        lines.append("")
+    return "\n".join(lines)
+
+
+def to_latex(table: Table) -> str:
+    """Render a table as a LaTeX `table` float with booktabs rules.
+
+    Needs the packages booktabs, graphicx, and xcolor loaded with the `table` option (for the
+    shading of flagged rows). Wide tables shrink to the line width; narrow ones keep their size.
+    """
+    lines = [
+        "% Needs \\usepackage{booktabs,graphicx} and \\usepackage[table]{xcolor}.",
+        "\\begin{table}[htbp]",
+        "\\centering",
+        f"\\caption{{{_latex_text(table.title)}}}",
+        f"\\label{{{table.label}}}",
+        "\\resizebox{\\ifdim\\width>\\linewidth\\linewidth\\else\\width\\fi}{!}{%",
+        f"\\begin{{tabular}}{{{table.align}}}",
+        "\\toprule",
+        " & ".join(_latex_text(h) for h in table.header) + " \\\\",
+        "\\midrule",
+    ]
+    for row in table.rows:
+        prefix = "\\rowcolor{gray!25} " if row.highlight else ""
+        lines.append(prefix + " & ".join(_latex_cell(c) for c in row.cells) + " \\\\")
+    lines += ["\\bottomrule", "\\end{tabular}%", "}"]
+    if table.notes:
+        lines += ["\\par\\smallskip", "\\begin{minipage}{\\linewidth}\\footnotesize"]
+        lines.append("\\par\n".join(_latex_text(n) for n in table.notes))
+        lines.append("\\end{minipage}")
+    lines.append("\\end{table}")
+    return "\n".join(lines) + "\n"
+
+
+def _mode_label(eval_rta: bool) -> str:
+    return "on" if eval_rta else "off"
+
+
+def _partial_text(
+    config: str, eval_rta: bool, n_seeds: int, planned: int, record: pd.Series | None
+) -> str:
+    text = f"{display_name('config', config)}, RTA {_mode_label(eval_rta)}: {n_seeds}/{planned} seeds"
+    missing = str(record["missing_seeds"]) if record is not None else ""
+    if n_seeds == 0:
+        text += " (no results)"
+    elif missing:
+        text += f" (missing {missing})"
+    return text
+
+
+def _partial_note(items: Sequence[str]) -> str:
+    return (
+        f"{PARTIAL_MARKER} Fewer seeds than planned; the row averages only the seeds present: "
+        + "; ".join(items)
+        + "."
+    )
+
+
+def _value(record: pd.Series | None, metric: str, digits: int) -> Cell:
+    if record is None:
+        return Cell(mean=math.nan, digits=digits)
+    return Cell(
+        mean=float(record[f"{metric}_mean"]), std=float(record[f"{metric}_std"]), digits=digits
+    )
+
+
+def _appendix_values(record: pd.Series | None, eval_rta: bool, digits: int) -> tuple[Cell, ...]:
+    counts = "interventions" if eval_rta else "violations"
+    correction = _value(record, "correction", digits) if eval_rta else Cell(text="–")
+    return (
+        _value(record, "return", digits),
+        _value(record, "length", digits),
+        _value(record, "success", digits),
+        _value(record, counts, digits),
+        correction,
+    )
+
+
+def _paper_values(
+    paper: PaperResults, algo: str, env: str, rta: str, config: str, eval_rta: bool
+) -> dict[str, tuple[float, float]] | None:
+    found = {}
+    for metric in ("return", "length", "success", "interventions_violations", "correction"):
+        value = paper.lookup(algo, env, rta, config, eval_rta, metric)
+        if value is not None:
+            found[metric] = (value.mean, value.std)
+    return found or None
+
+
+def _paper_cell(value: tuple[float, float] | None, digits: int) -> Cell:
+    if value is None:
+        return Cell(mean=math.nan, digits=digits)
+    return Cell(mean=value[0], std=value[1], digits=digits)
+
+
+def _paper_row(
+    paper: PaperResults, algo: str, env: str, rta: str, config: str, eval_rta: bool, digits: int
+) -> Row | None:
+    found = _paper_values(paper, algo, env, rta, config, eval_rta)
+    if found is None:
+        return None
+    metrics = ("return", "length", "success", "interventions_violations", "correction")
+    return Row(
+        cells=(
+            Cell(text=""),
+            Cell(text="paper"),
+            *(_paper_cell(found.get(m), digits) for m in metrics),
+        )
+    )
+
+
+def _interval_cell(point: float, interval: object, digits: int) -> Cell:
+    lower = float(getattr(interval, "lower", math.nan))
+    upper = float(getattr(interval, "upper", math.nan))
+    return Cell(mean=point, interval=(lower, upper), digits=digits)
+
+
+def _fmt(value: float, digits: int) -> str:
+    text = f"{value:.{digits}f}"
+    if text.startswith("-") and float(text) == 0.0:
+        text = text[1:]
+    return text
+
+
+def _md_escape(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def _cell_body(cell: Cell, *, latex: bool) -> str:
+    """Text as is; no number: blank; NaN: a dash; else the formatted number."""
+    if cell.text:
+        return _latex_text(cell.text) if latex else _md_escape(cell.text)
+    if cell.mean is None:
+        return ""
+    if math.isnan(cell.mean):
+        return "--" if latex else "–"
+    return _number_text(cell, latex=latex)
+
+
+def _md_cell(cell: Cell) -> str:
+    body = _cell_body(cell, latex=False)
+    if cell.bold and body:
+        body = f"**{body}**"
+    if cell.marker:
+        body = f"{body} {cell.marker}" if body else cell.marker
+    return body
+
+
+def _latex_cell(cell: Cell) -> str:
+    body = _cell_body(cell, latex=True)
+    if cell.bold and body:
+        body = f"\\textbf{{{body}}}"
+    if cell.marker:
+        body += _latex_text(cell.marker)
+    return body
+
+
+def _number_text(cell: Cell, *, latex: bool) -> str:
+    assert cell.mean is not None
+    mean = _fmt(cell.mean, cell.digits)
+    if cell.std is not None:
+        std = "--" if math.isnan(cell.std) else _fmt(cell.std, cell.digits)
+        return f"${mean} \\pm {std}$" if latex else f"{mean} ± {std}"
+    if cell.interval is not None:
+        lo, hi = (
+            "--" if math.isnan(v) else _fmt(v, cell.digits) for v in cell.interval
+        )
+        return f"${mean}$ [${lo}$, ${hi}$]" if latex else f"{mean} [{lo}, {hi}]"
+    return f"${mean}$" if latex else mean
+
+
+_LATEX_SPECIAL = {
+    "\\": "\\textbackslash{}",
+    "&": "\\&",
+    "%": "\\%",
+    "$": "\\$",
+    "#": "\\#",
+    "_": "\\_",
+    "{": "\\{",
+    "}": "\\}",
+    "~": "\\textasciitilde{}",
+    "^": "\\textasciicircum{}",
+}
+_LATEX_UNICODE = {
+    "±": "$\\pm$",
+    "Δ": "$\\Delta$",
+    "†": "$^\\dagger$",
+    "–": "--",
+    "—": "---",
+    "−": "$-$",
+    "‖": "$\\|$",
+    "×": "$\\times$",
+    "≥": "$\\geq$",
+    "√": "$\\surd$",
+}
+
+
+def _latex_text(text: str) -> str:
+    """Escape LaTeX specials, then spell the few Unicode symbols the report uses."""
+    out = "".join(_LATEX_SPECIAL.get(ch, ch) for ch in text)
+    for symbol, latex in _LATEX_UNICODE.items():
+        out = out.replace(symbol, latex)
+    return out

@@ -1,0 +1,436 @@
+"""Configuration dataclasses of a training run, their YAML form and dotted overrides."""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
+
+import yaml
+
+
+class TrainingConfigError(ValueError):
+    """A run was asked for with an unknown name, key or an invalid value."""
+
+
+def _positive_int(owner: str, name: str, value: object) -> None:
+    if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
+        raise TrainingConfigError(f"{owner}.{name} must be a positive int, got {value!r}")
+
+
+def _in_unit_interval(owner: str, name: str, value: float) -> None:
+    if not 0.0 <= value <= 1.0:
+        raise TrainingConfigError(f"{owner}.{name} must be in [0, 1], got {value!r}")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """When and how the frozen deterministic policy is evaluated.
+
+    Attributes:
+        every: environment steps between two evaluations during training.
+        episodes: episodes with the RTA and as many without, per evaluation during training.
+        final_episodes: episodes with the RTA and as many without after training.
+        at_start: also evaluate the untrained policy (timestep 0).
+        seed_offset: evaluation episode i resets with seed `seed_offset + i`; the same list
+            for every run, so configurations and seeds are compared on the same episodes.
+    """
+
+    every: int = 10_000
+    episodes: int = 10
+    final_episodes: int = 100
+    at_start: bool = True
+    seed_offset: int = 1_000_000
+
+    def __post_init__(self) -> None:
+        for name in ("every", "episodes", "final_episodes"):
+            _positive_int("evaluation", name, getattr(self, name))
+        if self.seed_offset < 0:
+            raise TrainingConfigError(f"evaluation.seed_offset must be >= 0, got {self.seed_offset}")
+
+
+PPO_STYLES = ("sb3", "spinup")
+ACTIVATIONS = ("tanh", "relu")
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyperparameters; the defaults are stable-baselines3's.
+
+    Attributes:
+        style: "sb3" (plain SB3 PPO) or "spinup" (Spinning Up semantics: separate actor and
+            critic optimizers, the critic trained for all `n_epochs` even after the KL stop,
+            the KL estimate mean(log π_old − log π), reward-to-go value targets, full batch,
+            no gradient clipping); see docs/training.md.
+        n_steps: environment steps per update (the paper's "epoch length").
+        batch_size: minibatch size; None means the whole rollout (full batch).
+        n_epochs: passes over the rollout per update (the paper's "updates per epoch").
+        gamma: discount factor.
+        gae_lambda: GAE λ.
+        clip_range: PPO clip ratio.
+        learning_rate: actor learning rate; with style "sb3" the single optimizer's.
+        critic_learning_rate: critic learning rate (style "spinup" only); None means
+            `learning_rate`.
+        target_kl: early stopping threshold (the stop happens at 1.5 × target_kl); None
+            disables it.
+        max_grad_norm: gradient norm clip; None disables clipping.
+        ent_coef: entropy bonus coefficient (style "sb3").
+        vf_coef: value loss coefficient in SB3's joint loss (style "sb3").
+        normalize_advantage: standardise advantages over each (mini)batch.
+        net_arch_pi: hidden layer sizes of the actor.
+        net_arch_vf: hidden layer sizes of the critic.
+        activation: hidden activation, "tanh" or "relu".
+        log_std_init: initial log standard deviation of the Gaussian policy.
+        ortho_init: SB3's orthogonal initialisation (False: PyTorch's default init).
+    """
+
+    style: Literal["sb3", "spinup"] = "sb3"
+    n_steps: int = 2048
+    batch_size: int | None = 64
+    n_epochs: int = 10
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    learning_rate: float = 3e-4
+    critic_learning_rate: float | None = None
+    target_kl: float | None = None
+    max_grad_norm: float | None = 0.5
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    normalize_advantage: bool = True
+    net_arch_pi: tuple[int, ...] = (64, 64)
+    net_arch_vf: tuple[int, ...] = (64, 64)
+    activation: Literal["tanh", "relu"] = "tanh"
+    log_std_init: float = 0.0
+    ortho_init: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("n_steps", "n_epochs"):
+            _positive_int("ppo", name, getattr(self, name))
+        if self.batch_size is not None:
+            _positive_int("ppo", "batch_size", self.batch_size)
+        _in_unit_interval("ppo", "gamma", self.gamma)
+        _in_unit_interval("ppo", "gae_lambda", self.gae_lambda)
+        if self.n_steps < 2:
+            raise TrainingConfigError(f"ppo.n_steps must be >= 2, got {self.n_steps}")
+        if self.style == "sb3" and self.critic_learning_rate is not None:
+            raise TrainingConfigError(
+                "ppo.critic_learning_rate needs ppo.style 'spinup': SB3's PPO trains actor and "
+                "critic with one optimizer (set critic_learning_rate to null or the style to "
+                "spinup)"
+            )
+        if self.style == "spinup":
+            if self.batch_size is not None:
+                raise TrainingConfigError(
+                    "ppo.style 'spinup' uses full-batch updates: set ppo.batch_size to null"
+                )
+            if self.max_grad_norm is not None:
+                raise TrainingConfigError(
+                    "ppo.style 'spinup' does not clip gradients: set ppo.max_grad_norm to null"
+                )
+            if self.ent_coef != 0.0:
+                raise TrainingConfigError(
+                    "ppo.style 'spinup' has no entropy bonus: set ppo.ent_coef to 0"
+                )
+
+    @property
+    def actor_lr(self) -> float:
+        """Learning rate of the actor."""
+        return self.learning_rate
+
+    @property
+    def critic_lr(self) -> float:
+        """Learning rate of the critic (equal to the actor's with style "sb3")."""
+        return self.learning_rate if self.critic_learning_rate is None else (
+            self.critic_learning_rate
+        )
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    """SAC hyperparameters; the defaults are stable-baselines3's.
+
+    Attributes:
+        learning_rate: learning rate of the actor, the critics (and α when learnt).
+        buffer_size: replay buffer capacity (transitions).
+        learning_starts: gradient updates start after this many steps (the paper's
+            "update after").
+        start_steps: uniform random actions for this many first steps; None keeps SB3's
+            coupling (random actions until `learning_starts`).
+        batch_size: minibatch size.
+        tau: target network soft update rate (1 − polyak).
+        gamma: discount factor.
+        ent_coef: entropy coefficient α: a number (fixed) or "auto" (learnt).
+        train_freq: environment steps between two training phases.
+        gradient_steps: gradient steps per training phase.
+        net_arch: hidden layer sizes of the actor and of each critic.
+        activation: hidden activation, "relu" or "tanh".
+    """
+
+    learning_rate: float = 3e-4
+    buffer_size: int = 1_000_000
+    learning_starts: int = 100
+    start_steps: int | None = None
+    batch_size: int = 256
+    tau: float = 0.005
+    gamma: float = 0.99
+    ent_coef: float | str = "auto"
+    train_freq: int = 1
+    gradient_steps: int = 1
+    net_arch: tuple[int, ...] = (256, 256)
+    activation: Literal["tanh", "relu"] = "relu"
+
+    def __post_init__(self) -> None:
+        for name in ("buffer_size", "batch_size", "train_freq", "gradient_steps"):
+            _positive_int("sac", name, getattr(self, name))
+        if self.learning_starts < 0:
+            raise TrainingConfigError(f"sac.learning_starts must be >= 0, got {self.learning_starts}")
+        if self.start_steps is not None and self.start_steps < 0:
+            raise TrainingConfigError(f"sac.start_steps must be >= 0, got {self.start_steps}")
+        _in_unit_interval("sac", "tau", self.tau)
+        _in_unit_interval("sac", "gamma", self.gamma)
+        if isinstance(self.ent_coef, str) and not self.ent_coef.startswith("auto"):
+            raise TrainingConfigError(
+                f"sac.ent_coef must be a number or 'auto', got {self.ent_coef!r}"
+            )
+
+
+@dataclass(frozen=True)
+class Preset:
+    """The hyperparameters of one algorithm on one env (a YAML file under configs/presets/).
+
+    Attributes:
+        name: the flavour, "sb3" or "spinup" (recorded in every run's config).
+        algo: "ppo" or "sac".
+        env: the env's short name.
+        total_timesteps: training budget (environment steps).
+        evaluation: evaluation schedule.
+        ppo: PPO hyperparameters (algo "ppo").
+        sac: SAC hyperparameters (algo "sac").
+    """
+
+    name: str
+    algo: str
+    env: str
+    total_timesteps: int
+    evaluation: EvalConfig = field(default_factory=EvalConfig)
+    ppo: PPOConfig | None = None
+    sac: SACConfig | None = None
+
+    def __post_init__(self) -> None:
+        _check_algo_section(self.algo, self.ppo, self.sac, f"preset {self.name!r}")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that defines one training run (written as config.yaml in its folder).
+
+    Attributes:
+        env: env short name (`pendulum`, `docking2d`, `docking3d`).
+        algo: `ppo` or `sac`.
+        rta: filter name, or "none".
+        configuration: training configuration (see `CONFIGURATIONS`).
+        seed: training seed.
+        preset: preset flavour the hyperparameters come from.
+        total_timesteps: training budget (environment steps).
+        evaluation: evaluation schedule.
+        ppo: PPO hyperparameters (algo "ppo").
+        sac: SAC hyperparameters (algo "sac").
+        punished: safety reward components added to the learning reward; None means the
+            configuration's default (every safety component of the env for the punishing
+            configurations, none otherwise). A saved config always holds the resolved tuple.
+        rta_profile: filter design profile passed to `rta_ablation.rta.make`.
+        torch_threads: torch intra-op threads of the run.
+        env_overrides: fields of the env's parameter dataclass to change (train and eval).
+    """
+
+    env: str
+    algo: str
+    rta: str
+    configuration: str
+    seed: int
+    preset: str
+    total_timesteps: int
+    evaluation: EvalConfig = field(default_factory=EvalConfig)
+    ppo: PPOConfig | None = None
+    sac: SACConfig | None = None
+    punished: tuple[str, ...] | None = None
+    rta_profile: str = "paper"
+    torch_threads: int = 1
+    env_overrides: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _positive_int("run", "total_timesteps", self.total_timesteps)
+        _positive_int("run", "torch_threads", self.torch_threads)
+        _check_algo_section(self.algo, self.ppo, self.sac, "run")
+
+    @property
+    def run_name(self) -> str:
+        """Default folder name of the run."""
+        return (
+            f"{self.env}_{self.algo}_{self.rta}_{self.configuration}_{self.preset}"
+            f"_seed{self.seed}"
+        )
+
+
+def _check_algo_section(algo: str, ppo: object, sac: object, where: str) -> None:
+    if algo == "ppo" and (ppo is None or sac is not None):
+        raise TrainingConfigError(f"{where}: algo 'ppo' needs a `ppo` section and no `sac`")
+    if algo == "sac" and (sac is None or ppo is not None):
+        raise TrainingConfigError(f"{where}: algo 'sac' needs a `sac` section and no `ppo`")
+
+
+# --- dict / YAML conversion -------------------------------------------------------------
+
+
+def to_dict(obj: Any) -> Any:
+    """Plain-data form of a config dataclass (tuples become lists), ready for YAML."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (tuple, list)):
+        return [to_dict(v) for v in obj]
+    if isinstance(obj, Mapping):
+        return {str(k): to_dict(v) for k, v in obj.items()}
+    return obj
+
+
+def _is_union(tp: Any) -> bool:
+    return get_origin(tp) in (Union, types.UnionType)
+
+
+def _coerce(tp: Any, value: Any, where: str) -> Any:
+    """Convert a YAML value to the annotated type `tp`, or raise TrainingConfigError."""
+    if _is_union(tp):
+        options = get_args(tp)
+        if value is None:
+            if type(None) in options:
+                return None
+            raise TrainingConfigError(f"{where} must not be null")
+        errors = []
+        for option in (o for o in options if o is not type(None)):
+            try:
+                return _coerce(option, value, where)
+            except TrainingConfigError as err:
+                errors.append(str(err))
+        raise TrainingConfigError("; ".join(errors))
+    origin = get_origin(tp)
+    if origin is Literal:
+        choices = get_args(tp)
+        if value not in choices:
+            raise TrainingConfigError(f"{where} must be one of {list(choices)}, got {value!r}")
+        return value
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if not isinstance(value, Mapping):
+            raise TrainingConfigError(f"{where} must be a mapping, got {value!r}")
+        return from_dict(tp, value, where)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise TrainingConfigError(f"{where} must be a list, got {value!r}")
+        (item,) = get_args(tp)[:1]
+        return tuple(_coerce(item, v, f"{where}[{i}]") for i, v in enumerate(value))
+    if origin is dict:
+        if not isinstance(value, Mapping):
+            raise TrainingConfigError(f"{where} must be a mapping, got {value!r}")
+        return dict(value)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise TrainingConfigError(f"{where} must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise TrainingConfigError(f"{where} must be an int, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool):
+            raise TrainingConfigError(f"{where} must be a number, got {value!r}")
+        if isinstance(value, (int, float)):
+            return float(value)
+        if isinstance(value, str):
+            # YAML 1.1 reads "1e-3" (no dot) as a string.
+            try:
+                return float(value)
+            except ValueError:
+                pass
+        raise TrainingConfigError(f"{where} must be a number, got {value!r}")
+    if tp is str:
+        if not isinstance(value, str):
+            raise TrainingConfigError(f"{where} must be a string, got {value!r}")
+        return value
+    if tp is Any:
+        return value
+    raise TypeError(f"unsupported config field type {tp!r} at {where}")
+
+
+def from_dict(cls: type[Any], data: Mapping[str, Any], where: str = "") -> Any:
+    """Build the dataclass `cls` from plain data; unknown keys are errors naming valid keys."""
+    hints = get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = [k for k in data if k not in names]
+    if unknown:
+        label = where or cls.__name__
+        raise TrainingConfigError(
+            f"unknown key(s) {unknown} in {label}; valid keys: {names}"
+        )
+    kwargs = {}
+    for name in names:
+        if name in data:
+            kwargs[name] = _coerce(hints[name], data[name], f"{where}.{name}" if where else name)
+    try:
+        return cls(**kwargs)
+    except TypeError as err:
+        missing = [
+            f.name for f in dataclasses.fields(cls)
+            if f.name not in data
+            and f.default is dataclasses.MISSING
+            and f.default_factory is dataclasses.MISSING
+        ]
+        raise TrainingConfigError(
+            f"missing key(s) {missing} in {where or cls.__name__}"
+        ) from err
+
+
+def dump_yaml(obj: Any, path: Path, header: str = "") -> None:
+    """Write a config dataclass as YAML (with an optional `# ` comment header)."""
+    text = yaml.safe_dump(to_dict(obj), sort_keys=False, default_flow_style=None)
+    comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
+    path.write_text(comment + text, encoding="utf-8")
+
+
+def load_yaml(cls: type[Any], path: Path) -> Any:
+    """Read a config dataclass from YAML; unknown keys are errors."""
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as err:
+        raise TrainingConfigError(f"config file {path} does not exist") from err
+    if not isinstance(data, Mapping):
+        raise TrainingConfigError(f"{path} must hold a mapping, got {type(data).__name__}")
+    return from_dict(cls, data, where=str(path.name))
+
+
+def apply_overrides(config: Any, overrides: Mapping[str, Any]) -> Any:
+    """Return `config` with dotted-key overrides (`{"ppo.n_steps": 64}`) applied and checked."""
+    if not overrides:
+        return config
+    data = to_dict(config)
+    for key, value in overrides.items():
+        parts = key.split(".")
+        node = data
+        for depth, part in enumerate(parts):
+            prefix = ".".join(parts[:depth]) or "the run config"
+            if not isinstance(node, dict):
+                raise TrainingConfigError(
+                    f"cannot override {key!r}: {prefix} is {node!r}, not a section"
+                )
+            if part not in node:
+                raise TrainingConfigError(
+                    f"unknown key {part!r} in override {key!r}; valid keys of {prefix}: "
+                    f"{list(node)}"
+                )
+            if depth == len(parts) - 1:
+                node[part] = value
+            else:
+                node = node[part]
+    return from_dict(type(config), data)

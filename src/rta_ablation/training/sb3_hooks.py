@@ -1,0 +1,242 @@
+"""Every use of stable-baselines3 internals: transition rewriting and Spinning Up variants.
+
+SB3 is pinned to 2.9.*; the layer relies on these facts of that version, which the tests in
+tests/training/ check by inspecting the buffers:
+
+- `OnPolicyAlgorithm.collect_rollouts` calls `env.step`, then `callback.on_step()` with the
+  rollout's local variables (`rewards`, `infos`, `actions`, `values`, `log_probs`,
+  `obs_tensor`), then adds the time-limit bootstrap to `rewards` and passes those same
+  objects to `rollout_buffer.add`; in-place edits made in `on_step` are what gets stored.
+- `OffPolicyAlgorithm.collect_rollouts` calls `env.step`, then `callback.on_step()`, then
+  `_store_transition(replay_buffer, buffer_actions, new_obs, rewards, dones, infos)`;
+  `buffer_actions` are the actions scaled to the policy's [-1, 1] space.
+- `OffPolicyAlgorithm._sample_action(learning_starts, ...)` draws uniform random actions
+  while `num_timesteps < learning_starts`.
+- `RolloutBuffer.compute_returns_and_advantage` fills `advantages` and `returns` from
+  `rewards`, `values` and `episode_starts` before `train()` reads them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+_ON_POLICY_LOCALS = ("rewards", "infos", "actions", "values", "log_probs", "obs_tensor")
+_OFF_POLICY_LOCALS = ("rewards", "infos", "buffer_actions")
+
+
+class TransitionRewriter(BaseCallback):
+    """Rewrite each transition's learning reward and, optionally, its action before storage.
+
+    The learning reward of a step is the sum of `components` taken from that step's
+    `info["reward_components"]` (the env's returned reward stays the evaluation reward).
+    With `corrected_action`, on a step where `info["rta"]["intervened"]`, the stored action
+    becomes the executed `info["rta"]["u_actual"]`: for PPO with the policy's log-probability
+    and value recomputed for it, for SAC rescaled into the policy's [-1, 1] action space.
+
+    Args:
+        components: reward component names summed into the learning reward.
+        corrected_action: store the executed action on intervening steps.
+    """
+
+    def __init__(self, components: tuple[str, ...], corrected_action: bool) -> None:
+        super().__init__(verbose=0)
+        self.components = components
+        self.corrected_action = corrected_action
+        self._on_policy = False
+        self._checked = False
+
+    def _init_callback(self) -> None:
+        if isinstance(self.model, OnPolicyAlgorithm):
+            policy = self.model.policy
+            if not isinstance(policy, ActorCriticPolicy) or policy.squash_output:
+                raise TypeError(
+                    "TransitionRewriter supports on-policy algorithms with an unsquashed "
+                    f"ActorCriticPolicy, got {type(policy).__name__}"
+                )
+            self._on_policy = True
+        elif isinstance(self.model, OffPolicyAlgorithm):
+            self._on_policy = False
+        else:
+            raise TypeError(f"unsupported algorithm {type(self.model).__name__}")
+
+    def _check_locals(self) -> None:
+        expected = _ON_POLICY_LOCALS if self._on_policy else _OFF_POLICY_LOCALS
+        missing = [name for name in expected if name not in self.locals]
+        if missing:
+            raise RuntimeError(
+                f"stable-baselines3 rollout locals {missing} not found; the transition "
+                "rewriting layer needs stable-baselines3 2.9.*"
+            )
+        self._checked = True
+
+    def _on_step(self) -> bool:
+        if not self._checked:
+            self._check_locals()
+        loc = self.locals
+        rewards: np.ndarray = loc["rewards"]
+        infos: list[dict[str, Any]] = loc["infos"]
+        names = self.components
+        for i, info in enumerate(infos):
+            values = info["reward_components"]
+            total = 0.0
+            for name in names:
+                total += values[name]
+            rewards[i] = total
+        if self.corrected_action:
+            rows = [i for i, info in enumerate(infos) if info["rta"]["intervened"]]
+            if rows:
+                u_actual = np.stack([infos[i]["rta"]["u_actual"] for i in rows])
+                if self._on_policy:
+                    self._correct_on_policy(rows, u_actual)
+                else:
+                    self._correct_off_policy(rows, u_actual)
+        return True
+
+    def _correct_on_policy(self, rows: list[int], u_actual: np.ndarray) -> None:
+        loc = self.locals
+        actions: np.ndarray = loc["actions"]
+        actions[rows] = u_actual
+        policy = self.model.policy
+        assert isinstance(policy, ActorCriticPolicy)
+        obs = loc["obs_tensor"][rows]
+        u = th.as_tensor(actions[rows], device=policy.device)
+        with th.no_grad():
+            values, log_prob, _ = policy.evaluate_actions(obs, u)
+        loc["log_probs"][rows] = log_prob
+        loc["values"][rows] = values
+
+    def _correct_off_policy(self, rows: list[int], u_actual: np.ndarray) -> None:
+        buffer_actions: np.ndarray = self.locals["buffer_actions"]
+        buffer_actions[rows] = self.model.policy.scale_action(u_actual)
+
+
+class RewardToGoRolloutBuffer(RolloutBuffer):
+    """Rollout buffer whose value targets are Spinning Up's discounted rewards-to-go.
+
+    Advantages stay GAE(λ). The return of step t is r_t + γ·r_{t+1} + … to the end of its
+    episode, bootstrapped with V(s) where the rollout cuts an episode; a time-limit
+    truncation is already bootstrapped inside r_t by the algorithm.
+    """
+
+    def compute_returns_and_advantage(self, last_values: th.Tensor, dones: np.ndarray) -> None:
+        super().compute_returns_and_advantage(last_values, dones)
+        last = last_values.clone().cpu().numpy().flatten()
+        running = last * (1.0 - dones.astype(np.float32))
+        returns = np.empty_like(self.rewards)
+        for step in reversed(range(self.buffer_size)):
+            if step < self.buffer_size - 1:
+                running = running * (1.0 - self.episode_starts[step + 1])
+            running = self.rewards[step] + self.gamma * running
+            returns[step] = running
+        self.returns = returns
+
+
+class SpinupPPO(PPO):
+    """PPO with Spinning Up's update: separate actor/critic optimizers, critic kept training.
+
+    Each update runs up to `n_epochs` full-batch actor steps, stopping before the step at
+    which mean(log π_old − log π) > 1.5 × `target_kl`, then always `n_epochs` full-batch
+    critic steps on the mean squared error to the rewards-to-go. Adam with PyTorch's
+    default ε; no gradient clipping, no entropy bonus.
+
+    Args:
+        *args: as `PPO`.
+        critic_learning_rate: learning rate of the critic (the actor uses `learning_rate`).
+        **kwargs: as `PPO`.
+    """
+
+    def __init__(self, *args: Any, critic_learning_rate: float = 1e-3, **kwargs: Any) -> None:
+        self.critic_learning_rate = critic_learning_rate
+        kwargs.setdefault("rollout_buffer_class", RewardToGoRolloutBuffer)
+        super().__init__(*args, **kwargs)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        policy = self.policy
+        actor = [
+            *policy.mlp_extractor.policy_net.parameters(),
+            *policy.action_net.parameters(),
+            policy.log_std,
+        ]
+        critic = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
+        split = {id(p) for p in actor} | {id(p) for p in critic}
+        if split != {id(p) for p in policy.parameters()} or len(split) != len(actor) + len(
+            critic
+        ):
+            raise TypeError("SpinupPPO needs separate actor and critic networks (no sharing)")
+        self.actor_optimizer = th.optim.Adam(actor, lr=self.learning_rate)
+        self.critic_optimizer = th.optim.Adam(critic, lr=self.critic_learning_rate)
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts, other = super()._get_torch_save_params()
+        return [*state_dicts, "actor_optimizer", "critic_optimizer"], other
+
+    def train(self) -> None:
+        self.policy.set_training_mode(True)
+        clip_range = float(self.clip_range(self._current_progress_remaining))  # type: ignore[operator]
+        data = next(self.rollout_buffer.get(batch_size=None))
+        obs, actions = data.observations, data.actions
+        old_log_prob, returns = data.old_log_prob, data.returns
+        advantages = data.advantages
+        if self.normalize_advantage:
+            advantages = (advantages - advantages.mean()) / (advantages.std(unbiased=False) + 1e-8)
+
+        kl = 0.0
+        actor_steps = 0
+        policy_loss = th.zeros(())
+        for _ in range(self.n_epochs):
+            log_prob = self.policy.get_distribution(obs).log_prob(actions)
+            ratio = th.exp(log_prob - old_log_prob)
+            clipped = th.clamp(ratio, 1.0 - clip_range, 1.0 + clip_range) * advantages
+            policy_loss = -th.min(ratio * advantages, clipped).mean()
+            kl = float((old_log_prob - log_prob).mean().detach())
+            if self.target_kl is not None and kl > 1.5 * self.target_kl:
+                break
+            self.actor_optimizer.zero_grad()
+            policy_loss.backward()
+            self.actor_optimizer.step()
+            actor_steps += 1
+
+        value_loss = th.zeros(())
+        for _ in range(self.n_epochs):
+            values = self.policy.predict_values(obs).flatten()
+            value_loss = ((values - returns) ** 2).mean()
+            self.critic_optimizer.zero_grad()
+            value_loss.backward()
+            self.critic_optimizer.step()
+
+        self._n_updates += self.n_epochs
+        self.logger.record("train/policy_gradient_loss", policy_loss.item())
+        self.logger.record("train/value_loss", value_loss.item())
+        self.logger.record("train/approx_kl", kl)
+        self.logger.record("train/actor_steps", actor_steps)
+        self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+
+
+class StartStepsSAC(SAC):
+    """SAC whose uniform-random warm-up lasts `start_steps`, independent of `learning_starts`.
+
+    Args:
+        *args: as `SAC`.
+        start_steps: number of first environment steps with uniform random actions.
+        **kwargs: as `SAC`.
+    """
+
+    def __init__(self, *args: Any, start_steps: int = 0, **kwargs: Any) -> None:
+        self.start_steps = start_steps
+        super().__init__(*args, **kwargs)
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return super()._sample_action(self.start_steps, action_noise, n_envs)

@@ -1,0 +1,103 @@
+"""Closed-loop safety of every filter from the initial set, with random and adversarial actions.
+
+Where a filter cannot guarantee the env's constraints, the test states exactly what does hold
+(docs/rta.md, "Where safety is not guaranteed").
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rta_ablation import rta
+from rta_ablation.envs import make_env
+from rta_ablation.rta.stress import DOCKING_POLICIES, PENDULUM_POLICIES, stress_episode
+
+SEEDS = st.integers(min_value=0, max_value=2**31 - 1)
+EXAMPLES = settings(max_examples=4, deadline=None, derandomize=False)
+
+SAFE_DOCKING = [
+    ("explicit_simplex", "paper", {}),
+    ("implicit_simplex", "paper", {}),
+    ("explicit_asif", "paper", {"barrier": "discrete"}),
+]
+
+
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+@pytest.mark.parametrize(("name", "profile", "params"), SAFE_DOCKING)
+@EXAMPLES
+@given(seed=SEEDS, policy=st.sampled_from(sorted(DOCKING_POLICIES)))
+def test_guaranteed_filters_never_violate(env_name, name, profile, params, seed, policy) -> None:
+    env = make_env(env_name)
+    result = stress_episode(env, rta.make(name, env, profile, **params),
+                            DOCKING_POLICIES[policy], seed)
+    assert result.violations == 0, result
+    assert result.infeasible == 0, result
+
+
+@pytest.mark.parametrize("name", ["explicit_simplex", "implicit_simplex"])
+@EXAMPLES
+@given(seed=SEEDS, policy=st.sampled_from(sorted(DOCKING_POLICIES)))
+def test_act3_simplex_in_2d_never_violates(name, seed, policy) -> None:
+    env = make_env("docking2d")
+    result = stress_episode(env, rta.make(name, env, "act3"), DOCKING_POLICIES[policy], seed)
+    assert result.violations == 0, result
+
+
+@pytest.mark.parametrize("name", ["explicit_simplex", "implicit_simplex"])
+@EXAMPLES
+@given(seed=SEEDS, policy=st.sampled_from(["inward", "random"]))
+def test_act3_in_3d_keeps_its_own_looser_limit(name, seed, policy) -> None:
+    # act3's 3D speed limit has slope 4n, the env's (the paper's) 2n: the filter keeps the
+    # deputy inside its own barrier set, which is larger than the env's admissible set.
+    env = make_env("docking3d")
+    result = stress_episode(env, rta.make(name, env, "act3"), DOCKING_POLICIES[policy], seed)
+    assert result.barrier_violations == 0, result
+
+
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+@pytest.mark.parametrize("name", ["explicit_asif", "implicit_asif"])
+@EXAMPLES
+@given(seed=SEEDS)
+def test_continuous_asif_is_safe_against_random_thrust(env_name, name, seed) -> None:
+    env = make_env(env_name)
+    result = stress_episode(env, rta.make(name, env), DOCKING_POLICIES["random"], seed)
+    assert result.violations == 0, result
+
+
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+@pytest.mark.parametrize("name", ["explicit_asif", "implicit_asif"])
+@EXAMPLES
+@given(seed=SEEDS, policy=st.sampled_from(["tangential", "inward"]))
+def test_continuous_asif_leaves_the_safe_set_only_by_the_second_order_term(
+    env_name, name, seed, policy
+) -> None:
+    # The continuous barrier row at s bounds the first-order change of h over a step; the
+    # Euler step adds −(‖v + Δv‖ − ‖v‖ − v̂·Δv) ≥ −‖Δv‖²/(2‖v‖). So a step from inside the
+    # speed barrier ends no further outside than that term.
+    env = make_env(env_name)
+    result = stress_episode(env, rta.make(name, env), DOCKING_POLICIES[policy], seed)
+    if not math.isnan(result.second_order_excess):
+        assert result.second_order_excess <= 1e-9, result
+
+
+def test_continuous_asif_does_violate_under_tangential_thrust() -> None:
+    # The documented failure mode is real (so the statement above is not vacuous).
+    env = make_env("docking2d")
+    result = stress_episode(env, rta.make("explicit_asif", env), DOCKING_POLICIES["tangential"],
+                            seed=2)
+    assert result.violations > 0
+    assert not math.isnan(result.second_order_excess)
+
+
+@EXAMPLES
+@given(seed=SEEDS, policy=st.sampled_from(sorted(PENDULUM_POLICIES)))
+def test_pendulum_implicit_simplex_never_violates(seed, policy) -> None:
+    env = make_env("pendulum")
+    result = stress_episode(env, rta.make("implicit_simplex", env), PENDULUM_POLICIES[policy],
+                            seed)
+    assert result.violations == 0, result
+    assert result.steps == 200, result

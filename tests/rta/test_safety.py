@@ -38,40 +38,27 @@ def test_guaranteed_filters_never_violate(env_name, name, profile, params, seed,
     assert result.infeasible == 0, result
 
 
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
 @pytest.mark.parametrize("name", ["explicit_simplex", "implicit_simplex"])
 @EXAMPLES
 @given(seed=SEEDS, policy=st.sampled_from(sorted(DOCKING_POLICIES)))
-def test_act3_simplex_in_2d_never_violates(name, seed, policy) -> None:
-    env = make_env("docking2d")
-    result = stress_episode(env, rta.make(name, env, "act3"), DOCKING_POLICIES[policy], seed)
-    assert result.violations == 0, result
-
-
-@pytest.mark.parametrize("name", ["explicit_simplex", "implicit_simplex"])
-@EXAMPLES
-@given(seed=SEEDS, policy=st.sampled_from(["inward", "random"]))
-def test_act3_in_3d_keeps_its_own_looser_limit(name, seed, policy) -> None:
-    # act3's 3D speed limit has slope 4n, the env's (the paper's) 2n: the filter keeps the
-    # deputy inside its own barrier set, which is larger than the env's admissible set.
-    env = make_env("docking3d")
+def test_act3_simplex_keeps_its_own_barriers_on_a_zoh_plant(env_name, name, seed,
+                                                            policy) -> None:
+    # act3 predicts with the exact zero-order hold. On a plant stepped the same way it never
+    # leaves its barrier set. (On the Euler plant the model mismatch can: docs/rta.md.) In
+    # 3D its speed limit has slope 4n, looser than the env's 2n, so only in 2D does that
+    # also mean no violation of the env's constraints.
+    env = make_env(env_name, discretization="zoh")
     result = stress_episode(env, rta.make(name, env, "act3"), DOCKING_POLICIES[policy], seed)
     assert result.barrier_violations == 0, result
+    if env_name == "docking2d":
+        assert result.violations == 0, result
 
 
 @pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
 @pytest.mark.parametrize("name", ["explicit_asif", "implicit_asif"])
 @EXAMPLES
-@given(seed=SEEDS)
-def test_continuous_asif_is_safe_against_random_thrust(env_name, name, seed) -> None:
-    env = make_env(env_name)
-    result = stress_episode(env, rta.make(name, env), DOCKING_POLICIES["random"], seed)
-    assert result.violations == 0, result
-
-
-@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
-@pytest.mark.parametrize("name", ["explicit_asif", "implicit_asif"])
-@EXAMPLES
-@given(seed=SEEDS, policy=st.sampled_from(["tangential", "inward"]))
+@given(seed=SEEDS, policy=st.sampled_from(sorted(DOCKING_POLICIES)))
 def test_continuous_asif_leaves_the_safe_set_only_by_the_second_order_term(
     env_name, name, seed, policy
 ) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Literal
 
@@ -22,6 +23,11 @@ INTERVENTION_TOLERANCE = 0.01
 """An ASIF intervened when ‖u_actual − u_desired‖₂ exceeds this (action units)."""
 
 _ROW_SLACK = 1e-12  # rows satisfied to rounding at u_desired skip the QP
+
+
+def _changed(u: FloatArray, u_desired: FloatArray) -> bool:
+    d = u - u_desired
+    return math.sqrt(float(d @ d)) > INTERVENTION_TOLERANCE
 
 
 class BoxQP:
@@ -104,8 +110,7 @@ class _ASIFBase:
         g, b, names = self.rows(s, u_c)
         slack = g @ u_c - b
         if np.all(slack >= -_ROW_SLACK):
-            return RTAResult(u_c, bool(np.linalg.norm(u_c - u_d) > INTERVENTION_TOLERANCE),
-                             solver_status="skipped")
+            return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
         active = tuple(sorted({names[i] for i in np.flatnonzero(slack < -_ROW_SLACK)}))
         u, status = self.qp.solve(u_d, g, b)
         if u is not None:
@@ -117,7 +122,7 @@ class _ASIFBase:
                                  active_constraints=active, solver_status=status)
             return RTAResult(u_c, False, infeasible=True, active_constraints=active,
                              solver_status=status)
-        intervened = bool(np.linalg.norm(u - u_d) > INTERVENTION_TOLERANCE)
+        intervened = _changed(u, u_d)
         return RTAResult(u, intervened, active_constraints=active if intervened else (),
                          solver_status=status)
 
@@ -168,7 +173,10 @@ class ExplicitASIF(_ASIFBase):
             if solved is None:
                 return None, status
             u = solved
-        return u, status
+        h_next = self.barriers.values(self.model.step(state, u)[None, :])[:, 0]
+        if np.all(h_next >= target - 1e-12):
+            return u, status
+        return None, "discrete barrier not met after refinement"
 
     def rows(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray,
                                                                 tuple[str, ...]]:
@@ -219,7 +227,7 @@ class ImplicitASIF(_ASIFBase):
         traj = self.closed_loop.trajectory(state)  # (K, n)
         h = self.barriers.values(traj)  # (c, K)
         grad = self.barriers.gradients(traj)  # (c, K, n)
-        drift = np.einsum("kij,j->ki", self.sk, self.a_c @ state)  # S_k A_c s: (K, n)
-        g = np.einsum("ckn,knm->ckm", grad, self.sk_b).reshape(-1, self.model.action_dim)
-        b = (-self.barriers.alphas(h) - np.einsum("ckn,kn->ck", grad, drift)).ravel()
+        drift = self.sk @ (self.a_c @ state)  # S_k A_c s: (K, n)
+        g = np.matmul(grad[:, :, None, :], self.sk_b).reshape(-1, self.model.action_dim)
+        b = (-self.barriers.alphas(h) - (grad * drift).sum(axis=2)).ravel()
         return g, b, self._names

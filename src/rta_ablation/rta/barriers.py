@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -31,7 +32,8 @@ class SmoothSpeedLimit:
     """Speed limit h = v0 + slope·‖r‖_δ − ‖v‖_δ − offset with ‖z‖_δ = √(‖z‖² + delta).
 
     With delta = offset = 0 it is the env's `SpeedLimit`; delta > 0 makes it differentiable
-    everywhere (the `act3` profile).
+    everywhere (the `act3` profile). Positions and velocities must each be a contiguous
+    block of the state.
 
     Attributes:
         position_index, velocity_index: state layout.
@@ -50,15 +52,26 @@ class SmoothSpeedLimit:
     offset: float = 0.0
     name: str = "speed_limit"
 
+    def __post_init__(self) -> None:
+        for idx in (self.position_index, self.velocity_index):
+            if list(idx) != list(range(idx[0], idx[0] + len(idx))):
+                raise ValueError(f"SmoothSpeedLimit needs contiguous indices, got {idx}")
+        object.__setattr__(self, "_r", slice(self.position_index[0],
+                                             self.position_index[-1] + 1))
+        object.__setattr__(self, "_v", slice(self.velocity_index[0],
+                                             self.velocity_index[-1] + 1))
+
     def __call__(self, state: FloatArray) -> float:
-        return float(self.batch(state[None, :])[0])
+        r, v = state[self._r], state[self._v]  # type: ignore[attr-defined]
+        nr = math.sqrt(float(r @ r) + self.delta)
+        nv = math.sqrt(float(v @ v) + self.delta)
+        return self.v0 + self.slope * nr - nv - self.offset
 
     def batch(self, states: FloatArray) -> FloatArray:
         """Values at each row of `states` (k × n)."""
-        r = states[:, self.position_index]
-        v = states[:, self.velocity_index]
-        nr = np.sqrt(np.einsum("ij,ij->i", r, r) + self.delta)
-        nv = np.sqrt(np.einsum("ij,ij->i", v, v) + self.delta)
+        r, v = states[:, self._r], states[:, self._v]  # type: ignore[attr-defined]
+        nr = np.sqrt((r * r).sum(axis=1) + self.delta)
+        nv = np.sqrt((v * v).sum(axis=1) + self.delta)
         return np.asarray(self.v0 + self.slope * nr - nv - self.offset)
 
     def gradient(self, state: FloatArray) -> FloatArray:
@@ -66,14 +79,14 @@ class SmoothSpeedLimit:
 
     def batch_gradient(self, states: FloatArray) -> FloatArray:
         """Gradients at each row of `states` (k × n); the zero subgradient at a kink."""
-        r = states[:, self.position_index]
-        v = states[:, self.velocity_index]
-        nr = np.sqrt(np.einsum("ij,ij->i", r, r) + self.delta)[:, None]
-        nv = np.sqrt(np.einsum("ij,ij->i", v, v) + self.delta)[:, None]
+        r, v = states[:, self._r], states[:, self._v]  # type: ignore[attr-defined]
+        # Where a norm is 0 its vector is 0 too, so dividing by a tiny floor gives the zero
+        # subgradient there without a branch.
+        nr = np.maximum(np.sqrt((r * r).sum(axis=1, keepdims=True) + self.delta), 1e-300)
+        nv = np.maximum(np.sqrt((v * v).sum(axis=1, keepdims=True) + self.delta), 1e-300)
         g = np.zeros_like(states)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            g[:, self.position_index] = np.where(nr > 0.0, self.slope * r / nr, 0.0)
-            g[:, self.velocity_index] = np.where(nv > 0.0, -v / nv, 0.0)
+        g[:, self._r] = (self.slope / nr) * r  # type: ignore[attr-defined]
+        g[:, self._v] = v / -nv  # type: ignore[attr-defined]
         return g
 
 
@@ -127,39 +140,83 @@ class Barrier:
 
 
 class BarrierSet:
-    """A fixed list of barriers, evaluated together on one state or a batch of states."""
+    """A fixed list of barriers, evaluated together on one state or a batch of states.
+
+    Velocity caps are evaluated together in one array operation; every other barrier
+    through its own `batch` (or per-state calls when it has none).
+    """
 
     def __init__(self, barriers: Sequence[Barrier]) -> None:
         if not barriers:
             raise ValueError("a filter needs at least one barrier constraint")
-        self.barriers = tuple(barriers)
+        caps = [b for b in barriers if isinstance(b.h, AxisSpeedCap)]
+        others = [b for b in barriers if not isinstance(b.h, AxisSpeedCap)]
+        # Caps last, in the order given; `names` follows the evaluation order.
+        self.barriers = tuple(others + caps)
         self.names = tuple(b.name for b in self.barriers)
+        self._others = tuple(others)
+        self._batch = tuple(getattr(b.h, "batch", None) for b in others)
+        self._batch_gradient = tuple(getattr(b.h, "batch_gradient", None) for b in others)
+        self._cap_index = np.array([b.h.index for b in caps], dtype=np.intp)  # type: ignore[attr-defined]
+        self._cap_vmax2 = np.array([b.h.v_max**2 for b in caps])  # type: ignore[attr-defined]
+        self._cap_lin = np.array([b.alpha.linear for b in caps])
+        self._cap_cub = np.array([b.alpha.cubic for b in caps])
+        self._n_caps = len(caps)
+        self._rows = np.arange(len(caps))
 
     def __len__(self) -> int:
         return len(self.barriers)
 
+    def values_at(self, state: FloatArray) -> FloatArray:
+        """h_c at one state: array (len(barriers),)."""
+        out = np.empty(len(self.barriers))
+        for i, b in enumerate(self._others):
+            out[i] = b.h(state)
+        if self._n_caps:
+            v = state[self._cap_index]
+            out[len(self._others):] = self._cap_vmax2 - v * v
+        return out
+
     def values(self, states: FloatArray) -> FloatArray:
         """h_c at each row: array (len(barriers), k)."""
-        rows = []
-        for b in self.barriers:
-            batch = getattr(b.h, "batch", None)
-            rows.append(batch(states) if batch else np.array([b.h(s) for s in states]))
-        return np.vstack(rows)
+        out = np.empty((len(self.barriers), states.shape[0]))
+        for i, (b, batch) in enumerate(zip(self._others, self._batch, strict=True)):
+            out[i] = batch(states) if batch else [b.h(s) for s in states]
+        if self._n_caps:
+            v = states[:, self._cap_index].T
+            out[len(self._others):] = self._cap_vmax2[:, None] - v * v
+        return out
 
     def gradients(self, states: FloatArray) -> FloatArray:
         """∇h_c at each row: array (len(barriers), k, n)."""
-        out = []
-        for b in self.barriers:
-            batch = getattr(b.h, "batch_gradient", None)
-            out.append(batch(states) if batch else np.array([b.h.gradient(s) for s in states]))
-        return np.stack(out)
+        out = np.zeros((len(self.barriers), states.shape[0], states.shape[1]))
+        for i, (b, batch) in enumerate(zip(self._others, self._batch_gradient, strict=True)):
+            out[i] = batch(states) if batch else [b.h.gradient(s) for s in states]
+        if self._n_caps:
+            rows = len(self._others) + self._rows
+            out[rows, :, self._cap_index] = -2.0 * states[:, self._cap_index].T
+        return out
 
     def alphas(self, h: FloatArray) -> FloatArray:
         """α_c applied to each row of `h` (len(barriers), k)."""
-        return np.vstack([b.alpha(h[i]) for i, b in enumerate(self.barriers)])
+        out = np.empty_like(h)
+        for i, b in enumerate(self._others):
+            out[i] = b.alpha(h[i])
+        if self._n_caps:
+            hc = h[len(self._others):]
+            out[len(self._others):] = self._cap_lin[:, None] * hc + self._cap_cub[:, None] * hc**3
+        return out
+
+    def violated_at(self, state: FloatArray) -> tuple[str, ...]:
+        """Names of the barriers negative at `state`."""
+        values = self.values_at(state)
+        if values.min() >= 0.0:
+            return ()
+        return tuple(n for n, h in zip(self.names, values, strict=True) if h < 0.0)
 
     def violated(self, states: FloatArray) -> tuple[str, ...]:
         """Names of the barriers negative at any row of `states`."""
         values = self.values(states)
-        return tuple(n for n, row in zip(self.names, values, strict=True) if np.any(row < 0.0))
-
+        if values.min() >= 0.0:
+            return ()
+        return tuple(n for n, row in zip(self.names, values, strict=True) if row.min() < 0.0)

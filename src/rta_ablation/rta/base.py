@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Literal, Protocol, runtime_checkable
+import math
+from typing import Literal, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -17,8 +17,7 @@ class RTAConfigError(ValueError):
     """A filter was asked for with an unknown name, profile or parameter."""
 
 
-@dataclass(frozen=True)
-class RTAResult:
+class RTAResult(NamedTuple):
     """Outcome of filtering one desired action.
 
     Attributes:
@@ -30,6 +29,8 @@ class RTAResult:
         infeasible: the QP had no solution (or the solver failed) and the fallback ran.
         solver_status: the QP solver's status text, "skipped" when the desired action already
             satisfied every barrier row, "" for filters without a QP.
+
+    A NamedTuple rather than a dataclass: one is made on every env step.
     """
 
     u_actual: FloatArray
@@ -38,7 +39,6 @@ class RTAResult:
     active_constraints: tuple[str, ...] = ()
     infeasible: bool = False
     solver_status: str = ""
-    extra: dict[str, float] = field(default_factory=dict)
 
 
 @runtime_checkable
@@ -70,8 +70,10 @@ def check_inputs(
         raise InvalidActionError(f"RTA state must have shape ({state_dim},), got {s.shape}")
     if u.shape != (action_dim,):
         raise InvalidActionError(f"RTA u_desired must have shape ({action_dim},), got {u.shape}")
-    if not np.all(np.isfinite(s)):
-        raise InvalidActionError(f"RTA state contains NaN or inf: {s.tolist()}")
-    if not np.all(np.isfinite(u)):
-        raise InvalidActionError(f"RTA u_desired contains NaN or inf: {u.tolist()}")
+    # One reduction for both arrays: this runs on every env step.
+    if not math.isfinite(float(s.sum() + u.sum())):
+        if not np.isfinite(s).all():
+            raise InvalidActionError(f"RTA state contains NaN or inf: {s.tolist()}")
+        if not np.isfinite(u).all():
+            raise InvalidActionError(f"RTA u_desired contains NaN or inf: {u.tolist()}")
     return s, u

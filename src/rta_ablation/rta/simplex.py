@@ -78,7 +78,7 @@ class ExplicitSimplex:
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
         s, u = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
         u = np.minimum(np.maximum(u, self.model.action_low), self.model.action_high)
-        violated = self.barriers.violated(self.model.step(s, u)[None, :])
+        violated = self.barriers.violated_at(self.model.step(s, u))
         if violated:
             return RTAResult(self._backup(s), True, backup_used=True, active_constraints=violated)
         return RTAResult(u, False)
@@ -138,7 +138,7 @@ class ImplicitSimplex:
         for k in range(self.horizon + 1):
             if k > 0:
                 x = self.model.step(x, self._backup(x))
-            violated = self.barriers.violated(x[None, :])
+            violated = self.barriers.violated_at(x)
             if violated:
                 return violated
             if self.recovered is not None and self.recovered(x):

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from rta_ablation.envs.interface import INTERVENTION_TERM, InvalidActionError, SafeControlEnv
-from rta_ablation.rta.base import RTAFilter
+from rta_ablation.rta.base import RTAFilter, RTAResult
 
 
 class RTAWrapper(gym.Wrapper[Any, Any, Any, Any]):
@@ -62,21 +63,17 @@ class RTAWrapper(gym.Wrapper[Any, Any, Any, Any]):
                 f"action must have shape {self._action_shape}, got {u_desired.shape}"
             )
         state = self._base.state
-        invalid = not bool(np.all(np.isfinite(u_desired)))
+        invalid = not math.isfinite(float(u_desired.sum()))
         if invalid:
-            u_actual = self.rta.backup(state)
-            intervened, backup_used, infeasible = True, True, False
-            active: tuple[str, ...] = ()
-            status = "invalid_action"
+            result = RTAResult(self.rta.backup(state), True, backup_used=True,
+                               solver_status="invalid_action")
             correction = float("nan")
         else:
             result = self.rta.filter(state, u_desired)
-            u_actual = result.u_actual
-            intervened, backup_used = result.intervened, result.backup_used
-            infeasible, active, status = result.infeasible, result.active_constraints, (
-                result.solver_status
-            )
-            correction = float(np.linalg.norm(u_actual - u_desired))
+            diff = result.u_actual - u_desired
+            correction = math.sqrt(float(diff @ diff))
+        intervened = result.intervened
+        u_actual = result.u_actual
         obs, reward, terminated, truncated, info = self.env.step(u_actual)
         if intervened:
             components = dict(info.get("reward_components", {}))
@@ -86,13 +83,13 @@ class RTAWrapper(gym.Wrapper[Any, Any, Any, Any]):
                 reward = float(reward) + self._penalty
         info["rta"] = {
             "u_desired": u_desired,
-            "u_actual": np.asarray(u_actual, dtype=np.float64),
+            "u_actual": u_actual,
             "intervened": intervened,
             "correction": correction,
-            "backup_used": backup_used,
-            "infeasible": infeasible,
+            "backup_used": result.backup_used,
+            "infeasible": result.infeasible,
             "invalid_action": invalid,
-            "active_constraints": active,
-            "solver_status": status,
+            "active_constraints": result.active_constraints,
+            "solver_status": result.solver_status,
         }
         return obs, float(reward), terminated, truncated, info

@@ -41,7 +41,7 @@ def sample_pendulum(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
 
 def latency(calls: int, seed: int = 0) -> None:
     print(f"\n## Per-call latency ({calls} random states each; µs)\n")
-    print(f"| env | filter | median | p10 | p90 | intervened | QP solved |")
+    print("| env | filter | median | p10 | p90 | intervened | QP solved |")
     print("|---|---|---:|---:|---:|---:|---:|")
     cases = [("pendulum", "implicit_simplex")] + [
         (env, name) for env in ("docking2d", "docking3d") for name in rta.FILTER_NAMES
@@ -50,8 +50,10 @@ def latency(calls: int, seed: int = 0) -> None:
         f = rta.make(name, env_name)
         rng = np.random.default_rng(seed)
         dim = 3 if env_name == "docking3d" else 2
-        inputs = [sample_pendulum(rng) if env_name == "pendulum" else sample_docking(dim, rng)
-                  for _ in range(calls)]
+        inputs = [
+            sample_pendulum(rng) if env_name == "pendulum" else sample_docking(dim, rng)
+            for _ in range(calls)
+        ]
         times = np.empty(calls)
         intervened = solved = 0
         for i, (s, u) in enumerate(inputs):
@@ -61,8 +63,10 @@ def latency(calls: int, seed: int = 0) -> None:
             intervened += res.intervened
             solved += res.solver_status not in ("", "skipped")
         p10, med, p90 = np.percentile(times * 1e6, [10, 50, 90])
-        print(f"| {env_name} | {name} | {med:.1f} | {p10:.1f} | {p90:.1f} | "
-              f"{intervened / calls:.0%} | {solved / calls:.0%} |")
+        print(
+            f"| {env_name} | {name} | {med:.1f} | {p10:.1f} | {p90:.1f} | "
+            f"{intervened / calls:.0%} | {solved / calls:.0%} |"
+        )
 
 
 def ppo_throughput(n_steps: int, repeats: int, env_name: str) -> None:
@@ -76,9 +80,20 @@ def ppo_throughput(n_steps: int, repeats: int, env_name: str) -> None:
         return env if cond == "none" else RTAWrapper(env, rta.make(cond, env))
 
     models = {
-        cond: PPO("MlpPolicy", make(cond), n_steps=n_steps, batch_size=n_steps, n_epochs=34,
-                  learning_rate=0.001344, gamma=0.988633, gae_lambda=0.904496, seed=0,
-                  policy_kwargs={"net_arch": [64, 64]}, device="cpu", verbose=0)
+        cond: PPO(
+            "MlpPolicy",
+            make(cond),
+            n_steps=n_steps,
+            batch_size=n_steps,
+            n_epochs=34,
+            learning_rate=0.001344,
+            gamma=0.988633,
+            gae_lambda=0.904496,
+            seed=0,
+            policy_kwargs={"net_arch": [64, 64]},
+            device="cpu",
+            verbose=0,
+        )
         for cond in conditions
     }
     for model in models.values():  # warm-up: allocations, first episode
@@ -90,15 +105,19 @@ def ppo_throughput(n_steps: int, repeats: int, env_name: str) -> None:
             t0 = time.perf_counter()
             models[cond].learn(n_steps, reset_num_timesteps=False)
             rates[cond].append(n_steps / (time.perf_counter() - t0))
-    print(f"\n## PPO rollout + update throughput on {env_name} "
-          f"(n_steps={n_steps}, full batch, 34 epochs; {repeats} interleaved repeats)\n")
+    print(
+        f"\n## PPO rollout + update throughput on {env_name} "
+        f"(n_steps={n_steps}, full batch, 34 epochs; {repeats} interleaved repeats)\n"
+    )
     print("| filter | steps/s (median) | ratio to no RTA (median of paired ratios) | min ratio |")
     print("|---|---:|---:|---:|")
     base = rates["none"]
     for cond in conditions:
         ratios = [r / b for r, b in zip(rates[cond], base, strict=True)]
-        print(f"| {cond} | {statistics.median(rates[cond]):.0f} | "
-              f"{statistics.median(ratios):.3f} | {min(ratios):.3f} |")
+        print(
+            f"| {cond} | {statistics.median(rates[cond]):.0f} | "
+            f"{statistics.median(ratios):.3f} | {min(ratios):.3f} |"
+        )
 
 
 def main() -> None:

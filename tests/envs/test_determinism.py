@@ -13,8 +13,11 @@ from rta_ablation.envs import ENV_IDS
 
 
 def rollout(env_id: str, seed: int, steps: int = 300) -> list[tuple[Any, ...]]:
-    """Run `steps` steps with a seeded uniform action sequence, resetting (unseeded) at ends."""
-    env = gym.make(env_id)
+    """Run `steps` steps with a seeded uniform action sequence, resetting (unseeded) at ends.
+
+    Episodes last at most 100 steps, so the unseeded resets are part of the comparison.
+    """
+    env = gym.make(env_id, max_steps=100)
     low, high = env.action_space.low, env.action_space.high
     actions = np.random.default_rng(1234).uniform(low, high, size=(steps, *low.shape))
     obs, info = env.reset(seed=seed)
@@ -32,8 +35,7 @@ def rollout(env_id: str, seed: int, steps: int = 300) -> list[tuple[Any, ...]]:
 def test_same_seed_same_rollout(env_id: str) -> None:
     first, second = rollout(env_id, seed=7), rollout(env_id, seed=7)
     assert first == second
-    # The rollout must cover an episode end, so the unseeded resets are compared too.
-    assert sum(1 for row in first if row[0] == "reset") >= 2 or "Docking" in env_id
+    assert sum(1 for row in first if row[0] == "reset") >= 3
 
 
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS.values()))

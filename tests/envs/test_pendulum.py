@@ -146,13 +146,14 @@ def test_reward_is_at_most_five_per_step_reached_upright_at_rest() -> None:
     assert reward <= 5.0
 
 
+def start_state(env: PendulumEnv, seed: int) -> np.ndarray:
+    env.reset(seed=seed)
+    return env.state
+
+
 def test_initial_states_cover_the_initial_set_only() -> None:
     env = PendulumEnv()
-    starts = []
-    for seed in range(500):
-        env.reset(seed=seed)
-        starts.append(env.state)
-    starts = np.array(starts)
+    starts = np.array([start_state(env, seed) for seed in range(500)])
     assert np.all(np.abs(starts[:, 0]) <= 0.8)
     assert np.all(np.abs(starts[:, 1]) <= 1.0)
     # Spread over the whole set, not a sub-interval of it.

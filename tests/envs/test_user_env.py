@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import re
+import sys
+import types
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,10 +23,12 @@ from rta_ablation.envs import (
     SafeControlEnv,
     constraint_values,
 )
+from rta_ablation.rta.base import RTAFilter, RTAResult
+from rta_ablation.rta.wrapper import RTAWrapper
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "interface.md"
 
-# --- example begin (docs/interface.md shows this code verbatim) ---
+# --- docs example begin: env (docs/interface.md shows this code verbatim) ---
 
 
 @dataclass(frozen=True)
@@ -123,15 +127,63 @@ class DoubleIntegratorEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._state.astype(np.float32), reward, terminated, truncated, info
 
 
-# --- example end ---
+# --- docs example end ---
+
+# --- docs example begin: filter ---
 
 
-def test_doc_shows_this_example_verbatim() -> None:
+class BrakingSimplex:
+    """Explicit simplex: keep u_desired unless the mass could then no longer stop inside the
+    limit, else brake at full force (the backup)."""
+
+    name = "braking_simplex"
+
+    def __init__(self, dynamics: DoubleIntegratorDynamics, limit: float) -> None:
+        self.dynamics = dynamics
+        self.limit = limit
+        self.max_force = float(dynamics.action_high[0])
+
+    def reset(self) -> None:
+        """No memory between steps."""
+
+    def backup(self, state: np.ndarray) -> np.ndarray:
+        return np.array([-np.sign(state[1]) * self.max_force])
+
+    def filter(self, state: np.ndarray, u_desired: np.ndarray) -> RTAResult:
+        p, v = self.dynamics.step(state, u_desired)
+        stopping_point = p + v * abs(v) / (2.0 * self.max_force)  # unit mass
+        if abs(stopping_point) <= self.limit:
+            return RTAResult(u_actual=np.asarray(u_desired, dtype=np.float64), intervened=False)
+        return RTAResult(u_actual=self.backup(state), intervened=True, backup_used=True)
+
+
+# --- docs example end ---
+
+
+def doc_code_blocks() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", DOC.read_text(encoding="utf-8"), re.S)
+
+
+def test_doc_shows_these_examples_verbatim() -> None:
     source = Path(__file__).read_text(encoding="utf-8")
-    example = re.search(r"# --- example begin.*?---\n(.*?)# --- example end", source, re.S)
-    assert example is not None
-    blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(encoding="utf-8"), re.S)
-    assert example.group(1).strip() in [block.strip() for block in blocks]
+    marked = r"^# --- docs example begin[^\n]*\n(.*?)^# --- docs example end"
+    examples = re.findall(marked, source, re.S | re.M)
+    assert len(examples) == 2
+    blocks = [block.strip() for block in doc_code_blocks()]
+    for example in examples:
+        assert example.strip() in blocks
+
+
+def test_doc_code_runs_on_its_own(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The doc's blocks, run in order as a fresh module (so its imports are complete too)."""
+    module = types.ModuleType("interface_doc_example")
+    # dataclasses resolve the class's module through sys.modules.
+    monkeypatch.setitem(sys.modules, module.__name__, module)
+    exec("\n".join(doc_code_blocks()), module.__dict__)
+    env = module.DoubleIntegratorEnv()
+    assert isinstance(env, SafeControlEnv)
+    env.reset(seed=0)
+    env.step(np.zeros(1, dtype=np.float32))
 
 
 def test_example_provides_the_rta_interface() -> None:
@@ -154,6 +206,7 @@ def test_example_rollout() -> None:
     push = np.array([1.0], dtype=np.float32)
     # p' = 0.9 + 0.5·1·0.01 = 0.905, v' = 0.1; r = −0.905².
     obs, reward, terminated, truncated, info = env.step(push)
+    assert obs == pytest.approx([0.905, 0.1], abs=1e-6)
     assert env.state == pytest.approx([0.905, 0.1], abs=1e-12)
     assert reward == pytest.approx(-(0.905**2), abs=1e-12)
     assert info["constraints"] == pytest.approx({"position_limit": 0.095}, abs=1e-12)
@@ -168,8 +221,36 @@ def test_example_rollout() -> None:
         "timeout",
         True,
     )
-    # From p = 0.98 at 0.5 m/s a push reaches p = 1.035: it leaves the admissible set: terminated as unsafe.
+    # From p = 0.98 at 0.5 m/s a push reaches p = 1.035, outside the set: terminated as unsafe.
     env.reset(options={"state": [0.98, 0.5]})
     _, _, terminated, _, info = env.step(push)
     assert (terminated, info["termination_reason"], info["violation"]) == (True, "unsafe", True)
     assert env.constraints[0].gradient(env.state) == pytest.approx([-1.0, 0.0])
+
+
+def test_filter_keeps_the_example_safe_through_the_rta_wrapper() -> None:
+    push = np.array([1.0], dtype=np.float32)
+    bare = DoubleIntegratorEnv()
+    bare.reset(options={"state": [0.0, 0.0]})
+    # Pushing right without a filter leaves |p| ≤ 1 within 100 steps (p = 0.005·k²).
+    reasons = []
+    for _ in range(100):
+        _, _, terminated, _, info = bare.step(push)
+        reasons.append(info["termination_reason"])
+        if terminated:
+            break
+    assert reasons[-1] == "unsafe"
+
+    rta = BrakingSimplex(DoubleIntegratorDynamics(), limit=1.0)
+    assert isinstance(rta, RTAFilter)
+    env = RTAWrapper(DoubleIntegratorEnv(), rta)
+    env.reset(options={"state": [0.0, 0.0]})
+    interventions = 0
+    for _ in range(100):
+        _, _, terminated, truncated, info = env.step(push)
+        assert not info["violation"]
+        if info["rta"]["intervened"]:
+            interventions += 1
+            assert info["reward_components"][INTERVENTION_TERM] == -0.1
+    assert (terminated, truncated, info["termination_reason"]) == (False, True, "timeout")
+    assert interventions > 0

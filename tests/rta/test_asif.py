@@ -49,8 +49,7 @@ def test_qp_is_skipped_when_the_desired_action_satisfies_every_row(name: str) ->
 
 def dense_solution(u_d: np.ndarray, g: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     u = cp.Variable(u_d.shape[0])
-    problem = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(u - u_d)),
-                         [u >= -1, u <= 1, g @ u >= b])
+    problem = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(u - u_d)), [u >= -1, u <= 1, g @ u >= b])
     problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
     return None if problem.status != "optimal" else np.asarray(u.value)
 

@@ -32,7 +32,7 @@ def test_act3_profile_values() -> None:
 
 
 def test_unknown_filter_lists_the_valid_ones() -> None:
-    with pytest.raises(rta.RTAConfigError, match="valid filters: .*explicit_simplex"):
+    with pytest.raises(rta.RTAConfigError, match=r"valid filters: .*explicit_simplex"):
         rta.make("simplex", "docking2d")
 
 

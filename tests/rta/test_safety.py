@@ -32,8 +32,9 @@ SAFE_DOCKING = [
 @given(seed=SEEDS, policy=st.sampled_from(sorted(DOCKING_POLICIES)))
 def test_guaranteed_filters_never_violate(env_name, name, profile, params, seed, policy) -> None:
     env = make_env(env_name)
-    result = stress_episode(env, rta.make(name, env, profile, **params),
-                            DOCKING_POLICIES[policy], seed)
+    result = stress_episode(
+        env, rta.make(name, env, profile, **params), DOCKING_POLICIES[policy], seed
+    )
     assert result.violations == 0, result
     assert result.infeasible == 0, result
 
@@ -42,8 +43,7 @@ def test_guaranteed_filters_never_violate(env_name, name, profile, params, seed,
 @pytest.mark.parametrize("name", ["explicit_simplex", "implicit_simplex"])
 @EXAMPLES
 @given(seed=SEEDS, policy=st.sampled_from(sorted(DOCKING_POLICIES)))
-def test_act3_simplex_keeps_its_own_barriers_on_a_zoh_plant(env_name, name, seed,
-                                                            policy) -> None:
+def test_act3_simplex_keeps_its_own_barriers_on_a_zoh_plant(env_name, name, seed, policy) -> None:
     # act3 predicts with the exact zero-order hold. On a plant stepped the same way it never
     # leaves its barrier set. (On the Euler plant the model mismatch can: docs/rta.md.) In
     # 3D its speed limit has slope 4n, looser than the env's 2n, so only in 2D does that
@@ -74,8 +74,9 @@ def test_continuous_asif_leaves_the_safe_set_only_by_the_second_order_term(
 def test_continuous_asif_does_violate_under_tangential_thrust() -> None:
     # The documented failure mode is real (so the statement above is not vacuous).
     env = make_env("docking2d")
-    result = stress_episode(env, rta.make("explicit_asif", env), DOCKING_POLICIES["tangential"],
-                            seed=2)
+    result = stress_episode(
+        env, rta.make("explicit_asif", env), DOCKING_POLICIES["tangential"], seed=2
+    )
     assert result.violations > 0
     assert not math.isnan(result.second_order_excess)
 
@@ -84,7 +85,6 @@ def test_continuous_asif_does_violate_under_tangential_thrust() -> None:
 @given(seed=SEEDS, policy=st.sampled_from(sorted(PENDULUM_POLICIES)))
 def test_pendulum_implicit_simplex_never_violates(seed, policy) -> None:
     env = make_env("pendulum")
-    result = stress_episode(env, rta.make("implicit_simplex", env), PENDULUM_POLICIES[policy],
-                            seed)
+    result = stress_episode(env, rta.make("implicit_simplex", env), PENDULUM_POLICIES[policy], seed)
     assert result.violations == 0, result
     assert result.steps == 200, result

@@ -15,8 +15,9 @@ from .conftest import MASS, N, docking_state
 
 
 @pytest.mark.parametrize("name", ["explicit_simplex", "implicit_simplex"])
-def test_deputy_closing_at_the_limit_with_full_inward_thrust_is_braked(docking_env,
-                                                                       name: str) -> None:
+def test_deputy_closing_at_the_limit_with_full_inward_thrust_is_braked(
+    docking_env, name: str
+) -> None:
     dim = docking_env.unwrapped.params.dim
     f = rta.make(name, docking_env)
     s = docking_state(dim, [100.0], [-0.4])

@@ -10,8 +10,15 @@ from rta_ablation.envs import InvalidActionError, make_env
 from rta_ablation.rta import RTAWrapper
 
 RTA_KEYS = {
-    "u_desired", "u_actual", "intervened", "correction", "backup_used", "infeasible",
-    "invalid_action", "active_constraints", "solver_status",
+    "u_desired",
+    "u_actual",
+    "intervened",
+    "correction",
+    "backup_used",
+    "infeasible",
+    "invalid_action",
+    "active_constraints",
+    "solver_status",
 }
 
 

@@ -26,8 +26,6 @@ TABLE_METRICS: tuple[str, ...] = (
 )
 """Columns of an appendix table: interventions with the RTA on, violations with it off."""
 
-_KEY = ("algo", "env", "rta", "config", "eval_rta")
-
 
 @dataclass(frozen=True)
 class PaperResults:
@@ -58,7 +56,7 @@ class PaperResults:
 
 def paper_results_path() -> Path:
     """Path of the reference table shipped inside the package."""
-    return Path(str(resources.files("rta_ablation").joinpath("data", "paper_results.csv")))
+    return Path(str(resources.files("rta_ablation").joinpath("data").joinpath("paper_results.csv")))
 
 
 def load_paper_results(path: str | Path | None = None) -> PaperResults:
@@ -76,7 +74,7 @@ def load_paper_results(path: str | Path | None = None) -> PaperResults:
     values: dict[tuple[str, str, str, str, bool, str], MeanStd] = {}
     for row in frame.to_dict("records"):
         eval_rta = str(row["eval_rta"]).strip().lower() == "on"
-        key = (str(row["algo"]), str(row["env"]), str(row["rta"]), str(row["config"]), eval_rta)
+        algo, env, rta, config = (str(row[c]) for c in ("algo", "env", "rta", "config"))
         for metric in TABLE_METRICS:
             sources = (
                 ("interventions_or_violations", "interventions")
@@ -86,7 +84,7 @@ def load_paper_results(path: str | Path | None = None) -> PaperResults:
             for source in sources:
                 mean, std = row.get(f"{source}_mean"), row.get(f"{source}_std")
                 if _present(mean):
-                    values[(*key, metric)] = MeanStd(
+                    values[(algo, env, rta, config, eval_rta, metric)] = MeanStd(
                         mean=float(mean),
                         std=float(std) if _present(std) else float("nan"),
                         n=PAPER_EPISODES * len(PAPER_SEEDS),

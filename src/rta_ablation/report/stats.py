@@ -1,4 +1,4 @@
-"""Statistics of evaluation rows: pooled cells, bootstrap intervals, IQM, improvement, dependence."""
+"""Statistics of evaluation rows: pooled cells, bootstrap CIs, IQM, improvement, dependence."""
 
 from __future__ import annotations
 

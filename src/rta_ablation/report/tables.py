@@ -10,7 +10,7 @@ import pandas as pd
 
 from rta_ablation.report.names import display_name, ordered
 from rta_ablation.report.paper import PaperResults
-from rta_ablation.report.stats import CELL_KEY, DependenceResult, DependenceRule, SeedPlan
+from rta_ablation.report.stats import DependenceResult, DependenceRule, SeedPlan
 
 PARTIAL_MARKER = "†"
 """Marks a row computed from fewer seeds than planned (explained in the table's footnote)."""
@@ -135,9 +135,7 @@ def appendix_table(
         notes.append(PAPER_NOTE)
     if partial:
         notes.insert(0, _partial_note(partial))
-    title = (
-        f"{display_name('algo', algo)} {display_name('env', env)} {display_name('rta', rta)}"
-    )
+    title = f"{display_name('algo', algo)} {display_name('env', env)} {display_name('rta', rta)}"
     return Table(
         title=title,
         label=f"tab:{algo}_{env}_{rta}",
@@ -205,9 +203,7 @@ def dependence_table(
             if marker:
                 name = f"{display_name('env', res.env)}, {display_name('rta', res.rta)}, "
                 name += display_name("algo", res.algo) + ", "
-                partial.append(
-                    name + _partial_text(res.config, eval_rta, n_seeds, planned, record)
-                )
+                partial.append(name + _partial_text(res.config, eval_rta, n_seeds, planned, record))
             lead: list[Cell] = [Cell(text=display_name("env", res.env) if eval_rta else "")]
             if show_algo_rta:
                 lead.append(Cell(text=display_name("rta", res.rta) if eval_rta else ""))
@@ -464,7 +460,9 @@ def _mode_label(eval_rta: bool) -> str:
 def _partial_text(
     config: str, eval_rta: bool, n_seeds: int, planned: int, record: pd.Series | None
 ) -> str:
-    text = f"{display_name('config', config)}, RTA {_mode_label(eval_rta)}: {n_seeds}/{planned} seeds"
+    text = (
+        f"{display_name('config', config)}, RTA {_mode_label(eval_rta)}: {n_seeds}/{planned} seeds"
+    )
     missing = str(record["missing_seeds"]) if record is not None else ""
     if n_seeds == 0:
         text += " (no results)"
@@ -587,9 +585,7 @@ def _number_text(cell: Cell, *, latex: bool) -> str:
         std = "--" if math.isnan(cell.std) else _fmt(cell.std, cell.digits)
         return f"${mean} \\pm {std}$" if latex else f"{mean} ± {std}"
     if cell.interval is not None:
-        lo, hi = (
-            "--" if math.isnan(v) else _fmt(v, cell.digits) for v in cell.interval
-        )
+        lo, hi = ("--" if math.isnan(v) else _fmt(v, cell.digits) for v in cell.interval)
         return f"${mean}$ [${lo}$, ${hi}$]" if latex else f"{mean} [{lo}, {hi}]"
     return f"${mean}$" if latex else mean
 

@@ -2,7 +2,13 @@
 
 from rta_ablation.rta.asif import INTERVENTION_TOLERANCE, BoxQP, ExplicitASIF, ImplicitASIF
 from rta_ablation.rta.backup import AngleFeedback, StopLQR
-from rta_ablation.rta.barriers import AxisSpeedCap, Barrier, BarrierSet, Polynomial, SmoothSpeedLimit
+from rta_ablation.rta.barriers import (
+    AxisSpeedCap,
+    Barrier,
+    BarrierSet,
+    Polynomial,
+    SmoothSpeedLimit,
+)
 from rta_ablation.rta.base import ON_INFEASIBLE, RTAConfigError, RTAFilter, RTAResult
 from rta_ablation.rta.designs import (
     FILTER_NAMES,

@@ -12,7 +12,13 @@ import scipy.sparse as sp
 
 from rta_ablation.envs.interface import Dynamics, FloatArray
 from rta_ablation.rta.barriers import BarrierSet
-from rta_ablation.rta.base import ON_INFEASIBLE, OnInfeasible, RTAConfigError, RTAResult, check_inputs
+from rta_ablation.rta.base import (
+    ON_INFEASIBLE,
+    OnInfeasible,
+    RTAConfigError,
+    RTAResult,
+    check_inputs,
+)
 from rta_ablation.rta.simplex import Controller, LinearClosedLoop
 
 BARRIER_MODES = ("continuous", "discrete")
@@ -37,8 +43,9 @@ class BoxQP:
     updates its values; OSQP warm-starts from the previous solution.
     """
 
-    def __init__(self, n_u: int, n_rows: int, low: FloatArray, high: FloatArray,
-                 eps: float = 1e-10) -> None:
+    def __init__(
+        self, n_u: int, n_rows: int, low: FloatArray, high: FloatArray, eps: float = 1e-10
+    ) -> None:
         self.n_u, self.n_rows = n_u, n_rows
         self.low, self.high = low, high
         # CSC layout: column j holds row j (identity) then rows n_u .. n_u + n_rows − 1 (G).
@@ -52,16 +59,25 @@ class BoxQP:
         self._upper = np.concatenate([high, np.full(n_rows, np.inf)])
         self.solver = osqp.OSQP()
         self.solver.setup(
-            P=sp.csc_matrix(np.eye(n_u)), q=np.zeros(n_u), A=a,
-            l=np.concatenate([low, np.zeros(n_rows)]), u=self._upper,
-            eps_abs=eps, eps_rel=eps, eps_prim_inf=1e-7, eps_dual_inf=1e-7,
-            max_iter=20000, polishing=True, verbose=False, warm_starting=True,
+            P=sp.csc_matrix(np.eye(n_u)),
+            q=np.zeros(n_u),
+            A=a,
+            l=np.concatenate([low, np.zeros(n_rows)]),
+            u=self._upper,
+            eps_abs=eps,
+            eps_rel=eps,
+            eps_prim_inf=1e-7,
+            eps_dual_inf=1e-7,
+            max_iter=20000,
+            polishing=True,
+            verbose=False,
+            warm_starting=True,
         )
         self._solved = osqp.SolverStatus.OSQP_SOLVED
 
-    def solve(self, u_desired: FloatArray, g: FloatArray, b: FloatArray) -> tuple[
-        FloatArray | None, str
-    ]:
+    def solve(
+        self, u_desired: FloatArray, g: FloatArray, b: FloatArray
+    ) -> tuple[FloatArray | None, str]:
         """Solution (None when not solved) and the solver's status text."""
         ax = np.hstack([self._ones, g.T]).ravel()
         self.solver.update(q=-u_desired, Ax=ax, l=np.concatenate([self.low, b]), u=self._upper)
@@ -76,8 +92,14 @@ class _ASIFBase:
 
     name = "asif"
 
-    def __init__(self, model: Dynamics, backup: Controller, barriers: BarrierSet, n_rows: int,
-                 on_infeasible: OnInfeasible) -> None:
+    def __init__(
+        self,
+        model: Dynamics,
+        backup: Controller,
+        barriers: BarrierSet,
+        n_rows: int,
+        on_infeasible: OnInfeasible,
+    ) -> None:
         if on_infeasible not in ON_INFEASIBLE:
             raise RTAConfigError(
                 f"on_infeasible must be one of {ON_INFEASIBLE}, got {on_infeasible!r}"
@@ -94,13 +116,15 @@ class _ASIFBase:
     def backup(self, state: FloatArray) -> FloatArray:
         return self._backup(np.asarray(state, dtype=np.float64))
 
-    def rows(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray,
-                                                                tuple[str, ...]]:
+    def rows(
+        self, state: FloatArray, u: FloatArray
+    ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         """Barrier rows (G, b, row names) at `state`; `u` is the clipped desired action."""
         raise NotImplementedError
 
-    def refine(self, state: FloatArray, u_desired: FloatArray, u: FloatArray,
-               status: str) -> tuple[FloatArray | None, str]:
+    def refine(
+        self, state: FloatArray, u_desired: FloatArray, u: FloatArray, status: str
+    ) -> tuple[FloatArray | None, str]:
         """Improve a QP solution (identity here; the discrete barrier re-linearises)."""
         return u, status
 
@@ -118,13 +142,21 @@ class _ASIFBase:
         if u is None:
             self.infeasible_count += 1
             if self.on_infeasible == "backup":
-                return RTAResult(self._backup(s), True, backup_used=True, infeasible=True,
-                                 active_constraints=active, solver_status=status)
-            return RTAResult(u_c, False, infeasible=True, active_constraints=active,
-                             solver_status=status)
+                return RTAResult(
+                    self._backup(s),
+                    True,
+                    backup_used=True,
+                    infeasible=True,
+                    active_constraints=active,
+                    solver_status=status,
+                )
+            return RTAResult(
+                u_c, False, infeasible=True, active_constraints=active, solver_status=status
+            )
         intervened = _changed(u, u_d)
-        return RTAResult(u, intervened, active_constraints=active if intervened else (),
-                         solver_status=status)
+        return RTAResult(
+            u, intervened, active_constraints=active if intervened else (), solver_status=status
+        )
 
 
 class ExplicitASIF(_ASIFBase):
@@ -140,10 +172,19 @@ class ExplicitASIF(_ASIFBase):
 
     name = "explicit_asif"
 
-    def __init__(self, model: Dynamics, a_c: FloatArray, b_c: FloatArray, b_d: FloatArray,
-                 backup: Controller, barriers: BarrierSet, on_infeasible: OnInfeasible = "backup",
-                 barrier: BarrierMode = "continuous",
-                 negative_rule: NegativeRule | None = None, refinements: int = 8) -> None:
+    def __init__(
+        self,
+        model: Dynamics,
+        a_c: FloatArray,
+        b_c: FloatArray,
+        b_d: FloatArray,
+        backup: Controller,
+        barriers: BarrierSet,
+        on_infeasible: OnInfeasible = "backup",
+        barrier: BarrierMode = "continuous",
+        negative_rule: NegativeRule | None = None,
+        refinements: int = 8,
+    ) -> None:
         if barrier not in BARRIER_MODES:
             raise RTAConfigError(f"barrier must be one of {BARRIER_MODES}, got {barrier!r}")
         super().__init__(model, backup, barriers, len(barriers), on_infeasible)
@@ -154,12 +195,14 @@ class ExplicitASIF(_ASIFBase):
 
     def _discrete_target(self, state: FloatArray) -> FloatArray:
         h_now = self.barriers.values(state[None, :])[:, 0]
-        decrease = np.minimum(self.barriers.alphas(h_now[:, None])[:, 0] * self.model.dt,
-                              np.maximum(h_now, 0.0))
+        decrease = np.minimum(
+            self.barriers.alphas(h_now[:, None])[:, 0] * self.model.dt, np.maximum(h_now, 0.0)
+        )
         return np.asarray(h_now - decrease)
 
-    def refine(self, state: FloatArray, u_desired: FloatArray, u: FloatArray,
-               status: str) -> tuple[FloatArray | None, str]:
+    def refine(
+        self, state: FloatArray, u_desired: FloatArray, u: FloatArray, status: str
+    ) -> tuple[FloatArray | None, str]:
         if self.barrier_mode != "discrete":
             return u, status
         target = self._discrete_target(state)
@@ -178,8 +221,9 @@ class ExplicitASIF(_ASIFBase):
             return u, status
         return None, "discrete barrier not met after refinement"
 
-    def rows(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray,
-                                                                tuple[str, ...]]:
+    def rows(
+        self, state: FloatArray, u: FloatArray
+    ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         if self.barrier_mode == "discrete":
             return self._discrete_rows(state, u)
         x = state[None, :]
@@ -192,8 +236,9 @@ class ExplicitASIF(_ASIFBase):
         b = -alpha[:, 0] - grad @ (self.a_c @ state)
         return g, b, self.barriers.names
 
-    def _discrete_rows(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray,
-                                                                          tuple[str, ...]]:
+    def _discrete_rows(
+        self, state: FloatArray, u: FloatArray
+    ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         nxt = self.model.step(state, u)[None, :]
         h_next = self.barriers.values(nxt)[:, 0]
         g = self.barriers.gradients(nxt)[:, 0, :] @ self.b_d
@@ -211,9 +256,16 @@ class ImplicitASIF(_ASIFBase):
 
     name = "implicit_asif"
 
-    def __init__(self, model: Dynamics, a_c: FloatArray, b_c: FloatArray,
-                 closed_loop: LinearClosedLoop, backup: Controller, barriers: BarrierSet,
-                 on_infeasible: OnInfeasible = "backup") -> None:
+    def __init__(
+        self,
+        model: Dynamics,
+        a_c: FloatArray,
+        b_c: FloatArray,
+        closed_loop: LinearClosedLoop,
+        backup: Controller,
+        barriers: BarrierSet,
+        on_infeasible: OnInfeasible = "backup",
+    ) -> None:
         points = closed_loop.steps + 1
         super().__init__(model, backup, barriers, len(barriers) * points, on_infeasible)
         self.closed_loop = closed_loop
@@ -222,8 +274,9 @@ class ImplicitASIF(_ASIFBase):
         self.sk = closed_loop.powers
         self._names = tuple(name for name in barriers.names for _ in range(points))
 
-    def rows(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray,
-                                                                tuple[str, ...]]:
+    def rows(
+        self, state: FloatArray, u: FloatArray
+    ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         traj = self.closed_loop.trajectory(state)  # (K, n)
         h = self.barriers.values(traj)  # (c, K)
         grad = self.barriers.gradients(traj)  # (c, K, n)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -51,25 +51,25 @@ class SmoothSpeedLimit:
     delta: float = 0.0
     offset: float = 0.0
     name: str = "speed_limit"
+    _r: slice = field(init=False, repr=False, compare=False)
+    _v: slice = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for idx in (self.position_index, self.velocity_index):
             if list(idx) != list(range(idx[0], idx[0] + len(idx))):
                 raise ValueError(f"SmoothSpeedLimit needs contiguous indices, got {idx}")
-        object.__setattr__(self, "_r", slice(self.position_index[0],
-                                             self.position_index[-1] + 1))
-        object.__setattr__(self, "_v", slice(self.velocity_index[0],
-                                             self.velocity_index[-1] + 1))
+        object.__setattr__(self, "_r", slice(self.position_index[0], self.position_index[-1] + 1))
+        object.__setattr__(self, "_v", slice(self.velocity_index[0], self.velocity_index[-1] + 1))
 
     def __call__(self, state: FloatArray) -> float:
-        r, v = state[self._r], state[self._v]  # type: ignore[attr-defined]
+        r, v = state[self._r], state[self._v]
         nr = math.sqrt(float(r @ r) + self.delta)
         nv = math.sqrt(float(v @ v) + self.delta)
         return self.v0 + self.slope * nr - nv - self.offset
 
     def batch(self, states: FloatArray) -> FloatArray:
         """Values at each row of `states` (k × n)."""
-        r, v = states[:, self._r], states[:, self._v]  # type: ignore[attr-defined]
+        r, v = states[:, self._r], states[:, self._v]
         nr = np.sqrt((r * r).sum(axis=1) + self.delta)
         nv = np.sqrt((v * v).sum(axis=1) + self.delta)
         return np.asarray(self.v0 + self.slope * nr - nv - self.offset)
@@ -79,14 +79,14 @@ class SmoothSpeedLimit:
 
     def batch_gradient(self, states: FloatArray) -> FloatArray:
         """Gradients at each row of `states` (k × n); the zero subgradient at a kink."""
-        r, v = states[:, self._r], states[:, self._v]  # type: ignore[attr-defined]
+        r, v = states[:, self._r], states[:, self._v]
         # Where a norm is 0 its vector is 0 too, so dividing by a tiny floor gives the zero
         # subgradient there without a branch.
         nr = np.maximum(np.sqrt((r * r).sum(axis=1, keepdims=True) + self.delta), 1e-300)
         nv = np.maximum(np.sqrt((v * v).sum(axis=1, keepdims=True) + self.delta), 1e-300)
         g = np.zeros_like(states)
-        g[:, self._r] = (self.slope / nr) * r  # type: ignore[attr-defined]
-        g[:, self._v] = v / -nv  # type: ignore[attr-defined]
+        g[:, self._r] = (self.slope / nr) * r
+        g[:, self._v] = v / -nv
         return g
 
 
@@ -157,8 +157,9 @@ class BarrierSet:
         self._others = tuple(others)
         self._batch = tuple(getattr(b.h, "batch", None) for b in others)
         self._batch_gradient = tuple(getattr(b.h, "batch_gradient", None) for b in others)
-        self._cap_index = np.array([b.h.index for b in caps], dtype=np.intp)  # type: ignore[attr-defined]
-        self._cap_vmax2 = np.array([b.h.v_max**2 for b in caps])  # type: ignore[attr-defined]
+        cap_functions = [b.h for b in caps if isinstance(b.h, AxisSpeedCap)]
+        self._cap_index = np.array([h.index for h in cap_functions], dtype=np.intp)
+        self._cap_vmax2 = np.array([h.v_max**2 for h in cap_functions])
         self._cap_lin = np.array([b.alpha.linear for b in caps])
         self._cap_cub = np.array([b.alpha.cubic for b in caps])
         self._n_caps = len(caps)
@@ -174,7 +175,7 @@ class BarrierSet:
             out[i] = b.h(state)
         if self._n_caps:
             v = state[self._cap_index]
-            out[len(self._others):] = self._cap_vmax2 - v * v
+            out[len(self._others) :] = self._cap_vmax2 - v * v
         return out
 
     def values(self, states: FloatArray) -> FloatArray:
@@ -184,7 +185,7 @@ class BarrierSet:
             out[i] = batch(states) if batch else [b.h(s) for s in states]
         if self._n_caps:
             v = states[:, self._cap_index].T
-            out[len(self._others):] = self._cap_vmax2[:, None] - v * v
+            out[len(self._others) :] = self._cap_vmax2[:, None] - v * v
         return out
 
     def gradients(self, states: FloatArray) -> FloatArray:
@@ -203,8 +204,8 @@ class BarrierSet:
         for i, b in enumerate(self._others):
             out[i] = b.alpha(h[i])
         if self._n_caps:
-            hc = h[len(self._others):]
-            out[len(self._others):] = self._cap_lin[:, None] * hc + self._cap_cub[:, None] * hc**3
+            hc = h[len(self._others) :]
+            out[len(self._others) :] = self._cap_lin[:, None] * hc + self._cap_cub[:, None] * hc**3
         return out
 
     def violated_at(self, state: FloatArray) -> tuple[str, ...]:

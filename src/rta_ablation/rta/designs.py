@@ -18,7 +18,13 @@ from rta_ablation.envs.interface import (
 from rta_ablation.envs.pendulum import PendulumDynamics
 from rta_ablation.rta.asif import BARRIER_MODES, ExplicitASIF, ImplicitASIF
 from rta_ablation.rta.backup import AngleFeedback, StopLQR
-from rta_ablation.rta.barriers import AxisSpeedCap, Barrier, BarrierSet, Polynomial, SmoothSpeedLimit
+from rta_ablation.rta.barriers import (
+    AxisSpeedCap,
+    Barrier,
+    BarrierSet,
+    Polynomial,
+    SmoothSpeedLimit,
+)
 from rta_ablation.rta.base import ON_INFEASIBLE, RTAConfigError, RTAFilter
 from rta_ablation.rta.simplex import BoxSet, ExplicitSimplex, ImplicitSimplex, LinearClosedLoop
 
@@ -58,8 +64,9 @@ def docking_profile(profile: str, dim: int) -> DockingProfile:
         return DockingProfile(1.0, 0.0, 0.0, Polynomial(0.05, 0.1), cap, False, False, "backup")
     if profile == "act3":
         speed = Polynomial(0.01, 0.1) if dim == 2 else Polynomial(0.05, 0.005)
-        return DockingProfile(1.0 if dim == 2 else 2.0, 1e-5, 1e-4, speed, cap, True, True,
-                              "passthrough")
+        return DockingProfile(
+            1.0 if dim == 2 else 2.0, 1e-5, 1e-4, speed, cap, True, True, "passthrough"
+        )
     raise RTAConfigError(f"unknown RTA profile {profile!r}; valid profiles: {list(PROFILES)}")
 
 
@@ -102,17 +109,36 @@ def build_docking_filter(
         raise RTAConfigError("the docking filters need exactly one SpeedLimit constraint")
     s = speed[0]
     barriers = BarrierSet(
-        [Barrier(SmoothSpeedLimit(s.position_index, s.velocity_index, s.v0,
-                                  s.slope * prof.slope_factor, prof.smoothing, prof.offset,
-                                  name=s.name), prof.alpha_speed)]
+        [
+            Barrier(
+                SmoothSpeedLimit(
+                    s.position_index,
+                    s.velocity_index,
+                    s.v0,
+                    s.slope * prof.slope_factor,
+                    prof.smoothing,
+                    prof.offset,
+                    name=s.name,
+                ),
+                prof.alpha_speed,
+            )
+        ]
         + [Barrier(AxisSpeedCap(c.index, c.v_max, c.name), prof.alpha_cap) for c in caps]
     )
     model = (
         LinearDynamics(dyn.a_c, dyn.b_c, dyn.dt, "zoh", dyn.action_low, dyn.action_high)
-        if prof.exact_model else dyn
+        if prof.exact_model
+        else dyn
     )
-    backup = StopLQR(dyn.a_c, dyn.b_c, dyn.velocity_index, dyn.action_low, dyn.action_high,
-                     q=float(params.get("lqr_q", 0.05)), r=float(params.get("lqr_r", 1000.0)))
+    backup = StopLQR(
+        dyn.a_c,
+        dyn.b_c,
+        dyn.velocity_index,
+        dyn.action_low,
+        dyn.action_high,
+        q=float(params.get("lqr_q", 0.05)),
+        r=float(params.get("lqr_r", 1000.0)),
+    )
     horizon = int(params.get("horizon", 5))
     on_infeasible = params.get("on_infeasible", prof.on_infeasible)
     if name == "explicit_simplex":
@@ -121,13 +147,19 @@ def build_docking_filter(
     if name == "implicit_simplex":
         return ImplicitSimplex(model, backup, barriers, horizon, closed_loop=closed_loop)
     if name == "explicit_asif":
-        return ExplicitASIF(model, dyn.a_c, dyn.b_c, model.b, backup, barriers, on_infeasible,
-                            barrier=params.get("barrier", "continuous"),
-                            negative_rule=_negative_boost if prof.explicit_negative_boost
-                            else None)
+        return ExplicitASIF(
+            model,
+            dyn.a_c,
+            dyn.b_c,
+            model.b,
+            backup,
+            barriers,
+            on_infeasible,
+            barrier=params.get("barrier", "continuous"),
+            negative_rule=_negative_boost if prof.explicit_negative_boost else None,
+        )
     if name == "implicit_asif":
-        return ImplicitASIF(model, dyn.a_c, dyn.b_c, closed_loop, backup, barriers,
-                            on_infeasible)
+        return ImplicitASIF(model, dyn.a_c, dyn.b_c, closed_loop, backup, barriers, on_infeasible)
     raise RTAConfigError(f"unknown docking filter {name!r}; valid: {list(FILTER_NAMES)}")
 
 
@@ -150,16 +182,26 @@ def build_pendulum_filter(
     p = dyn.params
     limits = [c for c in env.constraints if isinstance(c, AbsLimit)]
     barriers = BarrierSet([Barrier(c, Polynomial(0.0, 0.0)) for c in limits])
-    backup = AngleFeedback(float(params.get("gain", 32.0 / math.pi)), -p.max_torque,
-                           p.max_torque)
+    backup = AngleFeedback(float(params.get("gain", 32.0 / math.pi)), -p.max_torque, p.max_torque)
     recovered = BoxSet((p.init_theta, p.init_omega))
     horizon = int(params.get("horizon", 100))
-    return ImplicitSimplex(dyn, backup, barriers, horizon, recovered=recovered,
-                           fast_check=_pendulum_check(dyn, backup, limits, recovered, horizon))
+    return ImplicitSimplex(
+        dyn,
+        backup,
+        barriers,
+        horizon,
+        recovered=recovered,
+        fast_check=_pendulum_check(dyn, backup, limits, recovered, horizon),
+    )
 
 
-def _pendulum_check(dyn: PendulumDynamics, backup: AngleFeedback, limits: list[AbsLimit],
-                    recovered: BoxSet, horizon: int) -> Callable[[FloatArray], tuple[str, ...]]:
+def _pendulum_check(
+    dyn: PendulumDynamics,
+    backup: AngleFeedback,
+    limits: list[AbsLimit],
+    recovered: BoxSet,
+    horizon: int,
+) -> Callable[[FloatArray], tuple[str, ...]]:
     """The implicit simplex's backup-trajectory check on plain floats (≈20× the generic loop)."""
     theta_max, omega_max = recovered.bounds
     bounds = [(c.index, c.limit, c.name) for c in limits]
@@ -204,4 +246,3 @@ def design_for(env: SafeControlEnv) -> DesignBuilder:
 def register_design(dynamics_type: type, builder: DesignBuilder) -> None:
     """Make the built-in filter names available for envs whose dynamics are `dynamics_type`."""
     DESIGNS[dynamics_type] = builder
-

@@ -40,8 +40,9 @@ def _as_safe_env(env: gym.Env[Any, Any] | str) -> SafeControlEnv:
     return base
 
 
-def make(name: str, env: gym.Env[Any, Any] | str, profile: str = "paper",
-         **params: Any) -> RTAFilter:
+def make(
+    name: str, env: gym.Env[Any, Any] | str, profile: str = "paper", **params: Any
+) -> RTAFilter:
     """Build the filter `name` for `env` (an env instance, a short name or a Gymnasium id).
 
     Args:

@@ -35,8 +35,15 @@ class LinearClosedLoop:
     the bounds is exactly `powers @ s`. Otherwise it is stepped one state at a time.
     """
 
-    def __init__(self, model: Dynamics, a: FloatArray, b: FloatArray, backup: Controller,
-                 k_full: FloatArray, steps: int) -> None:
+    def __init__(
+        self,
+        model: Dynamics,
+        a: FloatArray,
+        b: FloatArray,
+        backup: Controller,
+        k_full: FloatArray,
+        steps: int,
+    ) -> None:
         self.model, self.backup, self.steps = model, backup, steps
         self.k_full = k_full
         m = a - b @ k_full

@@ -139,5 +139,6 @@ def stress_episode(
                 excess = step_excess if np.isnan(excess) else max(excess, step_excess)
         done = terminated or truncated
         reason = str(info["termination_reason"])
-    return StressResult(steps, interventions, infeasible, violations, worst, barrier_violations,
-                        excess, reason)
+    return StressResult(
+        steps, interventions, infeasible, violations, worst, barrier_violations, excess, reason
+    )

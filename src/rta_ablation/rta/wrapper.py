@@ -56,7 +56,8 @@ class RTAWrapper(gym.Wrapper[Any, Any, Any, Any]):
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         if not self.enabled:
-            return self.env.step(action)
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            return obs, float(reward), terminated, truncated, info
         u_desired = np.asarray(action, dtype=np.float64)
         if u_desired.shape != self._action_shape:
             raise InvalidActionError(
@@ -65,8 +66,9 @@ class RTAWrapper(gym.Wrapper[Any, Any, Any, Any]):
         state = self._base.state
         invalid = not math.isfinite(float(u_desired.sum()))
         if invalid:
-            result = RTAResult(self.rta.backup(state), True, backup_used=True,
-                               solver_status="invalid_action")
+            result = RTAResult(
+                self.rta.backup(state), True, backup_used=True, solver_status="invalid_action"
+            )
             correction = float("nan")
         else:
             result = self.rta.filter(state, u_desired)

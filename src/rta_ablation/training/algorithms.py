@@ -22,7 +22,9 @@ _ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
 def check_algo(name: str) -> None:
     """Raise TrainingConfigError unless `name` is a known algorithm."""
     if name not in ALGORITHMS:
-        raise TrainingConfigError(f"unknown algorithm {name!r}; valid algorithms: {list(ALGORITHMS)}")
+        raise TrainingConfigError(
+            f"unknown algorithm {name!r}; valid algorithms: {list(ALGORITHMS)}"
+        )
 
 
 def model_class(config: RunConfig) -> type[BaseAlgorithm]:

@@ -49,7 +49,9 @@ class EvalConfig:
         for name in ("every", "episodes", "final_episodes"):
             _positive_int("evaluation", name, getattr(self, name))
         if self.seed_offset < 0:
-            raise TrainingConfigError(f"evaluation.seed_offset must be >= 0, got {self.seed_offset}")
+            raise TrainingConfigError(
+                f"evaluation.seed_offset must be >= 0, got {self.seed_offset}"
+            )
 
 
 PPO_STYLES = ("sb3", "spinup")
@@ -144,8 +146,8 @@ class PPOConfig:
     @property
     def critic_lr(self) -> float:
         """Learning rate of the critic (equal to the actor's with style "sb3")."""
-        return self.learning_rate if self.critic_learning_rate is None else (
-            self.critic_learning_rate
+        return (
+            self.learning_rate if self.critic_learning_rate is None else (self.critic_learning_rate)
         )
 
 
@@ -187,7 +189,9 @@ class SACConfig:
         for name in ("buffer_size", "batch_size", "train_freq", "gradient_steps"):
             _positive_int("sac", name, getattr(self, name))
         if self.learning_starts < 0:
-            raise TrainingConfigError(f"sac.learning_starts must be >= 0, got {self.learning_starts}")
+            raise TrainingConfigError(
+                f"sac.learning_starts must be >= 0, got {self.learning_starts}"
+            )
         if self.start_steps is not None and self.start_steps < 0:
             raise TrainingConfigError(f"sac.start_steps must be >= 0, got {self.start_steps}")
         _in_unit_interval("sac", "tau", self.tau)
@@ -271,8 +275,7 @@ class RunConfig:
     def run_name(self) -> str:
         """Default folder name of the run."""
         return (
-            f"{self.env}_{self.algo}_{self.rta}_{self.configuration}_{self.preset}"
-            f"_seed{self.seed}"
+            f"{self.env}_{self.algo}_{self.rta}_{self.configuration}_{self.preset}_seed{self.seed}"
         )
 
 
@@ -371,9 +374,7 @@ def from_dict(cls: type[Any], data: Mapping[str, Any], where: str = "") -> Any:
     unknown = [k for k in data if k not in names]
     if unknown:
         label = where or cls.__name__
-        raise TrainingConfigError(
-            f"unknown key(s) {unknown} in {label}; valid keys: {names}"
-        )
+        raise TrainingConfigError(f"unknown key(s) {unknown} in {label}; valid keys: {names}")
     kwargs = {}
     for name in names:
         if name in data:
@@ -382,14 +383,13 @@ def from_dict(cls: type[Any], data: Mapping[str, Any], where: str = "") -> Any:
         return cls(**kwargs)
     except TypeError as err:
         missing = [
-            f.name for f in dataclasses.fields(cls)
+            f.name
+            for f in dataclasses.fields(cls)
             if f.name not in data
             and f.default is dataclasses.MISSING
             and f.default_factory is dataclasses.MISSING
         ]
-        raise TrainingConfigError(
-            f"missing key(s) {missing} in {where or cls.__name__}"
-        ) from err
+        raise TrainingConfigError(f"missing key(s) {missing} in {where or cls.__name__}") from err
 
 
 def dump_yaml(obj: Any, path: Path, header: str = "") -> None:

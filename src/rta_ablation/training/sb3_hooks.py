@@ -169,11 +169,9 @@ class SpinupPPO(PPO):
         ]
         critic = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
         split = {id(p) for p in actor} | {id(p) for p in critic}
-        if split != {id(p) for p in policy.parameters()} or len(split) != len(actor) + len(
-            critic
-        ):
+        if split != {id(p) for p in policy.parameters()} or len(split) != len(actor) + len(critic):
             raise TypeError("SpinupPPO needs separate actor and critic networks (no sharing)")
-        self.actor_optimizer = th.optim.Adam(actor, lr=self.learning_rate)
+        self.actor_optimizer = th.optim.Adam(actor, lr=self.lr_schedule(1.0))
         self.critic_optimizer = th.optim.Adam(critic, lr=self.critic_learning_rate)
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:

@@ -1,0 +1,448 @@
+"""Build the whole report (tables, statistics, figures, index) from stored evaluation rows."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import pandas as pd
+
+from rta_ablation.report import stats, tables
+from rta_ablation.report.load import ReportDataError, load_rows, normalize_rows
+from rta_ablation.report.names import display_name, ordered
+from rta_ablation.report.paper import PaperResults, load_paper_results
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+logger = logging.getLogger(__name__)
+
+TABLE1_ALGO = "ppo"
+TABLE1_RTA = "implicit_simplex"
+TABLE1_CONFIGS: tuple[str, ...] = ("rta_no_punishment", "rta_punishment")
+"""Scope of the paper's Table 1: PPO, implicit simplex, the two RTA-trained reward settings."""
+
+
+@dataclass(frozen=True)
+class ReportSettings:
+    """Everything that determines a report besides its rows.
+
+    Attributes:
+        compare_paper: print the paper's value beside ours where it has one.
+        planned_seeds: seeds planned per env × algorithm (None: the most seen in any cell).
+        seed: seed of every bootstrap (one stream per cell, see `stats.rng_for`).
+        reps: bootstrap resamples.
+        rule: the dependence rule.
+        figures: draw figures (the slowest part).
+        preset: keep only rows of this preset (needed when the rows hold several).
+    """
+
+    compare_paper: bool = False
+    planned_seeds: int | None = None
+    seed: int = 0
+    reps: int = 2000
+    rule: stats.DependenceRule = field(default_factory=stats.DependenceRule)
+    figures: bool = True
+    preset: str | None = None
+
+
+@dataclass(frozen=True)
+class _Entry:
+    """One line of the index: a title and the files it links."""
+
+    title: str
+    links: tuple[tuple[str, str], ...]
+    image: str = ""
+
+
+def build_report(
+    source: str | Path | pd.DataFrame,
+    out_dir: str | Path,
+    compare_paper: bool = False,
+    planned_seeds: int | None = None,
+    seed: int = 0,
+    *,
+    reps: int = 2000,
+    rule: stats.DependenceRule | None = None,
+    figures: bool = True,
+    preset: str | None = None,
+) -> Path:
+    """Write every table, statistic and figure of the report, and an index linking them.
+
+    Args:
+        source: a results folder, a collected `.csv`/`.parquet` table, or a DataFrame of rows.
+        out_dir: output folder (created; files of an earlier report are overwritten).
+        compare_paper: print the paper's value beside ours where the paper has the cell.
+        planned_seeds: seeds planned per env × algorithm; cells with fewer are marked.
+        seed: bootstrap seed; the same rows and seed give the same report.
+        reps: bootstrap resamples.
+        rule: dependence rule (`stats.DependenceRule()` by default).
+        figures: also draw the figures (PNG and PDF).
+        preset: keep only rows of this training preset.
+
+    Returns:
+        Path of `index.md`.
+
+    Raises:
+        ReportDataError: no usable rows, or rows of several presets without `preset`.
+    """
+    settings = ReportSettings(
+        compare_paper=compare_paper,
+        planned_seeds=planned_seeds,
+        seed=seed,
+        reps=reps,
+        rule=rule or stats.DependenceRule(),
+        figures=figures,
+        preset=preset,
+    )
+    rows = normalize_rows(source) if isinstance(source, pd.DataFrame) else load_rows(source)
+    rows = _select_preset(rows, settings.preset)
+    return _write_report(rows, Path(out_dir), settings)
+
+
+def _select_preset(rows: pd.DataFrame, preset: str | None) -> pd.DataFrame:
+    presets = sorted(set(rows["preset"]))
+    if preset is not None:
+        if preset not in presets:
+            raise ReportDataError(f"no rows of preset {preset!r}; the rows hold {presets}")
+        return rows[rows["preset"] == preset].reset_index(drop=True)
+    if len(presets) > 1:
+        raise ReportDataError(
+            f"the rows hold several presets {presets}; choose one (preset=... / --preset)"
+        )
+    return rows
+
+
+def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Path:
+    final = rows[rows["phase"] == "final"].reset_index(drop=True)
+    train = rows[rows["phase"] == "train"].reset_index(drop=True)
+    if final.empty and train.empty:
+        raise ReportDataError("no evaluation rows to report")
+    for sub in ("tables", "stats", "figures"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    plan = stats.SeedPlan.from_rows(rows, settings.planned_seeds)
+    paper = load_paper_results() if settings.compare_paper else None
+    reps, seed = settings.reps, settings.seed
+
+    logger.info("summarising %d final-evaluation rows", len(final))
+    summary = stats.summarize_final(final, plan)
+    dependence = stats.dependence_test(final, settings.rule, reps=reps, seed=seed)
+    iqm = stats.iqm_table(final, reps=reps, seed=seed)
+    poi = stats.poi_table(final, reps=reps, seed=seed)
+    aggregate = stats.aggregate_iqm_table(final, "success", reps=reps, seed=seed)
+    curves = stats.training_curves(train)
+    data_files = {
+        "summary.csv": summary,
+        "dependence.csv": stats.dependence_frame(dependence),
+        "iqm.csv": iqm,
+        "poi.csv": poi,
+        "aggregate_success.csv": aggregate,
+        "training_curves.csv": curves,
+    }
+    for name, frame in data_files.items():
+        frame.to_csv(out / name, index=False)
+
+    groups = _groups(rows)
+    sections: dict[str, list[_Entry]] = {
+        "Dependence on the RTA": [],
+        "Appendix tables": [],
+        "Statistics": [],
+        "Figures": [],
+    }
+    latex_inputs: list[str] = []
+
+    table1 = _table1(summary, dependence, plan, settings, paper)
+    if table1 is not None:
+        _write_table(out, "dependence_table1", table1)
+        latex_inputs.append("dependence_table1.tex")
+        sections["Dependence on the RTA"].append(_table_entry(table1.title, "dependence_table1"))
+    dependence_md = []
+    for env, rta, algo in groups:
+        selected = [r for r in dependence if (r.env, r.rta, r.algo) == (env, rta, algo)]
+        if not selected:
+            continue
+        stem = f"dependence_{algo}_{env}_{rta}"
+        table = tables.dependence_table(
+            summary,
+            selected,
+            plan=plan,
+            rule=settings.rule,
+            reps=reps,
+            title=f"Dependence on the RTA: {_group_title(env, rta, algo)}",
+            label=f"tab:{stem}",
+            show_algo_rta=False,
+            paper=paper,
+        )
+        _write_table(out, stem, table)
+        latex_inputs.append(f"{stem}.tex")
+        dependence_md.append(tables.to_markdown(table))
+    if dependence_md:
+        (out / "tables" / "dependence_all.md").write_text("\n".join(dependence_md))
+        flagged = [r for r in dependence if r.dependent]
+        sections["Dependence on the RTA"].append(
+            _Entry(
+                title=f"Every experiment ({len(flagged)} of {len(dependence)} flagged dependent)",
+                links=(("Markdown", "tables/dependence_all.md"), ("CSV", "dependence.csv")),
+            )
+        )
+
+    for env, rta, algo in groups:
+        stem = f"appendix_{algo}_{env}_{rta}"
+        table = tables.appendix_table(
+            summary,
+            env,
+            rta,
+            algo,
+            plan=plan,
+            configs=_expected_configs(rows, env, rta),
+            paper=paper,
+        )
+        _write_table(out, stem, table)
+        latex_inputs.append(f"{stem}.tex")
+        sections["Appendix tables"].append(_table_entry(table.title, stem))
+
+        stats_md = [
+            tables.to_markdown(tables.iqm_stats_table(iqm, env, rta, algo, reps=reps)),
+            tables.to_markdown(tables.poi_stats_table(poi, env, rta, algo, reps=reps)),
+        ]
+        stats_stem = f"stats_{algo}_{env}_{rta}"
+        (out / "stats" / f"{stats_stem}.md").write_text("\n".join(stats_md))
+        sections["Statistics"].append(
+            _Entry(
+                title=f"IQM and probability of improvement: {_group_title(env, rta, algo)}",
+                links=(("Markdown", f"stats/{stats_stem}.md"),),
+            )
+        )
+    if not aggregate.empty:
+        agg_table = tables.aggregate_stats_table(aggregate, reps=reps)
+        (out / "stats" / "aggregate_success.md").write_text(tables.to_markdown(agg_table))
+        sections["Statistics"].append(
+            _Entry(title=agg_table.title, links=(("Markdown", "stats/aggregate_success.md"),))
+        )
+
+    (out / "tables" / "tables.tex").write_text(_latex_document(latex_inputs))
+    if settings.figures:
+        sections["Figures"] = _write_figures(out, groups, curves, iqm, plan)
+
+    index = out / "index.md"
+    index.write_text(_index_text(rows, summary, dependence, plan, settings, sections))
+    logger.info("report written to %s", index)
+    return index
+
+
+def _groups(rows: pd.DataFrame) -> list[tuple[str, str, str]]:
+    """(env, rta, algo) groups present, in the paper's order."""
+    found = set(rows[["env", "rta", "algo"]].itertuples(index=False, name=None))
+    return [
+        (env, rta, algo)
+        for env in ordered("env", (g[0] for g in found))
+        for rta in ordered("rta", (g[1] for g in found if g[0] == env))
+        for algo in ordered("algo", (g[2] for g in found if g[:2] == (env, rta)))
+        if (env, rta, algo) in found
+    ]
+
+
+def _expected_configs(rows: pd.DataFrame, env: str, rta: str) -> list[str]:
+    """Configurations planned for an env: those seen with any RTA approach and algorithm."""
+    same_kind = (rows["rta"] == "none") if rta == "none" else (rows["rta"] != "none")
+    return ordered("config", rows.loc[(rows["env"] == env) & same_kind, "config"])
+
+
+def _group_title(env: str, rta: str, algo: str) -> str:
+    return f"{display_name('algo', algo)} {display_name('env', env)} {display_name('rta', rta)}"
+
+
+def _table1(
+    summary: pd.DataFrame,
+    dependence: Sequence[stats.DependenceResult],
+    plan: stats.SeedPlan,
+    settings: ReportSettings,
+    paper: PaperResults | None,
+) -> tables.Table | None:
+    selected = [
+        r
+        for r in dependence
+        if r.algo == TABLE1_ALGO and r.rta == TABLE1_RTA and r.config in TABLE1_CONFIGS
+    ]
+    if not selected:
+        return None
+    return tables.dependence_table(
+        summary,
+        selected,
+        plan=plan,
+        rule=settings.rule,
+        reps=settings.reps,
+        title=(
+            "Final evaluation of PPO agents trained with the implicit simplex RTA, with and "
+            "without the RTA (the paper's Table 1); shaded rows: dependent by the rule"
+        ),
+        label="tab:rta_dependence",
+        show_algo_rta=False,
+        paper=paper,
+    )
+
+
+def _write_table(out: Path, stem: str, table: tables.Table) -> None:
+    (out / "tables" / f"{stem}.md").write_text(tables.to_markdown(table))
+    (out / "tables" / f"{stem}.tex").write_text(tables.to_latex(table))
+
+
+def _table_entry(title: str, stem: str) -> _Entry:
+    return _Entry(
+        title=title,
+        links=(("Markdown", f"tables/{stem}.md"), ("LaTeX", f"tables/{stem}.tex")),
+    )
+
+
+def _latex_document(inputs: Sequence[str]) -> str:
+    body = "\n".join(f"\\input{{{name}}}\n\\clearpage" for name in inputs)
+    return (
+        "\\documentclass{article}\n"
+        "\\usepackage[margin=2cm]{geometry}\n"
+        "\\usepackage{booktabs}\n"
+        "\\usepackage{graphicx}\n"
+        "\\usepackage[table]{xcolor}\n"
+        "\\begin{document}\n"
+        f"{body}\n"
+        "\\end{document}\n"
+    )
+
+
+def _write_figures(
+    out: Path,
+    groups: Sequence[tuple[str, str, str]],
+    curves: pd.DataFrame,
+    iqm: pd.DataFrame,
+    plan: stats.SeedPlan,
+) -> list[_Entry]:
+    from rta_ablation.report import figures
+
+    entries: list[_Entry] = []
+
+    def save(title: str, stem: str, fig: Figure) -> None:
+        figures.save_figure(fig, out / "figures" / stem)
+        entries.append(
+            _Entry(
+                title=title,
+                links=(("PNG", f"figures/{stem}.png"), ("PDF", f"figures/{stem}.pdf")),
+                image=f"figures/{stem}.png",
+            )
+        )
+
+    if not curves.empty:
+        for env, rta, algo in groups:
+            part = curves[(curves["env"] == env) & (curves["rta"] == rta)]
+            if part[part["algo"] == algo].empty:
+                continue
+            save(
+                f"Training curves: {_group_title(env, rta, algo)}",
+                f"curves_{algo}_{env}_{rta}",
+                figures.plot_training_curves(curves, env, rta, algo, plan=plan),
+            )
+        without = curves[~curves["eval_rta"].astype(bool)]
+        for algo in ordered("algo", without["algo"]):
+            by_algo = without[without["algo"] == algo]
+            for rta in ordered("rta", by_algo["rta"]):
+                save(
+                    f"Configurations side by side: {display_name('algo', algo)}, "
+                    f"{display_name('rta', rta)}, evaluated without RTA",
+                    f"compare_configs_{algo}_{rta}",
+                    figures.plot_config_comparison(curves, algo, rta, eval_rta=False, plan=plan),
+                )
+            with_rta = by_algo[by_algo["rta"] != "none"]
+            for config in ordered("config", with_rta["config"]):
+                per_env = with_rta[with_rta["config"] == config].groupby("env")["rta"].nunique()
+                if per_env.max() < 2:
+                    continue
+                save(
+                    f"RTA approaches side by side: {display_name('algo', algo)}, "
+                    f"{display_name('config', config)}, evaluated without RTA",
+                    f"compare_rtas_{algo}_{config}",
+                    figures.plot_rta_comparison(curves, algo, config, eval_rta=False, plan=plan),
+                )
+    if not iqm.empty:
+        without_iqm = iqm[~iqm["eval_rta"].astype(bool)]
+        for env in ordered("env", without_iqm["env"]):
+            for algo in ordered("algo", without_iqm.loc[without_iqm["env"] == env, "algo"]):
+                save(
+                    f"Final IQM per RTA approach and configuration: "
+                    f"{display_name('algo', algo)} {display_name('env', env)}, without RTA",
+                    f"iqm_{algo}_{env}",
+                    figures.plot_iqm_intervals(iqm, env, algo, eval_rta=False),
+                )
+    return entries
+
+
+def _index_text(
+    rows: pd.DataFrame,
+    summary: pd.DataFrame,
+    dependence: Sequence[stats.DependenceResult],
+    plan: stats.SeedPlan,
+    settings: ReportSettings,
+    sections: dict[str, list[_Entry]],
+) -> str:
+    from rta_ablation import __version__
+
+    n_runs = len(rows[["env", "algo", "rta", "config", "seed"]].drop_duplicates())
+    lines = [
+        "# RTA ablation report",
+        "",
+        f"- rows: {len(rows)} evaluation episodes of {n_runs} runs "
+        f"(preset: {', '.join(sorted(set(rows['preset']))) or '-'})",
+        f"- bootstrap: seed {settings.seed}, {settings.reps} resamples, 95% intervals",
+        "- planned seeds: "
+        + ", ".join(
+            f"{display_name('env', e)} {display_name('algo', a)} {n}"
+            for (e, a), n in sorted(plan.counts.items())
+        ),
+        f"- dependence rule: {settings.rule.describe()}",
+        f"- paper values shown: {'yes' if settings.compare_paper else 'no'}",
+        f"- rta-ablation {__version__}",
+        "",
+        "## Completeness",
+        "",
+    ]
+    partial = summary[~summary["complete"].astype(bool)] if not summary.empty else summary
+    if partial.empty:
+        lines.append("Every final-evaluation cell has all planned seeds.")
+    else:
+        lines.append(
+            f"{tables.PARTIAL_MARKER} {len(partial)} cell(s) have fewer seeds than planned; "
+            "their rows average only the seeds present and are marked in every table:"
+        )
+        lines.append("")
+        for r in partial.itertuples(index=False):
+            lines.append(
+                f"- {_group_title(r.env, r.rta, r.algo)}, {display_name('config', r.config)}, "
+                f"RTA {'on' if r.eval_rta else 'off'}: {r.n_seeds}/{r.planned_seeds} seeds"
+                + (f" (missing {r.missing_seeds})" if r.missing_seeds else "")
+            )
+    flagged = [r for r in dependence if r.dependent]
+    lines += ["", f"Experiments flagged dependent on the RTA: {len(flagged)}", ""]
+    lines += [
+        f"- {_group_title(r.env, r.rta, r.algo)}, {display_name('config', r.config)}"
+        for r in flagged
+    ]
+    for title, entries in sections.items():
+        lines += ["", f"## {title}", ""]
+        if not entries:
+            lines.append("(none: no rows for this part)")
+        for entry in entries:
+            links = " · ".join(f"[{name}]({path})" for name, path in entry.links)
+            lines.append(f"- {entry.title}: {links}")
+            if entry.image:
+                lines += ["", f"  ![{entry.title}]({entry.image})", ""]
+    lines += [
+        "",
+        "## Data",
+        "",
+        "- [summary.csv](summary.csv) · [dependence.csv](dependence.csv) · [iqm.csv](iqm.csv) · "
+        "[poi.csv](poi.csv) · [aggregate_success.csv](aggregate_success.csv) · "
+        "[training_curves.csv](training_curves.csv)",
+        "- [tables.tex](tables/tables.tex): every LaTeX table in one document",
+        "",
+    ]
+    return "\n".join(lines)

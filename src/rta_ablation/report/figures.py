@@ -1,0 +1,287 @@
+"""Report figures (matplotlib, imported lazily): training curves and comparisons, PNG and PDF."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from rta_ablation.report.names import CONFIG_ORDER, RTA_ORDER, display_name, ordered
+from rta_ablation.report.stats import SeedPlan
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+METRIC_LABELS: dict[str, str] = {"return": "average return", "success": "average success"}
+PANEL_WIDTH_IN = 5.0
+PANEL_HEIGHT_IN = 3.2
+
+
+def plot_training_curves(
+    curves: pd.DataFrame, env: str, rta: str, algo: str, *, plan: SeedPlan | None = None
+) -> Figure:
+    """The paper's 4-panel figure: return and success, evaluated with and without the RTA.
+
+    One curve per configuration: mean over seeds with its 95% band (`stats.training_curves`).
+
+    Args:
+        curves: output of `stats.training_curves` (metrics "return" and "success").
+        env, rta, algo: the experiment group.
+        plan: planned seeds, to label curves with fewer seeds "n/N seeds".
+    """
+    part = curves[(curves["env"] == env) & (curves["rta"] == rta) & (curves["algo"] == algo)]
+    modes = [m for m in (True, False) if m in set(part["eval_rta"])]
+    panels = [
+        [(part[part["eval_rta"] == mode], metric, _mode_title(mode)) for metric in METRIC_LABELS]
+        for mode in modes
+    ]
+    title = f"{display_name('algo', algo)}, {display_name('env', env)}, {display_name('rta', rta)}"
+    planned = plan.planned(env, algo) if plan else 0
+    return _curve_grid(panels, hue="config", title=title, planned={env: planned})
+
+
+def plot_config_comparison(
+    curves: pd.DataFrame,
+    algo: str,
+    rta: str,
+    *,
+    eval_rta: bool = False,
+    plan: SeedPlan | None = None,
+) -> Figure:
+    """Configurations side by side: one row of (return, success) panels per env.
+
+    The paper's configuration figure uses PPO, explicit simplex, evaluated without the RTA.
+
+    Args:
+        curves: output of `stats.training_curves`.
+        algo, rta: the algorithm and RTA approach.
+        eval_rta: compare the evaluations with (True) or without (False) the RTA.
+        plan: planned seeds, to label curves with fewer seeds.
+    """
+    part = curves[
+        (curves["algo"] == algo) & (curves["rta"] == rta) & (curves["eval_rta"] == eval_rta)
+    ]
+    envs = ordered("env", part["env"])
+    panels = [
+        [(part[part["env"] == env], metric, display_name("env", env)) for metric in METRIC_LABELS]
+        for env in envs
+    ]
+    title = (
+        f"Configurations: {display_name('algo', algo)}, {display_name('rta', rta)}, "
+        f"{_mode_title(eval_rta)}"
+    )
+    planned = {env: plan.planned(env, algo) if plan else 0 for env in envs}
+    return _curve_grid(panels, hue="config", title=title, planned=planned)
+
+
+def plot_rta_comparison(
+    curves: pd.DataFrame,
+    algo: str,
+    config: str,
+    *,
+    eval_rta: bool = False,
+    plan: SeedPlan | None = None,
+) -> Figure:
+    """RTA approaches side by side: one row of (return, success) panels per env.
+
+    Only envs studied with at least two RTA approaches appear.
+
+    The paper's approach figure uses PPO, RTA punishment, evaluated without the RTA.
+
+    Args:
+        curves: output of `stats.training_curves`.
+        algo, config: the algorithm and configuration.
+        eval_rta: compare the evaluations with (True) or without (False) the RTA.
+        plan: planned seeds, to label curves with fewer seeds.
+    """
+    part = curves[
+        (curves["algo"] == algo)
+        & (curves["config"] == config)
+        & (curves["eval_rta"] == eval_rta)
+        & (curves["rta"] != "none")
+    ]
+    approaches = part.groupby("env")["rta"].nunique()
+    envs = ordered("env", (str(e) for e, n in approaches.items() if n >= 2))
+    panels = [
+        [(part[part["env"] == env], metric, display_name("env", env)) for metric in METRIC_LABELS]
+        for env in envs
+    ]
+    title = (
+        f"RTA approaches: {display_name('algo', algo)}, {display_name('config', config)}, "
+        f"{_mode_title(eval_rta)}"
+    )
+    planned = {env: plan.planned(env, algo) if plan else 0 for env in envs}
+    return _curve_grid(panels, hue="rta", title=title, planned=planned)
+
+
+def plot_iqm_intervals(iqm: pd.DataFrame, env: str, algo: str, *, eval_rta: bool = False) -> Figure:
+    """Final IQM with its 95% interval per RTA approach × configuration (return, success).
+
+    Args:
+        iqm: output of `stats.iqm_table`.
+        env, algo: the env and algorithm.
+        eval_rta: the evaluations with (True) or without (False) the RTA.
+    """
+    part = iqm[(iqm["env"] == env) & (iqm["algo"] == algo) & (iqm["eval_rta"] == eval_rta)]
+    labels = [
+        (rta, config)
+        for rta in ordered("rta", part["rta"])
+        for config in ordered("config", part[part["rta"] == rta]["config"])
+    ]
+    from matplotlib.ticker import MaxNLocator
+
+    fig, axes = _new_figure(1, 2, (2 * PANEL_WIDTH_IN, 0.8 + 0.28 * max(len(labels), 1)))
+    for ax, metric in zip(axes[0], METRIC_LABELS, strict=True):
+        for y, (rta, config) in enumerate(labels):
+            sel = part[(part["rta"] == rta) & (part["config"] == config)]
+            sel = sel[sel["metric"] == metric]
+            if sel.empty:
+                continue
+            r = sel.iloc[0]
+            err = np.array([[r["iqm"] - r["lower"]], [r["upper"] - r["iqm"]]], dtype=float)
+            ax.errorbar(
+                [r["iqm"]],
+                [y],
+                xerr=np.nan_to_num(err),
+                fmt="o",
+                color=_color("config", config),
+                capsize=3,
+            )
+        ax.set_yticks(range(len(labels)))
+        ax.set_yticklabels(
+            [f"{display_name('rta', r)} / {display_name('config', c)}" for r, c in labels],
+            fontsize=7,
+        )
+        ax.invert_yaxis()
+        for y in range(1, len(labels)):
+            if labels[y][0] != labels[y - 1][0]:
+                ax.axhline(y - 0.5, color="0.6", lw=0.6)
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+        ax.set_xlabel(f"IQM final {metric} (95% CI)")
+        ax.grid(axis="x", alpha=0.3)
+    for ax in axes[0][1:]:
+        ax.set_yticklabels([])
+    fig.suptitle(
+        f"Final IQM: {display_name('algo', algo)}, {display_name('env', env)}, "
+        f"{_mode_title(eval_rta)}"
+    )
+    return fig
+
+
+def save_figure(fig: Figure, stem: str | Path, dpi: int = 150) -> tuple[Path, Path]:
+    """Write a figure as PNG and PDF (without creation dates, so reruns give the same PDF).
+
+    Args:
+        fig: the figure.
+        stem: output path without suffix.
+        dpi: PNG resolution.
+
+    Returns:
+        Paths of the PNG and the PDF.
+    """
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    png, pdf = stem.with_suffix(".png"), stem.with_suffix(".pdf")
+    fig.savefig(png, dpi=dpi, metadata={"Software": None})
+    fig.savefig(pdf, metadata={"CreationDate": None, "Producer": None, "Creator": None})
+    return png, pdf
+
+
+def _new_figure(nrows: int, ncols: int, size: tuple[float, float]) -> tuple[Figure, np.ndarray]:
+    """A figure not tied to pyplot (no global state, no GUI backend needed)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    return fig, np.asarray(axes)
+
+
+def _curve_grid(
+    panels: Sequence[Sequence[tuple[pd.DataFrame, str, str]]],
+    *,
+    hue: str,
+    title: str,
+    planned: dict[str, int],
+) -> Figure:
+    """Rows × columns of curve panels; one line and band per value of `hue`."""
+    nrows = max(len(panels), 1)
+    fig, axes = _new_figure(nrows, 2, (2 * PANEL_WIDTH_IN, PANEL_HEIGHT_IN * nrows + 0.6))
+    labels = _hue_labels(panels, hue, planned)
+    handles: dict[str, Any] = {}
+    letters = iter("abcdefghijklmnopqrstuvwxyz")
+    for r, row in enumerate(panels):
+        for c, (data, metric, row_title) in enumerate(row):
+            ax: Axes = axes[r][c]
+            sel = data[data["metric"] == metric]
+            for name in ordered(hue, sel[hue]):
+                curve = sel[sel[hue] == name].sort_values("timestep")
+                color = _color(hue, name)
+                x = curve["timestep"].to_numpy(dtype=float)
+                (line,) = ax.plot(x, curve["mean"].to_numpy(dtype=float), color=color, lw=1.5)
+                ax.fill_between(
+                    x,
+                    curve["lower"].to_numpy(dtype=float),
+                    curve["upper"].to_numpy(dtype=float),
+                    color=color,
+                    alpha=0.2,
+                    lw=0,
+                )
+                handles.setdefault(labels[name], line)
+            ax.set_title(f"({next(letters)}) {row_title}: {METRIC_LABELS[metric]}", fontsize=9)
+            ax.set_xlabel("timestep")
+            ax.set_ylabel(metric)
+            ax.grid(alpha=0.3)
+            if metric == "success":
+                ax.set_ylim(-0.05, 1.05)
+    if not panels:
+        axes[0][0].text(0.5, 0.5, "no training evaluations", ha="center", va="center")
+    if handles:
+        fig.legend(
+            list(handles.values()),
+            list(handles),
+            loc="outside lower center",
+            ncols=min(len(handles), 3),
+            fontsize=8,
+        )
+    fig.suptitle(title + " (mean over seeds, 95% CI)", fontsize=10)
+    return fig
+
+
+def _mode_title(eval_rta: bool) -> str:
+    return "evaluated with RTA" if eval_rta else "evaluated without RTA"
+
+
+def _hue_labels(
+    panels: Sequence[Sequence[tuple[pd.DataFrame, str, str]]], hue: str, planned: dict[str, int]
+) -> dict[str, str]:
+    """Legend label per curve name, with "n/N seeds" when any panel has fewer than planned."""
+    counts: dict[str, list[tuple[int, int]]] = {}
+    for row in panels:
+        for data, _, _ in row:
+            for (name, env), group in data.groupby([hue, "env"]):
+                counts.setdefault(str(name), []).extend(
+                    (int(n), planned.get(str(env), 0)) for n in group["n_seeds"]
+                )
+    labels = {}
+    for name, pairs in counts.items():
+        label = display_name(hue, name)
+        short = [(n, p) for n, p in pairs if p and n < p]
+        if short:
+            least = min(n for n, _ in short)
+            most = max(n for n, _ in pairs)
+            seeds = f"{least}" if least == most else f"{least}–{most}"
+            label += f" ({seeds}/{max(p for _, p in pairs)} seeds)"
+        labels[name] = label
+    return labels
+
+
+def _color(kind: str, name: str) -> tuple[float, float, float, float]:
+    from matplotlib import colormaps
+
+    order = CONFIG_ORDER if kind == "config" else RTA_ORDER
+    index = order.index(name) if name in order else len(order) + sum(map(ord, name)) % 5
+    return tuple(colormaps["tab10"](index % 10))  # type: ignore[return-value]

@@ -1,0 +1,164 @@
+"""The `train` and `evaluate` subcommands of `rta-ablate`."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from rta_ablation.envs.interface import InvalidParameterError
+from rta_ablation.envs.registration import ENV_IDS
+from rta_ablation.rta.base import RTAConfigError
+from rta_ablation.training.algorithms import ALGORITHMS
+from rta_ablation.training.config import TrainingConfigError
+from rta_ablation.training.configurations import CONFIGURATIONS
+from rta_ablation.training.evaluation import summarize
+from rta_ablation.training.factory import rta_choices
+from rta_ablation.training.run import (
+    FINAL_EVAL_FILE,
+    RunExistsError,
+    RunSpec,
+    evaluate_run,
+    load_run_config,
+    rows_to_csv,
+    train,
+)
+
+_USER_ERRORS = (TrainingConfigError, RTAConfigError, InvalidParameterError, RunExistsError)
+
+
+def register(subparsers: Any) -> None:
+    """Add the `train` and `evaluate` subcommands to an argparse subparsers object."""
+    tr = subparsers.add_parser(
+        "train",
+        help="train one (env, algo, RTA, configuration, seed, preset) run",
+        description="Train one run and write its folder (config, provenance, evaluation "
+        "rows, model, TensorBoard log) atomically under --out.",
+    )
+    tr.add_argument("--env", required=True, help=f"one of {', '.join(ENV_IDS)}")
+    tr.add_argument("--algo", required=True, help=f"one of {', '.join(ALGORITHMS)}")
+    tr.add_argument(
+        "--rta", default="none", help=f"one of {', '.join(rta_choices())} (default: none)"
+    )
+    tr.add_argument("--config", required=True, help=f"one of {', '.join(CONFIGURATIONS)}")
+    tr.add_argument("--seed", required=True, type=int, help="training seed")
+    tr.add_argument(
+        "--preset", default="sb3", help="sb3, spinup or a preset YAML path (default: sb3)"
+    )
+    tr.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/runs"),
+        help="folder receiving the run folder (default: results/runs)",
+    )
+    tr.add_argument("--name", help="run folder name (default: derived from the run)")
+    tr.add_argument("--total-steps", type=int, help="training budget (env steps)")
+    tr.add_argument("--eval-every", type=int, help="env steps between evaluations")
+    tr.add_argument("--eval-episodes", type=int, help="episodes per mode per evaluation")
+    tr.add_argument("--final-episodes", type=int, help="episodes per mode after training")
+    tr.add_argument(
+        "--punish",
+        help="comma-separated safety components to punish ('' for none; default: the "
+        "configuration's)",
+    )
+    tr.add_argument("--rta-profile", help="filter design profile (default: paper)")
+    tr.add_argument("--threads", type=int, help="torch threads (default: 1)")
+    tr.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key, e.g. --set ppo.n_steps=512 (repeatable; YAML values)",
+    )
+    tr.set_defaults(handler=run_train)
+
+    ev = subparsers.add_parser(
+        "evaluate",
+        help="re-run the final evaluation of a saved run",
+        description="Re-run the final evaluation of RUN_DIR's model with and without its "
+        "RTA, print a summary and compare with the stored final_eval.csv.",
+    )
+    ev.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    ev.add_argument("--episodes", type=int, help="episodes per mode (default: the run's)")
+    ev.add_argument("--out", type=Path, help="write the rows to this new CSV file")
+    ev.set_defaults(handler=run_evaluate)
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    overrides: dict[str, Any] = {}
+    shortcuts = {
+        "total_steps": "total_timesteps",
+        "eval_every": "evaluation.every",
+        "eval_episodes": "evaluation.episodes",
+        "final_episodes": "evaluation.final_episodes",
+        "rta_profile": "rta_profile",
+        "threads": "torch_threads",
+    }
+    for attr, key in shortcuts.items():
+        value = getattr(args, attr)
+        if value is not None:
+            overrides[key] = value
+    if args.punish is not None:
+        overrides["punished"] = [name for name in args.punish.split(",") if name]
+    for item in args.set:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise TrainingConfigError(f"--set expects KEY=VALUE, got {item!r}")
+        overrides[key] = yaml.safe_load(text)
+    return overrides
+
+
+def _setup_logging() -> None:
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+
+
+def run_train(args: argparse.Namespace) -> int:
+    """Handle `rta-ablate train`; returns the exit code (2 for bad input)."""
+    _setup_logging()
+    try:
+        spec = RunSpec(
+            env=args.env,
+            algo=args.algo,
+            rta=args.rta,
+            config=args.config,
+            seed=args.seed,
+            preset=args.preset,
+            out_dir=args.out,
+            name=args.name,
+            overrides=_overrides(args),
+        )
+        result = train(spec)
+    except _USER_ERRORS as err:
+        print(f"rta-ablate train: error: {err}", file=sys.stderr)
+        return 2
+    print(result.run_dir)
+    return 0
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    """Handle `rta-ablate evaluate`; returns the exit code (2 for bad input)."""
+    _setup_logging()
+    try:
+        if args.out is not None and args.out.exists():
+            raise RunExistsError(f"{args.out} exists already; choose a new file")
+        rows = evaluate_run(args.run_dir, episodes=args.episodes)
+        config = load_run_config(args.run_dir)
+    except _USER_ERRORS as err:
+        print(f"rta-ablate evaluate: error: {err}", file=sys.stderr)
+        return 2
+    components = tuple(rows[0].components) if rows else ()
+    text = rows_to_csv(rows, components)
+    for key, value in summarize(rows).items():
+        print(f"{key}: {value:.6g}")
+    stored = args.run_dir / FINAL_EVAL_FILE
+    if args.episodes is None or args.episodes == config.evaluation.final_episodes:
+        same = stored.is_file() and stored.read_text(encoding="utf-8") == text
+        print(f"identical to {FINAL_EVAL_FILE}: {'yes' if same else 'no'}")
+    if args.out is not None:
+        args.out.write_text(text, encoding="utf-8")
+    return 0

@@ -1,0 +1,62 @@
+"""Find and load the hyperparameter presets (configs/presets/<algo>_<env>_<name>.yaml)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from rta_ablation.training.config import Preset, TrainingConfigError, load_yaml
+
+PRESETS_ENV_VAR = "RTA_ABLATION_PRESETS"
+"""Environment variable naming a folder of presets that replaces configs/presets/."""
+
+
+def presets_dir() -> Path:
+    """The presets folder: $RTA_ABLATION_PRESETS, else the repository's configs/presets/."""
+    override = os.environ.get(PRESETS_ENV_VAR)
+    if override:
+        return Path(override)
+    # src/rta_ablation/training/presets.py -> the repository root is three levels up.
+    return Path(__file__).resolve().parents[3] / "configs" / "presets"
+
+
+def preset_file(algo: str, env: str, name: str) -> Path:
+    """Where the preset `name` of `algo` on `env` lives."""
+    return presets_dir() / f"{algo}_{env}_{name}.yaml"
+
+
+def available_presets(algo: str, env: str) -> tuple[str, ...]:
+    """Preset names found for `algo` on `env`."""
+    folder = presets_dir()
+    prefix = f"{algo}_{env}_"
+    if not folder.is_dir():
+        return ()
+    return tuple(sorted(p.stem[len(prefix) :] for p in folder.glob(f"{prefix}*.yaml")))
+
+
+def _is_path(name: str) -> bool:
+    return name.endswith((".yaml", ".yml")) or os.sep in name
+
+
+def load_preset(name: str, algo: str, env: str) -> tuple[Preset, Path]:
+    """Load a preset by name (or by path to a YAML file) and check it fits `algo` and `env`.
+
+    Raises:
+        TrainingConfigError: unknown preset (listing the available ones), unknown keys, or
+            a preset written for another algorithm or env.
+    """
+    path = Path(name) if _is_path(name) else preset_file(algo, env, name)
+    if not path.is_file():
+        if _is_path(name):
+            raise TrainingConfigError(f"preset file {path} does not exist")
+        found = available_presets(algo, env)
+        raise TrainingConfigError(
+            f"unknown preset {name!r} for {algo} on {env}; valid presets: {list(found)} "
+            f"(looked in {presets_dir()}; set ${PRESETS_ENV_VAR} or pass a YAML path)"
+        )
+    preset: Preset = load_yaml(Preset, path)
+    if preset.algo != algo or preset.env != env:
+        raise TrainingConfigError(
+            f"preset {path} is for {preset.algo} on {preset.env}, not {algo} on {env}"
+        )
+    return preset, path

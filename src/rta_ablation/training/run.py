@@ -1,0 +1,425 @@
+"""One training run: resolve its config, train, evaluate, and write its folder atomically."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import logging
+import os
+import platform
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import torch
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from rta_ablation.envs.registration import make_env
+from rta_ablation.experiment.rows import EPISODE_COLUMNS, EpisodeRow
+from rta_ablation.training.algorithms import build_model, check_algo, load_model
+from rta_ablation.training.config import (
+    RunConfig,
+    TrainingConfigError,
+    apply_overrides,
+    dump_yaml,
+    load_yaml,
+)
+from rta_ablation.training.configurations import (
+    get_configuration,
+    learning_components,
+    resolve_punished,
+)
+from rta_ablation.training.evaluation import Evaluator, PeriodicEvaluation, RunLabels
+from rta_ablation.training.factory import (
+    check_env_name,
+    check_rta,
+    make_run_env,
+    make_train_env,
+    reward_terms,
+)
+from rta_ablation.training.presets import load_preset
+from rta_ablation.training.sb3_hooks import TransitionRewriter
+
+logger = logging.getLogger(__name__)
+
+CONFIG_FILE = "config.yaml"
+PROVENANCE_FILE = "provenance.json"
+TRAIN_EVAL_FILE = "train_eval.csv"
+FINAL_EVAL_FILE = "final_eval.csv"
+MODEL_FILE = "model.zip"
+TENSORBOARD_DIR = "tensorboard"
+
+_IDENTITY_KEYS = ("env", "algo", "rta", "configuration", "seed", "preset")
+_VERSIONED_PACKAGES = (
+    "rta-ablation",
+    "stable-baselines3",
+    "gymnasium",
+    "torch",
+    "numpy",
+    "scipy",
+    "osqp",
+)
+
+
+class RunExistsError(FileExistsError):
+    """The run folder already exists; finished runs are never overwritten."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What to train: one (env, algo, RTA, configuration, seed, preset).
+
+    Attributes:
+        env: env short name.
+        algo: "ppo" or "sac".
+        rta: filter name, or "none".
+        config: configuration name.
+        seed: training seed.
+        preset: preset name ("sb3", "spinup") or path to a preset YAML file.
+        out_dir: folder that receives the run folder.
+        name: run folder name; None means `RunConfig.run_name`.
+        overrides: dotted-key changes to the resolved config, e.g.
+            `{"total_timesteps": 10_000, "ppo.n_steps": 512, "punished": ["unsafe"]}`.
+    """
+
+    env: str
+    algo: str
+    rta: str = "none"
+    config: str = "baseline"
+    seed: int = 1630
+    preset: str = "sb3"
+    out_dir: Path = Path("results/runs")
+    name: str | None = None
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """Where and how a run was produced (provenance.json).
+
+    Attributes:
+        versions: installed version of each package that can change results.
+        git_commit: commit of the source tree, None outside a git checkout.
+        git_dirty: the source tree had uncommitted changes to tracked files.
+        host: host name.
+        platform: OS and machine.
+        python: Python version.
+        started: start time (UTC, ISO 8601).
+        finished: end time (UTC, ISO 8601).
+        wall_time_s: total wall time (s).
+        train_time_s: wall time of training without the evaluations in it (s).
+        eval_time_s: wall time of all evaluations (s).
+        timesteps: environment steps trained.
+        steps_per_s: `timesteps / train_time_s`.
+        torch_threads: torch intra-op threads.
+        preset_file: the preset YAML the hyperparameters came from.
+        learning_components: reward components summed into the learning reward.
+    """
+
+    versions: dict[str, str]
+    git_commit: str | None
+    git_dirty: bool | None
+    host: str
+    platform: str
+    python: str
+    started: str
+    finished: str
+    wall_time_s: float
+    train_time_s: float
+    eval_time_s: float
+    timesteps: int
+    steps_per_s: float
+    torch_threads: int
+    preset_file: str
+    learning_components: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """A finished run.
+
+    Attributes:
+        run_dir: its folder.
+        config: its resolved config.
+        train_rows: evaluation episodes during training.
+        final_rows: evaluation episodes after training.
+        provenance: how it was produced.
+    """
+
+    run_dir: Path
+    config: RunConfig
+    train_rows: tuple[EpisodeRow, ...]
+    final_rows: tuple[EpisodeRow, ...]
+    provenance: Provenance
+
+
+def resolve_config(spec: RunSpec) -> tuple[RunConfig, Path]:
+    """The complete config of `spec` and the preset file it came from.
+
+    Every name is checked here, before anything trains.
+
+    Raises:
+        TrainingConfigError: unknown env, algorithm, configuration, RTA, preset or key; a
+            configuration that trains with an RTA given none; invalid punished components.
+    """
+    check_env_name(spec.env)
+    check_algo(spec.algo)
+    configuration = get_configuration(spec.config)
+    identity = [key for key in spec.overrides if key.split(".")[0] in _IDENTITY_KEYS]
+    if identity:
+        raise TrainingConfigError(
+            f"override(s) {identity} change the run's identity; set them as RunSpec fields "
+            "(env, algo, rta, config, seed, preset)"
+        )
+    preset, path = load_preset(spec.preset, spec.algo, spec.env)
+    config = RunConfig(
+        env=spec.env,
+        algo=spec.algo,
+        rta=spec.rta,
+        configuration=configuration.name,
+        seed=spec.seed,
+        preset=preset.name,
+        total_timesteps=preset.total_timesteps,
+        evaluation=preset.evaluation,
+        ppo=preset.ppo,
+        sac=preset.sac,
+    )
+    config = apply_overrides(config, spec.overrides)
+    return _complete(config), path
+
+
+def _complete(config: RunConfig) -> RunConfig:
+    """Check the names of `config` and fill in its punished components."""
+    check_env_name(config.env)
+    check_algo(config.algo)
+    configuration = get_configuration(config.configuration)
+    check_rta(config)
+    terms = reward_terms(make_env(config.env, **config.env_overrides))
+    punished = resolve_punished(configuration, terms, config.punished)
+    return dataclasses.replace(config, punished=punished)
+
+
+@dataclass
+class Learner:
+    """A run's model wired to its training env and transition-rewriting callback.
+
+    Attributes:
+        config: the resolved run config.
+        model: the SB3 model (seeded, untrained).
+        rewriter: the callback that writes the configuration's transitions; pass it to
+            every `model.learn` call.
+        train_env: the training env (under SB3's Monitor and DummyVecEnv).
+        components: the reward components of the learning reward.
+    """
+
+    config: RunConfig
+    model: BaseAlgorithm
+    rewriter: TransitionRewriter
+    train_env: gym.Env[Any, Any]
+    components: tuple[str, ...]
+
+
+def build_learner(config: RunConfig) -> Learner:
+    """Build the model, training env and rewriting callback of `config` (nothing is written).
+
+    Raises:
+        TrainingConfigError: bad names in `config`.
+    """
+    config = _complete(config)
+    assert config.punished is not None
+    configuration = get_configuration(config.configuration)
+    torch.set_num_threads(config.torch_threads)
+    train_env = make_train_env(config)
+    components = learning_components(reward_terms(train_env), config.punished)
+    model = build_model(config, DummyVecEnv([lambda: Monitor(train_env)]))
+    rewriter = TransitionRewriter(components, configuration.corrected_action)
+    return Learner(config, model, rewriter, train_env, components)
+
+
+def train(spec: RunSpec) -> RunResult:
+    """Train, evaluate and save the run `spec` into `spec.out_dir / name`.
+
+    Raises:
+        TrainingConfigError: bad input (see `resolve_config`), before training starts.
+        RunExistsError: the run folder exists already.
+    """
+    config, preset_path = resolve_config(spec)
+    run_dir = Path(spec.out_dir) / (spec.name or config.run_name)
+    return train_config(config, run_dir, preset_file=str(preset_path))
+
+
+def train_config(config: RunConfig, run_dir: Path, preset_file: str = "") -> RunResult:
+    """Train the fully specified run `config` into the new folder `run_dir`.
+
+    The folder is built beside `run_dir` under a temporary name and renamed when complete,
+    so `run_dir` exists only for finished runs.
+
+    Raises:
+        TrainingConfigError: bad names in `config`, before training starts.
+        RunExistsError: `run_dir` exists already.
+    """
+    config = _complete(config)
+    if run_dir.exists():
+        raise RunExistsError(f"run folder {run_dir} exists already; finished runs are kept")
+    learner = build_learner(config)
+    model = learner.model
+    eval_env = make_run_env(config, rta_enabled=True)
+
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.partial-", dir=run_dir.parent))
+    # mkdtemp makes the folder private; a finished run folder is as readable as any other.
+    tmp.chmod(0o755)
+    started = datetime.now(timezone.utc)
+    t0 = time.perf_counter()
+    logger.info("training %s (%d steps) in %s", run_dir.name, config.total_timesteps, tmp)
+    try:
+        dump_yaml(config, tmp / CONFIG_FILE)
+        model.set_logger(configure(str(tmp / TENSORBOARD_DIR), ["tensorboard"]))
+        evaluator = Evaluator(eval_env, RunLabels.of(config), config.evaluation.seed_offset)
+        periodic = PeriodicEvaluation(
+            evaluator,
+            every=config.evaluation.every,
+            episodes=config.evaluation.episodes,
+            total_timesteps=config.total_timesteps,
+            at_start=config.evaluation.at_start,
+        )
+        model.learn(config.total_timesteps, callback=CallbackList([learner.rewriter, periodic]))
+        learn_s = time.perf_counter() - t0
+        train_s = learn_s - evaluator.seconds
+        final_rows = evaluator.evaluate(
+            model, "final", model.num_timesteps, config.evaluation.final_episodes
+        )
+        model.save(tmp / MODEL_FILE)
+        model.logger.close()
+        write_rows(tmp / TRAIN_EVAL_FILE, periodic.rows, evaluator.components)
+        write_rows(tmp / FINAL_EVAL_FILE, final_rows, evaluator.components)
+        wall_s = time.perf_counter() - t0
+        provenance = Provenance(
+            versions=package_versions(),
+            **git_state(),
+            host=socket.gethostname(),
+            platform=platform.platform(),
+            python=sys.version.split()[0],
+            started=started.isoformat(),
+            finished=datetime.now(timezone.utc).isoformat(),
+            wall_time_s=wall_s,
+            train_time_s=train_s,
+            eval_time_s=evaluator.seconds,
+            timesteps=model.num_timesteps,
+            steps_per_s=model.num_timesteps / max(train_s, 1e-9),
+            torch_threads=config.torch_threads,
+            preset_file=preset_file,
+            learning_components=learner.components,
+        )
+        (tmp / PROVENANCE_FILE).write_text(
+            json.dumps(dataclasses.asdict(provenance), indent=2) + "\n", encoding="utf-8"
+        )
+        if run_dir.exists():
+            raise RunExistsError(f"run folder {run_dir} appeared during training; kept it")
+        os.rename(tmp, run_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    logger.info(
+        "finished %s: %.0fs wall, %.0f steps/s -> %s",
+        run_dir.name,
+        wall_s,
+        provenance.steps_per_s,
+        run_dir,
+    )
+    return RunResult(run_dir, config, tuple(periodic.rows), tuple(final_rows), provenance)
+
+
+def load_run_config(run_dir: Path) -> RunConfig:
+    """The resolved config saved in a run folder."""
+    config: RunConfig = load_yaml(RunConfig, Path(run_dir) / CONFIG_FILE)
+    return config
+
+
+def evaluate_run(run_dir: Path, episodes: int | None = None) -> list[EpisodeRow]:
+    """Re-run the final evaluation of the model saved in `run_dir` (nothing is written).
+
+    Args:
+        run_dir: a finished run folder.
+        episodes: episodes per mode; None means the run's `evaluation.final_episodes`.
+    """
+    run_dir = Path(run_dir)
+    if not (run_dir / MODEL_FILE).is_file():
+        raise TrainingConfigError(f"{run_dir} is not a finished run folder (no {MODEL_FILE})")
+    config = _complete(load_run_config(run_dir))
+    torch.set_num_threads(config.torch_threads)
+    eval_env = make_run_env(config, rta_enabled=True)
+    model = load_model(config, run_dir / MODEL_FILE)
+    evaluator = Evaluator(eval_env, RunLabels.of(config), config.evaluation.seed_offset)
+    count = config.evaluation.final_episodes if episodes is None else episodes
+    return evaluator.evaluate(model, "final", model.num_timesteps, count)
+
+
+def row_columns(components: Sequence[str]) -> list[str]:
+    """CSV columns of an episode table with these reward components."""
+    return [*EPISODE_COLUMNS, *(f"return_{name}" for name in components)]
+
+
+def rows_to_csv(rows: Sequence[EpisodeRow], components: Sequence[str]) -> str:
+    """CSV text of episode rows (floats written exactly, as `repr`)."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=row_columns(components), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow(row.to_dict())
+    return buffer.getvalue()
+
+
+def write_rows(path: Path, rows: Sequence[EpisodeRow], components: Sequence[str]) -> None:
+    """Write episode rows as CSV."""
+    path.write_text(rows_to_csv(rows, components), encoding="utf-8")
+
+
+def package_versions() -> dict[str, str]:
+    """Installed versions of the packages that can change results."""
+    versions = {}
+    for name in _VERSIONED_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def git_state() -> dict[str, Any]:
+    """`git_commit` and `git_dirty` of the source tree (None outside a git checkout)."""
+    here = str(Path(__file__).resolve().parent)
+    try:
+        commit = subprocess.run(
+            ["git", "-C", here, "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "-C", here, "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return {"git_commit": None, "git_dirty": None}
+    return {"git_commit": commit, "git_dirty": bool(status.strip())}

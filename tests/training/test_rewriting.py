@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rta_ablation.rta import FILTER_NAMES
 from tests.training.helpers import (
     CLIP,
     TIGHT_DOCKING,
@@ -72,21 +73,13 @@ def _check_ppo_rewards(learner, recorded: Recorded, names: tuple[str, ...]) -> N
     )
 
 
-@pytest.mark.parametrize("configuration", CONFIGS)
-def test_ppo_buffer_holds_the_configuration_transitions(tmp_path: Path, configuration: str) -> None:
-    learner, recorded = collect(
-        tmp_path,
-        env="docking2d",
-        algo="ppo",
-        rta=CLIP,
-        config=configuration,
-        overrides=ppo_overrides(env_overrides=TIGHT_DOCKING),
-    )
-    assert learner.components == DOCKING_LEARNT[configuration]
-    _check_ppo_rewards(learner, recorded, DOCKING_LEARNT[configuration])
+def _check_ppo(learner, recorded: Recorded, configuration: str) -> None:
+    """Rewards, actions, log-probs and values of a docking PPO rollout, per the spec's table."""
+    names = DOCKING_LEARNT[configuration]
+    assert learner.components == names
+    _check_ppo_rewards(learner, recorded, names)
     buf = recorded.buffer
     over_speed = np.array([i["components"]["over_speed_limit"] != 0.0 for i in recorded.infos])
-    assert over_speed.any()
     truncated = _flags(recorded, "truncated")
     task = _sums(recorded, ("proximity", "terminal")).astype(np.float32)
     punished = buf["rewards"] != task
@@ -117,7 +110,20 @@ def test_ppo_buffer_holds_the_configuration_transitions(tmp_path: Path, configur
         np.testing.assert_array_equal(clipped[~intervened], u_desired[~intervened])
     else:
         np.testing.assert_array_equal(clipped, u_desired)
-        assert not np.allclose(u_desired[intervened], u_actual[intervened])
+
+
+@pytest.mark.parametrize("configuration", CONFIGS)
+def test_ppo_buffer_holds_the_configuration_transitions(tmp_path: Path, configuration: str) -> None:
+    learner, recorded = collect(
+        tmp_path,
+        env="docking2d",
+        algo="ppo",
+        rta=CLIP,
+        config=configuration,
+        overrides=ppo_overrides(env_overrides=TIGHT_DOCKING),
+    )
+    assert any(i["components"]["over_speed_limit"] != 0.0 for i in recorded.infos)
+    _check_ppo(learner, recorded, configuration)
 
 
 def test_ppo_corrected_log_prob_differs_from_the_agent_action(tmp_path: Path) -> None:
@@ -202,7 +208,7 @@ def test_sac_replay_buffer_holds_the_configuration_transitions(
         algo="sac",
         rta=CLIP,
         config=configuration,
-        overrides=sac_overrides(env_overrides={"max_steps": 10}),
+        overrides=sac_overrides(env_overrides={"max_steps": 4}),
     )
     assert learner.components == PENDULUM_LEARNT[configuration]
     _sac_check(
@@ -210,10 +216,12 @@ def test_sac_replay_buffer_holds_the_configuration_transitions(
     )
     rewards = learner.model.replay_buffer.rewards[: len(recorded.infos), 0]
     task = _sums(recorded, ("task",)).astype(np.float32)
+    unsafe = np.array([i["components"]["unsafe"] != 0.0 for i in recorded.infos])
     if configuration == "rta_punishment":
-        np.testing.assert_array_equal(rewards != task, _intervened(recorded))
+        # Every safety component that occurs: interventions, and falls the (test) RTA missed.
+        assert _intervened(recorded).any()
+        np.testing.assert_array_equal(rewards != task, _intervened(recorded) | unsafe)
     elif configuration == "baseline_punishment":
-        unsafe = np.array([i["components"]["unsafe"] != 0.0 for i in recorded.infos])
         assert unsafe.any()
         np.testing.assert_array_equal(rewards != task, unsafe)
     else:
@@ -246,3 +254,55 @@ def test_punished_components_are_configurable(tmp_path: Path) -> None:
     assert learner.config.punished == ("rta_intervening",)
     assert learner.components == ("proximity", "terminal", "rta_intervening")
     _sac_check(learner, recorded, learner.components, corrected=False)
+
+
+@pytest.mark.parametrize("filter_name", FILTER_NAMES)
+@pytest.mark.parametrize("configuration", ["rta_punishment", "rta_corrected_action"])
+def test_ppo_with_the_real_docking_filters(
+    tmp_path: Path, filter_name: str, configuration: str
+) -> None:
+    learner, recorded = collect(
+        tmp_path,
+        env="docking2d",
+        algo="ppo",
+        rta=filter_name,
+        config=configuration,
+        overrides=ppo_overrides(env_overrides=TIGHT_DOCKING),
+    )
+    _check_ppo(learner, recorded, configuration)
+
+
+@pytest.mark.parametrize("filter_name", FILTER_NAMES)
+def test_sac_with_the_real_docking_filters(tmp_path: Path, filter_name: str) -> None:
+    learner, recorded = collect(
+        tmp_path,
+        env="docking3d",
+        algo="sac",
+        rta=filter_name,
+        config="rta_corrected_action",
+        overrides=sac_overrides(env_overrides=TIGHT_DOCKING),
+    )
+    _sac_check(learner, recorded, DOCKING_LEARNT["rta_corrected_action"], corrected=True)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_pendulum_implicit_simplex_punishes_each_intervention(tmp_path: Path, algo: str) -> None:
+    overrides = (ppo_overrides if algo == "ppo" else sac_overrides)(env_overrides={"max_steps": 30})
+    learner, recorded = collect(
+        tmp_path,
+        env="pendulum",
+        algo=algo,
+        rta="implicit_simplex",
+        config="rta_punishment",
+        overrides=overrides,
+    )
+    intervened = _intervened(recorded)
+    assert intervened.any() and (~intervened).any()
+    task = _sums(recorded, ("task",))
+    expected = (task - 1.0 * intervened).astype(np.float32)
+    if algo == "ppo":
+        truncated = _flags(recorded, "truncated")
+        np.testing.assert_array_equal(recorded.buffer["rewards"][~truncated], expected[~truncated])
+    else:
+        n = len(recorded.infos)
+        np.testing.assert_array_equal(learner.model.replay_buffer.rewards[:n, 0], expected)

@@ -287,7 +287,8 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _distance_speed(self, state: FloatArray) -> tuple[float, float]:
         d = self.params.dim
-        return float(np.linalg.norm(state[:d])), float(np.linalg.norm(state[d:]))
+        r, v = state[:d], state[d:]
+        return math.sqrt(float(r @ r)), math.sqrt(float(v @ v))
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -316,7 +317,7 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         d_before, _ = self._distance_speed(self._state)
         self._state = self._dynamics.step(self._state, u)
         self._steps += 1
-        self._delta_v += float(np.linalg.norm(u)) / p.mass * p.dt
+        self._delta_v += math.sqrt(float(u @ u)) / p.mass * p.dt
         d_after, speed = self._distance_speed(self._state)
         values = constraint_values(self._constraints, self._state)
         speed_limit = values["speed_limit"]

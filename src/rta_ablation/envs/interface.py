@@ -164,9 +164,11 @@ class SpeedLimit:
     name: str = "speed_limit"
 
     def __call__(self, state: FloatArray) -> float:
-        r = state[list(self.position_index)]
-        v = state[list(self.velocity_index)]
-        return float(self.v0 + self.slope * math.sqrt(r @ r) - math.sqrt(v @ v))
+        r = state[self.position_index[0] : self.position_index[-1] + 1]
+        v = state[self.velocity_index[0] : self.velocity_index[-1] + 1]
+        if r.shape[0] != len(self.position_index) or v.shape[0] != len(self.velocity_index):
+            r, v = state[list(self.position_index)], state[list(self.velocity_index)]
+        return float(self.v0 + self.slope * math.sqrt(float(r @ r)) - math.sqrt(float(v @ v)))
 
     def gradient(self, state: FloatArray) -> FloatArray:
         g = np.zeros_like(state, dtype=np.float64)

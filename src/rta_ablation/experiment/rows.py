@@ -61,8 +61,24 @@ class EpisodeRow:
 
 
 EPISODE_COLUMNS: tuple[str, ...] = (
-    "env", "algo", "rta", "config", "seed", "preset", "phase", "timestep", "eval_rta",
-    "episode", "eval_seed", "return", "length", "success", "interventions", "violations",
-    "correction", "infeasible", "termination_reason",
+    "env",
+    "algo",
+    "rta",
+    "config",
+    "seed",
+    "preset",
+    "phase",
+    "timestep",
+    "eval_rta",
+    "episode",
+    "eval_seed",
+    "return",
+    "length",
+    "success",
+    "interventions",
+    "violations",
+    "correction",
+    "infeasible",
+    "termination_reason",
 )
 """Columns every episode table has (plus one `return_<component>` per reward component)."""

@@ -160,6 +160,7 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
         latex_inputs.append("dependence_table1.tex")
         sections["Dependence on the RTA"].append(_table_entry(table1.title, "dependence_table1"))
     dependence_md = []
+    dependence_entries: list[_Entry] = []
     for env, rta, algo in groups:
         selected = [r for r in dependence if (r.env, r.rta, r.algo) == (env, rta, algo)]
         if not selected:
@@ -179,6 +180,7 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
         _write_table(out, stem, table)
         latex_inputs.append(f"{stem}.tex")
         dependence_md.append(tables.to_markdown(table))
+        dependence_entries.append(_table_entry(table.title, stem))
     if dependence_md:
         (out / "tables" / "dependence_all.md").write_text("\n".join(dependence_md))
         flagged = [r for r in dependence if r.dependent]
@@ -188,6 +190,7 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
                 links=(("Markdown", "tables/dependence_all.md"), ("CSV", "dependence.csv")),
             )
         )
+        sections["Dependence on the RTA"].extend(dependence_entries)
 
     for env, rta, algo in groups:
         stem = f"appendix_{algo}_{env}_{rta}"
@@ -226,6 +229,8 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
     (out / "tables" / "tables.tex").write_text(_latex_document(latex_inputs))
     if settings.figures:
         sections["Figures"] = _write_figures(out, groups, curves, iqm, plan)
+    else:
+        del sections["Figures"]
 
     index = out / "index.md"
     index.write_text(_index_text(rows, summary, dependence, plan, settings, sections))
@@ -371,7 +376,7 @@ def _write_figures(
                     f"Final IQM per RTA approach and configuration: "
                     f"{display_name('algo', algo)} {display_name('env', env)}, without RTA",
                     f"iqm_{algo}_{env}",
-                    figures.plot_iqm_intervals(iqm, env, algo, eval_rta=False),
+                    figures.plot_iqm_intervals(iqm, env, algo, eval_rta=False, plan=plan),
                 )
     return entries
 

@@ -118,13 +118,21 @@ def plot_rta_comparison(
     return _curve_grid(panels, hue="rta", title=title, planned=planned)
 
 
-def plot_iqm_intervals(iqm: pd.DataFrame, env: str, algo: str, *, eval_rta: bool = False) -> Figure:
+def plot_iqm_intervals(
+    iqm: pd.DataFrame,
+    env: str,
+    algo: str,
+    *,
+    eval_rta: bool = False,
+    plan: SeedPlan | None = None,
+) -> Figure:
     """Final IQM with its 95% interval per RTA approach × configuration (return, success).
 
     Args:
         iqm: output of `stats.iqm_table`.
         env, algo: the env and algorithm.
         eval_rta: the evaluations with (True) or without (False) the RTA.
+        plan: planned seeds, to label rows with fewer seeds "n/N seeds".
     """
     part = iqm[(iqm["env"] == env) & (iqm["algo"] == algo) & (iqm["eval_rta"] == eval_rta)]
     labels = [
@@ -134,6 +142,7 @@ def plot_iqm_intervals(iqm: pd.DataFrame, env: str, algo: str, *, eval_rta: bool
     ]
     from matplotlib.ticker import MaxNLocator
 
+    planned = plan.planned(env, algo) if plan else 0
     fig, axes = _new_figure(1, 2, (2 * PANEL_WIDTH_IN, 0.8 + 0.28 * max(len(labels), 1)))
     for ax, metric in zip(axes[0], METRIC_LABELS, strict=True):
         for y, (rta, config) in enumerate(labels):
@@ -152,10 +161,7 @@ def plot_iqm_intervals(iqm: pd.DataFrame, env: str, algo: str, *, eval_rta: bool
                 capsize=3,
             )
         ax.set_yticks(range(len(labels)))
-        ax.set_yticklabels(
-            [f"{display_name('rta', r)} / {display_name('config', c)}" for r, c in labels],
-            fontsize=7,
-        )
+        ax.set_yticklabels([_iqm_label(part, r, c, planned) for r, c in labels], fontsize=7)
         ax.invert_yaxis()
         for y in range(1, len(labels)):
             if labels[y][0] != labels[y - 1][0]:
@@ -249,6 +255,12 @@ def _curve_grid(
         )
     fig.suptitle(title + " (mean over seeds, 95% CI)", fontsize=10)
     return fig
+
+
+def _iqm_label(part: pd.DataFrame, rta: str, config: str, planned: int) -> str:
+    label = f"{display_name('rta', rta)} / {display_name('config', config)}"
+    n = int(part.loc[(part["rta"] == rta) & (part["config"] == config), "n_seeds"].min())
+    return f"{label} ({n}/{planned} seeds)" if planned and n < planned else label
 
 
 def _mode_title(eval_rta: bool) -> str:

@@ -580,14 +580,22 @@ def _latex_cell(cell: Cell) -> str:
 
 def _number_text(cell: Cell, *, latex: bool) -> str:
     assert cell.mean is not None
-    mean = _fmt(cell.mean, cell.digits)
+    dash = "--" if latex else "–"
+
+    def num(value: float) -> str:
+        if math.isnan(value):
+            return dash
+        text = _fmt(value, cell.digits)
+        return f"${text}$" if latex else text
+
     if cell.std is not None:
-        std = "--" if math.isnan(cell.std) else _fmt(cell.std, cell.digits)
-        return f"${mean} \\pm {std}$" if latex else f"{mean} ± {std}"
+        if latex and not math.isnan(cell.std):
+            return f"${_fmt(cell.mean, cell.digits)} \\pm {_fmt(cell.std, cell.digits)}$"
+        pm = "$\\pm$" if latex else "±"
+        return f"{num(cell.mean)} {pm} {num(cell.std)}"
     if cell.interval is not None:
-        lo, hi = ("--" if math.isnan(v) else _fmt(v, cell.digits) for v in cell.interval)
-        return f"${mean}$ [${lo}$, ${hi}$]" if latex else f"{mean} [{lo}, {hi}]"
-    return f"${mean}$" if latex else mean
+        return f"{num(cell.mean)} [{num(cell.interval[0])}, {num(cell.interval[1])}]"
+    return num(cell.mean)
 
 
 _LATEX_SPECIAL = {

@@ -24,7 +24,13 @@ from rta_ablation.training.evaluation import (
     RunLabels,
     evaluation_seeds,
 )
-from rta_ablation.training.factory import NO_RTA, make_run_env, make_train_env, rta_choices
+from rta_ablation.training.factory import (
+    NO_RTA,
+    make_plain_env,
+    make_rta_env,
+    make_train_env,
+    rta_choices,
+)
 from rta_ablation.training.presets import available_presets, load_preset, presets_dir
 from rta_ablation.training.run import (
     Learner,
@@ -38,6 +44,7 @@ from rta_ablation.training.run import (
     resolve_config,
     train,
     train_config,
+    train_shared,
 )
 from rta_ablation.training.sb3_hooks import TransitionRewriter
 
@@ -73,7 +80,8 @@ __all__ = [
     "load_preset",
     "load_run_config",
     "load_yaml",
-    "make_run_env",
+    "make_plain_env",
+    "make_rta_env",
     "make_train_env",
     "presets_dir",
     "resolve_config",
@@ -81,4 +89,5 @@ __all__ = [
     "rta_choices",
     "train",
     "train_config",
+    "train_shared",
 ]

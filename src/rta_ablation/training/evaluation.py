@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
 from rta_ablation.experiment.rows import EpisodeRow
 from rta_ablation.training.config import RunConfig
-from rta_ablation.training.factory import RunEnv, reward_terms
+from rta_ablation.training.factory import reward_terms
 
 logger = logging.getLogger(__name__)
 
@@ -44,51 +46,72 @@ class RunLabels:
 
 
 class Evaluator:
-    """Run evaluation episodes of a model on one env instance, with and without its RTA.
+    """Evaluation episodes of one frozen policy for one or more runs that differ only by RTA.
+
+    Each run gets `episodes` episodes with its RTA (if it has one) followed by as many
+    without, all on the same seeds. The episodes without RTA do not depend on the run, so
+    they are played once and labelled for each run.
 
     Args:
-        run_env: the evaluation env (and its RTA wrapper, if the run has one).
-        labels: identity columns of the rows.
+        labels: identity columns of each run's rows.
+        rta_envs: per run, its env under its enabled RTA wrapper (None: a run without RTA).
+        plain_env: the same env without any RTA.
         seed_offset: first evaluation seed (see `evaluation_seeds`).
     """
 
-    def __init__(self, run_env: RunEnv, labels: RunLabels, seed_offset: int) -> None:
-        self.run_env = run_env
-        self.labels = labels
+    def __init__(
+        self,
+        labels: Sequence[RunLabels],
+        rta_envs: Sequence[gym.Env[Any, Any] | None],
+        plain_env: gym.Env[Any, Any],
+        seed_offset: int,
+    ) -> None:
+        if len(labels) != len(rta_envs) or not labels:
+            raise ValueError("Evaluator needs one env (or None) per run label, at least one")
+        self.labels = tuple(labels)
+        self.rta_envs = tuple(rta_envs)
+        self.plain_env = plain_env
         self.seed_offset = seed_offset
-        self.components = tuple(reward_terms(run_env.env))
+        self.components = tuple(reward_terms(plain_env))
         self.seconds = 0.0
 
     def evaluate(
         self, model: BaseAlgorithm, phase: str, timestep: int, episodes: int
-    ) -> list[EpisodeRow]:
-        """`episodes` episodes with the RTA (if any) then as many without, same seeds."""
+    ) -> list[list[EpisodeRow]]:
+        """Per run, its rows: the episodes with its RTA, then the episodes without."""
         start = time.perf_counter()
         seeds = evaluation_seeds(self.seed_offset, episodes)
-        modes = (True, False) if self.run_env.rta is not None else (False,)
-        rows: list[EpisodeRow] = []
         try:
-            for use_rta in modes:
-                if self.run_env.rta is not None:
-                    self.run_env.rta.enabled = use_rta
-                for index, seed in enumerate(seeds):
-                    rows.append(self._episode(model, phase, timestep, use_rta, index, seed))
+            first = self.labels[0]
+            plain = [
+                self._episode(self.plain_env, model, first, phase, timestep, False, i, seed)
+                for i, seed in enumerate(seeds)
+            ]
+            out = []
+            for labels, env in zip(self.labels, self.rta_envs, strict=True):
+                rows = []
+                if env is not None:
+                    rows = [
+                        self._episode(env, model, labels, phase, timestep, True, i, seed)
+                        for i, seed in enumerate(seeds)
+                    ]
+                rows.extend(dataclasses.replace(r, rta=labels.rta) for r in plain)
+                out.append(rows)
         finally:
-            if self.run_env.rta is not None:
-                self.run_env.rta.enabled = True
             self.seconds += time.perf_counter() - start
-        return rows
+        return out
 
     def _episode(
         self,
+        env: gym.Env[Any, Any],
         model: BaseAlgorithm,
+        labels: RunLabels,
         phase: str,
         timestep: int,
         use_rta: bool,
         index: int,
         seed: int,
     ) -> EpisodeRow:
-        env = self.run_env.env
         obs, _ = env.reset(seed=seed)
         sums = dict.fromkeys(self.components, 0.0)
         total = 0.0
@@ -111,7 +134,7 @@ class Evaluator:
                 correction += rta["correction"]
             done = terminated or truncated
         return EpisodeRow(
-            **vars(self.labels),
+            **vars(labels),
             phase=phase,
             timestep=timestep,
             eval_rta=use_rta,
@@ -130,17 +153,17 @@ class Evaluator:
 
 
 def summarize(rows: Sequence[EpisodeRow]) -> dict[str, float]:
-    """Means of the headline metrics, keyed `<metric>_rta` / `<metric>_no_rta`."""
+    """Means of the headline metrics: `<metric>_no_rta`, and `<metric>_<rta>` with an RTA."""
     out: dict[str, float] = {}
-    for use_rta, suffix in ((True, "rta"), (False, "no_rta")):
-        chosen = [r for r in rows if r.eval_rta is use_rta]
-        if not chosen:
-            continue
-        out[f"return_{suffix}"] = float(np.mean([r.return_ for r in chosen]))
-        out[f"success_{suffix}"] = float(np.mean([r.success for r in chosen]))
-        out[f"violations_{suffix}"] = float(np.mean([r.violations for r in chosen]))
-        if use_rta:
-            out["interventions_rta"] = float(np.mean([r.interventions for r in chosen]))
+    groups: dict[str, list[EpisodeRow]] = {}
+    for row in rows:
+        groups.setdefault(row.rta if row.eval_rta else "no_rta", []).append(row)
+    for key, chosen in groups.items():
+        out[f"return_{key}"] = float(np.mean([r.return_ for r in chosen]))
+        out[f"success_{key}"] = float(np.mean([r.success for r in chosen]))
+        out[f"violations_{key}"] = float(np.mean([r.violations for r in chosen]))
+        if key != "no_rta":
+            out[f"interventions_{key}"] = float(np.mean([r.interventions for r in chosen]))
     return out
 
 
@@ -174,7 +197,7 @@ class PeriodicEvaluation(BaseCallback):
         self.episodes = episodes
         self.total_timesteps = total_timesteps
         self.log_every_s = log_every_s
-        self.rows: list[EpisodeRow] = []
+        self.rows: list[list[EpisodeRow]] = [[] for _ in evaluator.labels]
         self._next = 0 if at_start else every
         self._started = time.perf_counter()
         self._last_log = -float("inf")
@@ -195,10 +218,15 @@ class PeriodicEvaluation(BaseCallback):
         t = self.model.num_timesteps
         if t < self._next:
             return
-        rows = self.evaluator.evaluate(self.model, "train", t, self.episodes)
-        self.rows.extend(rows)
+        per_run = self.evaluator.evaluate(self.model, "train", t, self.episodes)
+        for stored, rows in zip(self.rows, per_run, strict=True):
+            stored.extend(rows)
         self._next = (t // self.every + 1) * self.every
-        summary = summarize(rows)
+        # The episodes without RTA are shared by the runs: summarise them once.
+        summary = summarize(
+            [r for rows in per_run for r in rows if r.eval_rta]
+            + [r for r in per_run[0] if not r.eval_rta]
+        )
         for key, value in summary.items():
             self.logger.record(f"eval/{key}", value)
         self.logger.dump(step=t)

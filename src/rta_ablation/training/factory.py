@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -41,38 +40,26 @@ def check_rta(config: RunConfig) -> None:
         )
 
 
-@dataclass
-class RunEnv:
-    """An env of the run and its RTA wrapper (None when the run has no RTA).
-
-    Attributes:
-        env: the outermost env (the wrapper, or the bare env).
-        rta: the RTA wrapper; toggle `rta.enabled` to evaluate with or without it.
-    """
-
-    env: gym.Env[Any, Any]
-    rta: RTAWrapper | None
+def make_plain_env(config: RunConfig) -> gym.Env[Any, Any]:
+    """The run's env without any RTA."""
+    return make_env(config.env, **config.env_overrides)
 
 
-def make_run_env(config: RunConfig, *, rta_enabled: bool) -> RunEnv:
-    """Build the run's env; with an RTA wrapper when the run has an RTA.
-
-    Args:
-        config: the run.
-        rta_enabled: initial `enabled` state of the wrapper.
-    """
-    env = make_env(config.env, **config.env_overrides)
+def make_rta_env(config: RunConfig) -> gym.Env[Any, Any] | None:
+    """The run's env under its enabled RTA wrapper; None for a run without RTA."""
     if config.rta == NO_RTA:
-        return RunEnv(env, None)
-    rta = RTAWrapper(env, make(config.rta, env, profile=config.rta_profile), enabled=rta_enabled)
-    return RunEnv(rta, rta)
+        return None
+    env = make_plain_env(config)
+    return RTAWrapper(env, make(config.rta, env, profile=config.rta_profile))
 
 
 def make_train_env(config: RunConfig) -> gym.Env[Any, Any]:
-    """The training env: filtered when the configuration trains with the RTA."""
+    """The training env: under the RTA when the configuration trains with it."""
     if get_configuration(config.configuration).rta_in_training:
-        return make_run_env(config, rta_enabled=True).env
-    return make_env(config.env, **config.env_overrides)
+        env = make_rta_env(config)
+        assert env is not None  # check_rta refuses such a configuration without an RTA
+        return env
+    return make_plain_env(config)
 
 
 def reward_terms(env: gym.Env[Any, Any]) -> dict[str, RewardTerm]:

@@ -28,7 +28,6 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv
 
 from rta_ablation.envs.registration import make_env
 from rta_ablation.experiment.rows import EPISODE_COLUMNS, EpisodeRow
@@ -39,6 +38,7 @@ from rta_ablation.training.config import (
     apply_overrides,
     dump_yaml,
     load_yaml,
+    to_dict,
 )
 from rta_ablation.training.configurations import (
     get_configuration,
@@ -49,12 +49,14 @@ from rta_ablation.training.evaluation import Evaluator, PeriodicEvaluation, RunL
 from rta_ablation.training.factory import (
     check_env_name,
     check_rta,
-    make_run_env,
+    make_plain_env,
+    make_rta_env,
     make_train_env,
     reward_terms,
 )
 from rta_ablation.training.presets import load_preset
-from rta_ablation.training.sb3_hooks import TransitionRewriter
+from rta_ablation.training.presets import preset_file as preset_path
+from rta_ablation.training.sb3_hooks import SharedInfoDummyVecEnv, TransitionRewriter
 
 logger = logging.getLogger(__name__)
 
@@ -247,7 +249,7 @@ def build_learner(config: RunConfig) -> Learner:
     torch.set_num_threads(config.torch_threads)
     train_env = make_train_env(config)
     components = learning_components(reward_terms(train_env), config.punished)
-    model = build_model(config, DummyVecEnv([lambda: Monitor(train_env)]))
+    model = build_model(config, SharedInfoDummyVecEnv([lambda: Monitor(train_env)]))
     rewriter = TransitionRewriter(components, configuration.corrected_action)
     return Learner(config, model, rewriter, train_env, components)
 
@@ -274,76 +276,161 @@ def train_config(config: RunConfig, run_dir: Path, preset_file: str = "") -> Run
         TrainingConfigError: bad names in `config`, before training starts.
         RunExistsError: `run_dir` exists already.
     """
-    config = _complete(config)
-    if run_dir.exists():
-        raise RunExistsError(f"run folder {run_dir} exists already; finished runs are kept")
-    learner = build_learner(config)
-    model = learner.model
-    eval_env = make_run_env(config, rta_enabled=True)
+    return train_shared([config], [Path(run_dir)], preset_file=preset_file)[0]
 
-    run_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.partial-", dir=run_dir.parent))
-    # mkdtemp makes the folder private; a finished run folder is as readable as any other.
-    tmp.chmod(0o755)
+
+_SHARED_KEYS = ("rta", "rta_profile")
+
+
+def _check_shareable(configs: Sequence[RunConfig]) -> None:
+    if len(configs) < 2:
+        return
+    if get_configuration(configs[0].configuration).rta_in_training:
+        raise TrainingConfigError(
+            f"configuration {configs[0].configuration!r} trains with the RTA: each RTA needs "
+            "its own training"
+        )
+
+    def training_view(config: RunConfig) -> dict[str, Any]:
+        data = to_dict(config)
+        for key in _SHARED_KEYS:
+            data.pop(key)
+        return dict(data)
+
+    first = training_view(configs[0])
+    for config in configs[1:]:
+        if training_view(config) != first:
+            raise TrainingConfigError(
+                "runs sharing a training may differ only in "
+                f"{list(_SHARED_KEYS)}: {config.run_name} differs from {configs[0].run_name}"
+            )
+
+
+def train_shared(
+    configs: Sequence[RunConfig], run_dirs: Sequence[Path], preset_file: str = ""
+) -> list[RunResult]:
+    """Train once for runs that share their training and write one folder per run.
+
+    Runs share a training when their configuration trains without the RTA and they differ
+    only in `rta` and `rta_profile`: the policy is the same, and each run is evaluated
+    (during and after training) with its own RTA. Each folder is complete on its own
+    (config, provenance, rows, model, TensorBoard log) and renamed into place at the end.
+
+    Args:
+        configs: the runs (one config is a plain single run).
+        run_dirs: their new folders.
+        preset_file: the preset YAML the hyperparameters came from (recorded); empty means
+            the presets folder's file of `preset`.
+
+    Raises:
+        TrainingConfigError: bad names, or runs that cannot share a training.
+        RunExistsError: a run folder exists already.
+    """
+    if len(configs) != len(run_dirs) or not configs:
+        raise TrainingConfigError("train_shared needs one run folder per config, at least one")
+    configs = [_complete(c) for c in configs]
+    _check_shareable(configs)
+    run_dirs = [Path(d) for d in run_dirs]
+    for run_dir in run_dirs:
+        if run_dir.exists():
+            raise RunExistsError(f"run folder {run_dir} exists already; finished runs are kept")
+    first = configs[0]
+    if not preset_file:
+        preset_file = str(preset_path(first.algo, first.env, first.preset))
+    learner = build_learner(first)
+    evaluator = Evaluator(
+        [RunLabels.of(c) for c in configs],
+        [make_rta_env(c) for c in configs],
+        make_plain_env(first),
+        first.evaluation.seed_offset,
+    )
+    tmps: list[Path] = []
+    try:
+        for run_dir in run_dirs:
+            run_dir.parent.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.partial-", dir=run_dir.parent))
+            # mkdtemp makes the folder private; a finished run folder is readable like others.
+            tmp.chmod(0o755)
+            tmps.append(tmp)
+        names = ", ".join(d.name for d in run_dirs)
+        logger.info("training %s (%d steps)", names, first.total_timesteps)
+        results = _train_into(configs, tmps, learner, evaluator, preset_file)
+        for tmp, run_dir in zip(tmps, run_dirs, strict=True):
+            if run_dir.exists():
+                raise RunExistsError(f"run folder {run_dir} appeared during training; kept it")
+            os.rename(tmp, run_dir)
+    except BaseException:
+        for tmp in tmps:
+            shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    out = [dataclasses.replace(r, run_dir=d) for r, d in zip(results, run_dirs, strict=True)]
+    logger.info(
+        "finished %s: %.0fs wall, %.0f steps/s",
+        names,
+        out[0].provenance.wall_time_s,
+        out[0].provenance.steps_per_s,
+    )
+    return out
+
+
+def _train_into(
+    configs: Sequence[RunConfig],
+    tmps: Sequence[Path],
+    learner: Learner,
+    evaluator: Evaluator,
+    preset_file: str,
+) -> list[RunResult]:
+    """Train, evaluate and fill the temporary run folders."""
+    first = configs[0]
+    model = learner.model
     started = datetime.now(timezone.utc)
     t0 = time.perf_counter()
-    logger.info("training %s (%d steps) in %s", run_dir.name, config.total_timesteps, tmp)
-    try:
+    tb_dir = tmps[0] / TENSORBOARD_DIR
+    model.set_logger(configure(str(tb_dir), ["tensorboard"]))
+    periodic = PeriodicEvaluation(
+        evaluator,
+        every=first.evaluation.every,
+        episodes=first.evaluation.episodes,
+        total_timesteps=first.total_timesteps,
+        at_start=first.evaluation.at_start,
+    )
+    model.learn(first.total_timesteps, callback=CallbackList([learner.rewriter, periodic]))
+    train_s = time.perf_counter() - t0 - evaluator.seconds
+    final = evaluator.evaluate(model, "final", model.num_timesteps, first.evaluation.final_episodes)
+    model.logger.close()
+    wall_s = time.perf_counter() - t0
+    provenance = Provenance(
+        versions=package_versions(),
+        **git_state(),
+        host=socket.gethostname(),
+        platform=platform.platform(),
+        python=sys.version.split()[0],
+        started=started.isoformat(),
+        finished=datetime.now(timezone.utc).isoformat(),
+        wall_time_s=wall_s,
+        train_time_s=train_s,
+        eval_time_s=evaluator.seconds,
+        timesteps=model.num_timesteps,
+        steps_per_s=model.num_timesteps / max(train_s, 1e-9),
+        torch_threads=first.torch_threads,
+        preset_file=preset_file,
+        learning_components=learner.components,
+    )
+    results = []
+    for config, tmp, train_rows, final_rows in zip(
+        configs, tmps, periodic.rows, final, strict=True
+    ):
         dump_yaml(config, tmp / CONFIG_FILE)
-        model.set_logger(configure(str(tmp / TENSORBOARD_DIR), ["tensorboard"]))
-        evaluator = Evaluator(eval_env, RunLabels.of(config), config.evaluation.seed_offset)
-        periodic = PeriodicEvaluation(
-            evaluator,
-            every=config.evaluation.every,
-            episodes=config.evaluation.episodes,
-            total_timesteps=config.total_timesteps,
-            at_start=config.evaluation.at_start,
-        )
-        model.learn(config.total_timesteps, callback=CallbackList([learner.rewriter, periodic]))
-        learn_s = time.perf_counter() - t0
-        train_s = learn_s - evaluator.seconds
-        final_rows = evaluator.evaluate(
-            model, "final", model.num_timesteps, config.evaluation.final_episodes
-        )
         model.save(tmp / MODEL_FILE)
-        model.logger.close()
-        write_rows(tmp / TRAIN_EVAL_FILE, periodic.rows, evaluator.components)
+        if tmp != tmps[0]:
+            shutil.copytree(tb_dir, tmp / TENSORBOARD_DIR)
+        write_rows(tmp / TRAIN_EVAL_FILE, train_rows, evaluator.components)
         write_rows(tmp / FINAL_EVAL_FILE, final_rows, evaluator.components)
-        wall_s = time.perf_counter() - t0
-        provenance = Provenance(
-            versions=package_versions(),
-            **git_state(),
-            host=socket.gethostname(),
-            platform=platform.platform(),
-            python=sys.version.split()[0],
-            started=started.isoformat(),
-            finished=datetime.now(timezone.utc).isoformat(),
-            wall_time_s=wall_s,
-            train_time_s=train_s,
-            eval_time_s=evaluator.seconds,
-            timesteps=model.num_timesteps,
-            steps_per_s=model.num_timesteps / max(train_s, 1e-9),
-            torch_threads=config.torch_threads,
-            preset_file=preset_file,
-            learning_components=learner.components,
-        )
         (tmp / PROVENANCE_FILE).write_text(
             json.dumps(dataclasses.asdict(provenance), indent=2) + "\n", encoding="utf-8"
         )
-        if run_dir.exists():
-            raise RunExistsError(f"run folder {run_dir} appeared during training; kept it")
-        os.rename(tmp, run_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    logger.info(
-        "finished %s: %.0fs wall, %.0f steps/s -> %s",
-        run_dir.name,
-        wall_s,
-        provenance.steps_per_s,
-        run_dir,
-    )
-    return RunResult(run_dir, config, tuple(periodic.rows), tuple(final_rows), provenance)
+        results.append(RunResult(tmp, config, tuple(train_rows), tuple(final_rows), provenance))
+    return results
 
 
 def load_run_config(run_dir: Path) -> RunConfig:
@@ -364,11 +451,15 @@ def evaluate_run(run_dir: Path, episodes: int | None = None) -> list[EpisodeRow]
         raise TrainingConfigError(f"{run_dir} is not a finished run folder (no {MODEL_FILE})")
     config = _complete(load_run_config(run_dir))
     torch.set_num_threads(config.torch_threads)
-    eval_env = make_run_env(config, rta_enabled=True)
+    evaluator = Evaluator(
+        [RunLabels.of(config)],
+        [make_rta_env(config)],
+        make_plain_env(config),
+        config.evaluation.seed_offset,
+    )
     model = load_model(config, run_dir / MODEL_FILE)
-    evaluator = Evaluator(eval_env, RunLabels.of(config), config.evaluation.seed_offset)
     count = config.evaluation.final_episodes if episodes is None else episodes
-    return evaluator.evaluate(model, "final", model.num_timesteps, count)
+    return evaluator.evaluate(model, "final", model.num_timesteps, count)[0]
 
 
 def row_columns(components: Sequence[str]) -> list[str]:

@@ -12,6 +12,8 @@ tests/training/ check by inspecting the buffers:
   `buffer_actions` are the actions scaled to the policy's [-1, 1] space.
 - `OffPolicyAlgorithm._sample_action(learning_starts, ...)` draws uniform random actions
   while `num_timesteps < learning_starts`.
+- `DummyVecEnv` keeps its per-env results in `buf_rews`, `buf_dones`, `buf_infos` and
+  `reset_infos` and saves observations with `_save_obs`.
 - `RolloutBuffer.compute_returns_and_advantage` fills `advantages` and `returns` from
   `rewards`, `values` and `episode_starts` before `train()` reads them.
 """
@@ -28,6 +30,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 _ON_POLICY_LOCALS = ("rewards", "infos", "actions", "values", "log_probs", "obs_tensor")
 _OFF_POLICY_LOCALS = ("rewards", "infos", "buffer_actions")
@@ -117,6 +121,35 @@ class TransitionRewriter(BaseCallback):
     def _correct_off_policy(self, rows: list[int], u_actual: np.ndarray) -> None:
         buffer_actions: np.ndarray = self.locals["buffer_actions"]
         buffer_actions[rows] = self.model.policy.scale_action(u_actual)
+
+
+class SharedInfoDummyVecEnv(DummyVecEnv):
+    """`DummyVecEnv` that passes each step's info dicts on without deep-copying them.
+
+    SB3 deep-copies the infos on every step; with the RTA's per-step info that copy is a
+    sizeable share of a training step. Every env step returns a new info dict (the envs and
+    the RTA wrapper of this package do), so a new list holding those dicts is enough.
+    Semantics are otherwise SB3's: `TimeLimit.truncated`, `terminal_observation`, auto-reset.
+    """
+
+    def step_wait(self) -> VecEnvStepReturn:
+        for i, env in enumerate(self.envs):
+            obs, reward, terminated, truncated, info = env.step(self.actions[i])
+            self.buf_rews[i] = reward
+            done = terminated or truncated
+            self.buf_dones[i] = done
+            info["TimeLimit.truncated"] = truncated and not terminated
+            if done:
+                info["terminal_observation"] = obs
+                obs, self.reset_infos[i] = env.reset()
+            self.buf_infos[i] = info
+            self._save_obs(i, obs)
+        return (
+            self._obs_from_buf(),
+            np.copy(self.buf_rews),
+            np.copy(self.buf_dones),
+            list(self.buf_infos),
+        )
 
 
 class RewardToGoRolloutBuffer(RolloutBuffer):

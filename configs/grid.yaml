@@ -1,0 +1,16 @@
+# The paper's grid: 880 agents (640 trainings: baseline and baseline_punishment train once
+# per env, algorithm and seed and are evaluated with each RTA). Paper budgets from the presets.
+name: paper
+preset: sb3
+rta_profile: paper
+seeds: [1630, 2241, 2320, 2990, 3281, 4930, 5640, 8005, 9348, 9462]
+blocks:
+  - env: pendulum
+    algo: [ppo, sac]
+    rta: implicit_simplex
+    config: [baseline, rta_no_punishment, rta_punishment, rta_corrected_action]
+  - env: [docking2d, docking3d]
+    algo: [ppo, sac]
+    rta: [explicit_simplex, implicit_simplex, explicit_asif, implicit_asif]
+    config: [baseline, baseline_punishment, rta_no_punishment, rta_punishment,
+             rta_corrected_action]

@@ -1,0 +1,268 @@
+"""Run a planned grid: skip finished runs, lock each training, workers or Ray, progress."""
+
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing
+import os
+import shutil
+import sys
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+from rta_ablation.experiment.grid import Plan, Training, grid_to_yaml
+from rta_ablation.experiment.store import (
+    GRID_FILE,
+    PLAN_FILE,
+    TrainingLock,
+    clear_failure,
+    is_done,
+    record_failure,
+    runs_dir,
+)
+
+logger = logging.getLogger(__name__)
+
+BACKENDS = ("local", "ray")
+DONE, SKIPPED, BUSY, FAILED = "done", "skipped", "busy", "failed"
+
+
+def pending(plan: Plan) -> list[Training]:
+    """Trainings with at least one agent whose run folder is not finished."""
+    base = runs_dir(plan.results_dir)
+    return [t for t in plan.trainings if not all(is_done(base / a.folder) for a in t.agents)]
+
+
+def execute_training(training: Training, results: Path) -> str:
+    """Train one training of the grid and write its agents' run folders (in a worker).
+
+    Returns DONE, SKIPPED (already finished), BUSY (another runner holds its lock) or
+    FAILED (the traceback is in `failed/<training_id>.json`; the grid goes on).
+    """
+    from rta_ablation.training.run import train_shared
+
+    lock = TrainingLock(results, training.training_id)
+    if not lock.acquire():
+        return BUSY
+    try:
+        base = runs_dir(results)
+        todo = [a for a in training.agents if not is_done(base / a.folder)]
+        if not todo:
+            return SKIPPED
+        for agent in todo:  # leftovers of an interrupted attempt (we hold the lock)
+            for leftover in base.glob(f".{agent.folder}.partial-*"):
+                shutil.rmtree(leftover, ignore_errors=True)
+        clear_failure(results, training.training_id)
+        train_shared([a.config for a in todo], [base / a.folder for a in todo])
+        return DONE
+    except Exception as exc:
+        what = ", ".join(a.folder for a in training.agents)
+        record_failure(results, training.training_id, what, exc)
+        return FAILED
+    finally:
+        lock.release()
+
+
+def _write_plan(plan: Plan) -> None:
+    results = plan.results_dir
+    results.mkdir(parents=True, exist_ok=True)
+    data = {
+        "grid": plan.spec.name,
+        "agents": [
+            {"run_id": a.run_id, "training_id": a.training_id, "folder": a.folder}
+            for a in plan.agents
+        ],
+        "trainings": len(plan.trainings),
+    }
+    for name, text in (
+        (PLAN_FILE, json.dumps(data, indent=1) + "\n"),
+        (GRID_FILE, grid_to_yaml(plan.spec)),
+    ):
+        tmp = results / f".{name}.tmp-{os.getpid()}"
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, results / name)
+
+
+@dataclass
+class Progress:
+    """Counts of the grid's trainings and an ETA, written to a stream."""
+
+    total: int
+    workers: int
+    stream: TextIO = field(default_factory=lambda: sys.stderr)
+    done: int = 0
+    skipped: int = 0
+    failed: int = 0
+    running: int = 0
+    waiting: int = 0
+    durations: list[float] = field(default_factory=list)
+    started: float = field(default_factory=time.monotonic)
+    _last: float = 0.0
+
+    def eta(self) -> str:
+        """Estimated time left from the mean duration of the trainings done so far."""
+        left = self.total - self.done - self.skipped - self.failed
+        if not self.durations or left <= 0:
+            return "?" if left > 0 else "0s"
+        seconds = sum(self.durations) / len(self.durations) * left / max(self.workers, 1)
+        return _duration(seconds)
+
+    def show(self, force: bool = False) -> None:
+        """Print the status line (at most every 10 s unless forced)."""
+        now = time.monotonic()
+        if not force and now - self._last < 10.0:
+            return
+        self._last = now
+        finished = self.done + self.skipped
+        self.stream.write(
+            f"[{_duration(now - self.started)}] trainings {finished}/{self.total} done "
+            f"({self.skipped} already), {self.running} running, {self.waiting} locked "
+            f"elsewhere, {self.failed} failed; ETA {self.eta()}\n"
+        )
+        self.stream.flush()
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(seconds)
+    h, rem = divmod(seconds, 3600)
+    m, s = divmod(rem, 60)
+    return f"{h}h{m:02d}m" if h else (f"{m}m{s:02d}s" if m else f"{s}s")
+
+
+@dataclass(frozen=True)
+class GridOutcome:
+    """How a grid run ended."""
+
+    done: int
+    skipped: int
+    failed: int
+    total: int
+
+
+Submit = Callable[[Training], "Future[str]"]
+
+
+def _drive(
+    todo: list[Training], submit: Submit, progress: Progress, capacity: int, poll: float
+) -> None:
+    """Keep `capacity` trainings in flight; re-queue those locked by another runner until
+    that runner finishes them (or dies and leaves a stale lock)."""
+    queue = list(todo)
+    busy: list[Training] = []
+    flight: dict[Future[str], tuple[Training, float]] = {}
+    while queue or busy or flight:
+        while queue and len(flight) < capacity:
+            training = queue.pop(0)
+            flight[submit(training)] = (training, time.monotonic())
+        progress.running, progress.waiting = len(flight), len(busy)
+        progress.show()
+        if not flight:
+            time.sleep(poll)
+            queue, busy = busy, []
+            continue
+        finished, _ = wait(list(flight), timeout=poll, return_when=FIRST_COMPLETED)
+        for future in finished:
+            training, t0 = flight.pop(future)
+            try:
+                status = future.result()
+            except Exception as exc:
+                logger.error("training %s: worker failed: %s", training.training_id, exc)
+                status = FAILED
+            if status == DONE:
+                progress.done += 1
+                progress.durations.append(time.monotonic() - t0)
+            elif status == SKIPPED:
+                progress.skipped += 1
+            elif status == BUSY:
+                busy.append(training)
+            else:
+                progress.failed += 1
+            progress.show(force=status != BUSY)
+        if not queue and not flight and busy:
+            time.sleep(poll)
+            queue, busy = busy, []
+
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def run_grid(
+    plan: Plan,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+    stream: TextIO | None = None,
+    poll: float = 2.0,
+) -> GridOutcome:
+    """Run every unfinished training of `plan`.
+
+    Args:
+        plan: the resolved grid.
+        workers: local worker processes (one torch thread each); with Ray, the number of
+            trainings kept in flight.
+        backend: "local" (worker processes) or "ray" (tasks on an existing Ray cluster; the
+            results folder must be shared by its nodes).
+        address: Ray cluster address (`ray.init(address=...)`); None starts or joins a local
+            instance.
+        stream: where progress goes (default stderr).
+        poll: seconds between checks of trainings locked by another runner.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; valid: {list(BACKENDS)}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    _write_plan(plan)
+    results = plan.results_dir
+    todo = pending(plan)
+    progress = Progress(total=len(plan.trainings), workers=workers, stream=stream or sys.stderr)
+    progress.skipped = len(plan.trainings) - len(todo)
+    progress.show(force=True)
+    if backend == "local":
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
+            _drive(
+                todo, lambda t: pool.submit(execute_training, t, results), progress, workers, poll
+            )
+    else:
+        _run_ray(todo, results, workers, address, progress, poll)
+    progress.running = progress.waiting = 0
+    progress.show(force=True)
+    return GridOutcome(progress.done, progress.skipped, progress.failed, len(plan.trainings))
+
+
+def _run_ray(
+    todo: Iterable[Training],
+    results: Path,
+    workers: int,
+    address: str | None,
+    progress: Progress,
+    poll: float,
+) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("--backend ray needs Ray: pip install 'rta-ablation[ray]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    remote = ray.remote(num_cpus=1)(_ray_task)
+    try:
+        _drive(
+            list(todo), lambda t: remote.remote(t, str(results)).future(), progress, workers, poll
+        )
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _ray_task(training: Training, results: str) -> str:
+    _init_worker()
+    return execute_training(training, Path(results))

@@ -1,0 +1,222 @@
+"""The results folder: run folders, locks, failure records, status and the collected table."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import time
+import traceback
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from rta_ablation.experiment.rows import EPISODE_COLUMNS
+
+RUNS_DIR = "runs"
+LOCKS_DIR = "locks"
+FAILED_DIR = "failed"
+PLAN_FILE = "plan.json"
+GRID_FILE = "grid.yaml"
+FINAL_EVAL_FILE = "final_eval.csv"
+TRAIN_EVAL_FILE = "train_eval.csv"
+PROVENANCE_FILE = "provenance.json"
+
+
+class ResultsError(ValueError):
+    """A results folder is missing or holds something unexpected."""
+
+
+def runs_dir(results: Path) -> Path:
+    """Folder holding one sub-folder per finished agent."""
+    return results / RUNS_DIR
+
+
+def is_done(run_dir: Path) -> bool:
+    """A run folder counts as done when it exists under its final name with its provenance
+    (folders are renamed into place only when complete)."""
+    return (run_dir / PROVENANCE_FILE).is_file() and (run_dir / FINAL_EVAL_FILE).is_file()
+
+
+def finished_runs(results: Path) -> Iterator[Path]:
+    """Every finished run folder under `results` (partial `.…partial-…` folders excluded)."""
+    base = runs_dir(results)
+    if not base.is_dir():
+        return
+    for child in sorted(base.iterdir()):
+        if child.is_dir() and not child.name.startswith(".") and is_done(child):
+            yield child
+
+
+def partial_folders(results: Path) -> list[Path]:
+    """Temporary folders left by interrupted trainings."""
+    base = runs_dir(results)
+    if not base.is_dir():
+        return []
+    return sorted(p for p in base.iterdir() if p.name.startswith(".") and "partial-" in p.name)
+
+
+@dataclass(frozen=True)
+class LockInfo:
+    """Who holds a training's lock."""
+
+    host: str
+    pid: int
+    since: float
+
+    def alive(self) -> bool:
+        """The holder still runs (only decidable for a holder on this host)."""
+        if self.host != socket.gethostname():
+            return True
+        try:
+            os.kill(self.pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+
+class TrainingLock:
+    """An exclusive per-training lock file, safe between processes and hosts on one folder.
+
+    Created with O_EXCL, so two runners can never both hold it. A lock whose holder died
+    on this host (SIGKILL, power loss of a worker) is stale and is taken over.
+    """
+
+    def __init__(self, results: Path, training_id: str) -> None:
+        self.path = results / LOCKS_DIR / f"{training_id}.lock"
+        self.held = False
+
+    def read(self) -> LockInfo | None:
+        """The current holder, or None when unlocked (or unreadable mid-write)."""
+        try:
+            data = json.loads(self.path.read_text(encoding="utf-8"))
+            return LockInfo(str(data["host"]), int(data["pid"]), float(data["since"]))
+        except (FileNotFoundError, ValueError, KeyError):
+            return None
+
+    def acquire(self) -> bool:
+        """Take the lock; False when another live process holds it."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                holder = self.read()
+                if holder is None:
+                    # Being written by its creator this instant, or corrupt: treat an old
+                    # unreadable file as stale, a fresh one as held.
+                    try:
+                        age = time.time() - self.path.stat().st_mtime
+                    except FileNotFoundError:
+                        continue
+                    if age < 60:
+                        return False
+                elif holder.alive():
+                    return False
+                self._break_stale()
+                continue
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                json.dump(
+                    {"host": socket.gethostname(), "pid": os.getpid(), "since": time.time()}, fh
+                )
+            self.held = True
+            return True
+        return False
+
+    def _break_stale(self) -> None:
+        # Rename first so that of two runners breaking the same stale lock only one wins.
+        grave = self.path.with_name(f"{self.path.name}.stale-{os.getpid()}")
+        try:
+            os.rename(self.path, grave)
+        except FileNotFoundError:
+            return
+        grave.unlink(missing_ok=True)
+
+    def release(self) -> None:
+        """Give the lock back (only by its holder)."""
+        if self.held:
+            self.path.unlink(missing_ok=True)
+            self.held = False
+
+
+def record_failure(results: Path, training_id: str, what: str, exc: BaseException) -> Path:
+    """Write the traceback of a failed training; returns the record's path."""
+    folder = results / FAILED_DIR
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{training_id}.json"
+    record = {
+        "training_id": training_id,
+        "what": what,
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+        "time": time.time(),
+        "error": f"{type(exc).__name__}: {exc}",
+        "traceback": "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)),
+    }
+    tmp = path.with_suffix(f".tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+def clear_failure(results: Path, training_id: str) -> None:
+    """Move a training's failure record into `failed/history/` (kept, not deleted)."""
+    path = results / FAILED_DIR / f"{training_id}.json"
+    if path.is_file():
+        history = results / FAILED_DIR / "history"
+        history.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(path), history / f"{training_id}-{int(time.time())}.json")
+
+
+def failures(results: Path) -> list[dict[str, Any]]:
+    """The current failure records."""
+    folder = results / FAILED_DIR
+    if not folder.is_dir():
+        return []
+    return [json.loads(p.read_text(encoding="utf-8")) for p in sorted(folder.glob("*.json"))]
+
+
+def collect(results: Path) -> pd.DataFrame:
+    """One tidy table of every evaluation episode of every finished run under `results`.
+
+    Raises:
+        ResultsError: `results` is not a folder or holds no finished run.
+    """
+    if not results.is_dir():
+        raise ResultsError(f"{results}: no such results folder")
+    frames = []
+    for run in finished_runs(results):
+        for name in (TRAIN_EVAL_FILE, FINAL_EVAL_FILE):
+            path = run / name
+            if path.is_file():
+                frame = pd.read_csv(path)
+                frame.insert(0, "run", run.name)
+                frames.append(frame)
+    if not frames:
+        raise ResultsError(f"{results}: no finished run found under {runs_dir(results)}")
+    table = pd.concat(frames, ignore_index=True)
+    missing = [c for c in EPISODE_COLUMNS if c not in table.columns]
+    if missing:
+        raise ResultsError(f"{results}: episode tables lack columns {missing}")
+    table["eval_rta"] = table["eval_rta"].astype(bool)
+    table["success"] = table["success"].astype(bool)
+    return table
+
+
+def write_table(table: pd.DataFrame, out: Path) -> None:
+    """Write `table` as CSV or Parquet by the suffix of `out`, atomically."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+    if out.suffix == ".parquet":
+        table.to_parquet(tmp, index=False)
+    elif out.suffix == ".csv":
+        table.to_csv(tmp, index=False)
+    else:
+        raise ResultsError(f"{out}: unknown table format; use .csv or .parquet")
+    os.replace(tmp, out)

@@ -1,0 +1,125 @@
+"""The whole report: index links, reproducibility, LaTeX compilation, PNGs, the CLI."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import shutil
+import subprocess
+
+import matplotlib.image
+import pytest
+
+from rta_ablation.report import ReportDataError, build_report
+from rta_ablation.report import cli as report_cli
+
+REPS = 200
+LINK = re.compile(r"\]\(([^)]+)\)")
+
+
+@pytest.fixture(scope="module")
+def small_report(tmp_path_factory, small_rows):
+    out = tmp_path_factory.mktemp("report")
+    rows = small_rows[~((small_rows["config"] == "rta_punishment") & (small_rows["seed"] == 14))]
+    return build_report(rows, out, compare_paper=True, reps=REPS)
+
+
+def test_index_links_every_table_and_figure(small_report):
+    out = small_report.parent
+    text = small_report.read_text()
+    links = set(LINK.findall(text))
+    assert links, "the index links nothing"
+    for link in links:
+        assert (out / link).is_file(), link
+    produced = {
+        p.relative_to(out).as_posix()
+        for p in out.rglob("*")
+        if p.suffix in {".md", ".tex", ".png", ".pdf", ".csv"} and p.name != "index.md"
+    }
+    assert produced == links
+
+
+def test_report_marks_partial_cells_and_shows_paper_values(small_report):
+    out = small_report.parent
+    index = small_report.read_text()
+    assert "RTA punishment, RTA on: 3/4 seeds (missing 14)" in index
+    table = (out / "tables" / "appendix_ppo_docking2d_explicit_simplex.md").read_text()
+    assert "| on † |" in table and "3/4 seeds (missing 14)" in table
+    assert "|  | paper | -25.5058 ± 7.0824 |" in table
+
+
+def test_pngs_open_with_their_size(small_report):
+    figures = small_report.parent / "figures"
+    curves = matplotlib.image.imread(figures / "curves_ppo_docking2d_explicit_simplex.png")
+    assert curves.shape == (1050, 1500, 4)  # 10 × 7 in at 150 dpi
+    for png in figures.glob("*.png"):
+        image = matplotlib.image.imread(png)
+        assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100
+    assert {p.stem for p in figures.glob("*.png")} == {p.stem for p in figures.glob("*.pdf")}
+
+
+def test_same_seed_same_report(tmp_path, small_rows):
+    first = build_report(small_rows, tmp_path / "a", seed=3, reps=REPS, figures=False).parent
+    second = build_report(small_rows, tmp_path / "b", seed=3, reps=REPS, figures=False).parent
+    other = build_report(small_rows, tmp_path / "c", seed=4, reps=REPS, figures=False).parent
+    files = sorted(p.relative_to(first) for p in first.rglob("*") if p.is_file())
+    assert files
+    for rel in files:
+        assert (first / rel).read_bytes() == (second / rel).read_bytes(), rel
+    assert (first / "iqm.csv").read_text() != (other / "iqm.csv").read_text()
+
+
+def test_several_presets_need_a_choice(tmp_path, tiny_rows):
+    mixed = tiny_rows.copy()
+    mixed.loc[mixed["config"] == "baseline", "preset"] = "spinup"
+    with pytest.raises(ReportDataError, match="several presets"):
+        build_report(mixed, tmp_path / "r", figures=False, reps=REPS)
+    index = build_report(mixed, tmp_path / "r", figures=False, reps=REPS, preset="spinup")
+    assert "preset: spinup" in index.read_text()
+
+
+@pytest.mark.skipif(
+    shutil.which("pdflatex") is None and shutil.which("latexmk") is None,
+    reason="no LaTeX engine (pdflatex/latexmk) on this machine",
+)
+def test_latex_compiles(tmp_path, tiny_rows):
+    index = build_report(
+        tiny_rows, tmp_path / "r", compare_paper=True, reps=REPS, figures=False, planned_seeds=3
+    )
+    tables = index.parent / "tables"
+    if shutil.which("latexmk"):
+        command = ["latexmk", "-pdf", "-interaction=nonstopmode", "-halt-on-error", "tables.tex"]
+    else:
+        command = ["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "tables.tex"]
+    result = subprocess.run(command, cwd=tables, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout[-3000:]
+    assert (tables / "tables.pdf").stat().st_size > 1000
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rta-ablate")
+    report_cli.register(parser.add_subparsers(dest="command"))
+    return parser
+
+
+def test_cli_builds_a_report(tmp_path, tiny_rows, capsys):
+    source = tmp_path / "rows.csv"
+    tiny_rows.to_csv(source, index=False)
+    args = _parser().parse_args(
+        ["report", str(source), "--out", str(tmp_path / "out"), "--reps", "100", "--no-figures"]
+    )
+    assert args.func(args) == 0
+    printed = capsys.readouterr().out.strip()
+    assert printed.endswith("index.md")
+    assert (tmp_path / "out" / "tables" / "tables.tex").is_file()
+
+
+def test_cli_reports_unusable_input(tmp_path, capsys):
+    args = _parser().parse_args(["report", str(tmp_path / "absent"), "--out", str(tmp_path)])
+    assert report_cli.run(args) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_cli_rejects_bad_numbers(tmp_path):
+    with pytest.raises(SystemExit):
+        _parser().parse_args(["report", "x", "--out", "y", "--planned-seeds", "0"])

@@ -179,7 +179,9 @@ def test_bad_input_fails_before_training_listing_the_choices(
 
 
 def test_filter_not_defined_for_the_env_fails_before_training(tmp_path: Path) -> None:
-    with pytest.raises(rta.RTAConfigError, match=r"valid: \['implicit_simplex'\]"):
+    with pytest.raises(TrainingConfigError, match=r"valid: \['implicit_simplex'\]"):
+        resolve_config(_spec(tmp_path, env="pendulum", rta="explicit_asif", overrides={}))
+    with pytest.raises(TrainingConfigError, match=r"valid: \['implicit_simplex'\]"):
         train(_spec(tmp_path, env="pendulum", rta="explicit_asif", overrides={}))
     assert not tmp_path.exists() or list(tmp_path.iterdir()) == []
 
@@ -289,3 +291,17 @@ def test_runs_training_with_the_rta_cannot_share(tmp_path: Path) -> None:
     base = resolve_config(_spec(tmp_path, config="baseline"))[0]
     with pytest.raises(TrainingConfigError, match="may differ only in"):
         train_shared([base, other_seed], [tmp_path / "a", tmp_path / "b"])
+
+
+def test_evaluations_do_not_change_training(tmp_path: Path) -> None:
+    often = train(_spec(tmp_path / "a", overrides=ppo_overrides(32, **{"total_timesteps": 96})))
+    rarely = train(
+        _spec(
+            tmp_path / "b",
+            overrides=ppo_overrides(32, **{"total_timesteps": 96, "evaluation.every": 96}),
+        )
+    )
+    assert len(often.train_rows) == 2 * len(rarely.train_rows)
+    assert (often.run_dir / "final_eval.csv").read_text() == (
+        rarely.run_dir / "final_eval.csv"
+    ).read_text()

@@ -31,6 +31,8 @@ from stable_baselines3.common.monitor import Monitor
 
 from rta_ablation.envs.registration import make_env
 from rta_ablation.experiment.rows import EPISODE_COLUMNS, EpisodeRow
+from rta_ablation.rta import RTAConfigError
+from rta_ablation.rta import make as make_filter
 from rta_ablation.training.algorithms import build_model, check_algo, load_model
 from rta_ablation.training.config import (
     RunConfig,
@@ -47,6 +49,7 @@ from rta_ablation.training.configurations import (
 )
 from rta_ablation.training.evaluation import Evaluator, PeriodicEvaluation, RunLabels
 from rta_ablation.training.factory import (
+    NO_RTA,
     check_env_name,
     check_rta,
     make_plain_env,
@@ -212,7 +215,13 @@ def _complete(config: RunConfig) -> RunConfig:
     check_algo(config.algo)
     configuration = get_configuration(config.configuration)
     check_rta(config)
-    terms = reward_terms(make_env(config.env, **config.env_overrides))
+    env = make_env(config.env, **config.env_overrides)
+    if config.rta != NO_RTA:
+        try:
+            make_filter(config.rta, env, profile=config.rta_profile)
+        except RTAConfigError as exc:
+            raise TrainingConfigError(f"rta {config.rta!r} on env {config.env!r}: {exc}") from None
+    terms = reward_terms(env)
     punished = resolve_punished(configuration, terms, config.punished)
     return dataclasses.replace(config, punished=punished)
 

@@ -4,9 +4,12 @@ SB3 is pinned to 2.9.*; the layer relies on these facts of that version, which t
 tests/training/ check by inspecting the buffers:
 
 - `OnPolicyAlgorithm.collect_rollouts` calls `env.step`, then `callback.on_step()` with the
-  rollout's local variables (`rewards`, `infos`, `actions`, `values`, `log_probs`,
-  `obs_tensor`), then adds the time-limit bootstrap to `rewards` and passes those same
-  objects to `rollout_buffer.add`; in-place edits made in `on_step` are what gets stored.
+  rollout's local variables (`rewards`, `infos`, `actions`), then adds the time-limit
+  bootstrap to `rewards` and passes those same objects to `rollout_buffer.add` at index
+  `rollout_buffer.pos`; in-place edits made in `on_step` are what gets stored. The policy
+  does not change during a rollout, and `callback.on_rollout_end()` runs after the last
+  `add` and `compute_returns_and_advantage` (which reads no log-probabilities) and before
+  `train()`.
 - `OffPolicyAlgorithm.collect_rollouts` calls `env.step`, then `callback.on_step()`, then
   `_store_transition(replay_buffer, buffer_actions, new_obs, rewards, dones, infos)`;
   `buffer_actions` are the actions scaled to the policy's [-1, 1] space.
@@ -33,7 +36,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import DummyVecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
-_ON_POLICY_LOCALS = ("rewards", "infos", "actions", "values", "log_probs", "obs_tensor")
+_ON_POLICY_LOCALS = ("rewards", "infos", "actions")
 _OFF_POLICY_LOCALS = ("rewards", "infos", "buffer_actions")
 
 
@@ -43,8 +46,10 @@ class TransitionRewriter(BaseCallback):
     The learning reward of a step is the sum of `components` taken from that step's
     `info["reward_components"]` (the env's returned reward stays the evaluation reward).
     With `corrected_action`, on a step where `info["rta"]["intervened"]`, the stored action
-    becomes the executed `info["rta"]["u_actual"]`: for PPO with the policy's log-probability
-    and value recomputed for it, for SAC rescaled into the policy's [-1, 1] action space.
+    becomes the executed `info["rta"]["u_actual"]`: for SAC rescaled into the policy's
+    [-1, 1] action space; for PPO with its log-probability under the collecting policy,
+    recomputed for all corrected steps in one batch at the end of the rollout (the stored
+    value V(o) does not depend on the action and stays).
 
     Args:
         components: reward component names summed into the learning reward.
@@ -57,6 +62,7 @@ class TransitionRewriter(BaseCallback):
         self.corrected_action = corrected_action
         self._on_policy = False
         self._checked = False
+        self._corrected: list[tuple[int, int]] = []
 
     def _init_callback(self) -> None:
         if isinstance(self.model, OnPolicyAlgorithm):
@@ -106,17 +112,29 @@ class TransitionRewriter(BaseCallback):
         return True
 
     def _correct_on_policy(self, rows: list[int], u_actual: np.ndarray) -> None:
-        loc = self.locals
-        actions: np.ndarray = loc["actions"]
+        actions: np.ndarray = self.locals["actions"]
         actions[rows] = u_actual
+        assert isinstance(self.model, OnPolicyAlgorithm)
+        step = self.model.rollout_buffer.pos
+        self._corrected.extend((step, env) for env in rows)
+
+    def _on_rollout_start(self) -> None:
+        self._corrected.clear()
+
+    def _on_rollout_end(self) -> None:
+        if not self._corrected:
+            return
+        assert isinstance(self.model, OnPolicyAlgorithm)
+        buffer = self.model.rollout_buffer
         policy = self.model.policy
-        assert isinstance(policy, ActorCriticPolicy)
-        obs = loc["obs_tensor"][rows]
-        u = th.as_tensor(actions[rows], device=policy.device)
+        steps = np.array([s for s, _ in self._corrected])
+        envs = np.array([e for _, e in self._corrected])
+        obs = th.as_tensor(buffer.observations[steps, envs], device=policy.device)
+        actions = th.as_tensor(buffer.actions[steps, envs], device=policy.device)
         with th.no_grad():
-            values, log_prob, _ = policy.evaluate_actions(obs, u)
-        loc["log_probs"][rows] = log_prob
-        loc["values"][rows] = values
+            log_prob = policy.get_distribution(obs).log_prob(actions)
+        buffer.log_probs[steps, envs] = log_prob.cpu().numpy()
+        self._corrected.clear()
 
     def _correct_off_policy(self, rows: list[int], u_actual: np.ndarray) -> None:
         buffer_actions: np.ndarray = self.locals["buffer_actions"]

@@ -1,0 +1,17 @@
+# Learning checks at the paper's budgets (not part of CI): PPO baseline on the pendulum
+# (400k steps, 3 seeds) and PPO rta_punishment with the explicit simplex on Docking2D
+# (about 1M steps, 2 seeds), Spinning Up semantics.
+name: evidence
+preset: spinup
+rta_profile: paper
+seeds: [1630, 2241, 2320]
+blocks:
+  - env: pendulum
+    algo: ppo
+    rta: implicit_simplex
+    config: baseline
+  - env: docking2d
+    algo: ppo
+    rta: explicit_simplex
+    config: rta_punishment
+    seeds: [1630, 2241]

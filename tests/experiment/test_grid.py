@@ -1,0 +1,165 @@
+"""Grid files: validation with one-line errors, the paper grid's size, stable ids."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from rta_ablation.cli import main
+from rta_ablation.experiment.grid import GridError, load_grid, parse_grid, plan_grid
+
+from .conftest import TINY_GRID
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_paper_grid_dry_run_plans_880_agents_in_640_trainings(capsys) -> None:
+    assert main(["run", str(ROOT / "configs" / "grid.yaml"), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "total: 880 agents, 640 trainings" in out
+
+
+def test_paper_grid_axes() -> None:
+    plan = plan_grid(load_grid(ROOT / "configs" / "grid.yaml"))
+    pendulum = [a.config for a in plan.agents if a.config.env == "pendulum"]
+    assert {c.rta for c in pendulum} == {"implicit_simplex"}
+    assert "baseline_punishment" not in {c.configuration for c in pendulum}
+    assert {c.seed for c in pendulum} == {
+        1630,
+        2241,
+        2320,
+        2990,
+        3281,
+        4930,
+        5640,
+        8005,
+        9348,
+        9462,
+    }
+    docking = [a.config for a in plan.agents if a.config.env != "pendulum"]
+    assert len({(c.rta, c.configuration) for c in docking}) == 20
+    # Paper budgets come from the presets: 100 PPO epochs of 10564 steps on docking.
+    assert {c.total_timesteps for c in docking if c.algo == "ppo"} == {1_056_400}
+
+
+def test_smoke_grid_covers_envs_algorithms_filters_configurations() -> None:
+    plan = plan_grid(load_grid(ROOT / "configs" / "smoke.yaml"))
+    configs = [a.config for a in plan.agents]
+    assert {c.env for c in configs} == {"pendulum", "docking2d", "docking3d"}
+    assert {c.algo for c in configs} == {"ppo", "sac"}
+    assert len({c.rta for c in configs}) >= 2
+    assert len({c.configuration for c in configs}) >= 3
+    assert len({c.seed for c in configs}) == 2
+
+
+def test_ids_are_stable_and_shared_trainings_grouped() -> None:
+    first = plan_grid(parse_grid(TINY_GRID))
+    second = plan_grid(parse_grid(TINY_GRID))
+    assert [a.run_id for a in first.agents] == [a.run_id for a in second.agents]
+    assert len(first.agents) == 6 and len(first.trainings) == 4
+    shared = [t for t in first.trainings if len(t.agents) == 2]
+    assert len(shared) == 2
+    assert all(
+        {a.config.rta for a in t.agents} == {"explicit_simplex", "implicit_asif"} for t in shared
+    )
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"colour": "red"}, "colour: unknown key; valid keys:"),
+        (
+            {
+                "blocks": [
+                    {
+                        "env": "pendulum",
+                        "algo": "ppo",
+                        "rta": "none",
+                        "config": "baseline",
+                        "sede": 3,
+                    }
+                ]
+            },
+            "blocks[0].sede: unknown key",
+        ),
+        (
+            {"blocks": [{"env": "cartpole", "algo": "ppo", "rta": "none", "config": "baseline"}]},
+            "blocks[0].env: unknown value 'cartpole'; valid: ['pendulum', 'docking2d'",
+        ),
+        (
+            {
+                "blocks": [
+                    {"env": "pendulum", "algo": ["ppo", "a2c"], "rta": "none", "config": "baseline"}
+                ]
+            },
+            "blocks[0].algo[1]: unknown value 'a2c'",
+        ),
+        ({"seeds": []}, "seeds: must be a non-empty list"),
+        ({"rta_profile": "nasa"}, "rta_profile: unknown value 'nasa'"),
+    ],
+)
+def test_bad_grids_name_the_key_path_and_the_valid_choices(change, message) -> None:
+    with pytest.raises(GridError) as err:
+        parse_grid({**TINY_GRID, **change})
+    assert message in str(err.value)
+
+
+def test_unresolvable_runs_are_caught_before_anything_runs() -> None:
+    grid = {
+        **TINY_GRID,
+        "blocks": [
+            {"env": "pendulum", "algo": "ppo", "rta": "explicit_asif", "config": "rta_punishment"}
+        ],
+    }
+    with pytest.raises(GridError, match=r"blocks\[0\] \(env=pendulum.*explicit_asif"):
+        plan_grid(parse_grid(grid))
+    grid["blocks"][0]["rta"] = "none"
+    with pytest.raises(GridError, match="rta_punishment"):
+        plan_grid(parse_grid(grid))
+
+
+def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "rta_ablation.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_malformed_unknown_and_missing_files_exit_2_with_one_line(tmp_path: Path) -> None:
+    bad_yaml = tmp_path / "bad.yaml"
+    bad_yaml.write_text("name: x\nseeds: [1\n", encoding="utf-8")
+    unknown = tmp_path / "unknown.yaml"
+    unknown.write_text(
+        yaml.safe_dump(
+            {
+                **TINY_GRID,
+                "blocks": [
+                    {
+                        "env": "pendulum",
+                        "algo": "ppo",
+                        "rta": "implicit_simplx",
+                        "config": "baseline",
+                    }
+                ],
+            }
+        ),
+        encoding="utf-8",
+    )
+    results = tmp_path / "results"
+    for path, text in (
+        (bad_yaml, "malformed YAML (line 3"),
+        (unknown, "unknown value 'implicit_simplx'"),
+        (tmp_path / "missing.yaml", "no such grid file"),
+    ):
+        proc = _cli("run", str(path), "--results", str(results), cwd=tmp_path)
+        assert proc.returncode == 2, proc.stderr
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and text in lines[0], proc.stderr
+        assert not results.exists()  # no run started

@@ -1,0 +1,201 @@
+"""The grid runner: resume after SIGKILL, two runners on one folder, Ray, status, collect."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from rta_ablation.experiment.grid import load_grid, plan_grid
+from rta_ablation.experiment.runner import execute_training, run_grid
+from rta_ablation.experiment.store import (
+    TrainingLock,
+    collect,
+    failures,
+    finished_runs,
+    is_done,
+    partial_folders,
+    runs_dir,
+)
+
+
+def _runner(grid: Path, results: Path, *extra: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "rta_ablation.cli",
+            "run",
+            str(grid),
+            "--results",
+            str(results),
+            *extra,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def _trained(stdout: str) -> int:
+    match = re.search(r"(\d+) trained, (\d+) already done, (\d+) failed", stdout)
+    assert match, stdout
+    return int(match.group(1))
+
+
+def _started_times(results: Path) -> list[str]:
+    return [
+        json.loads((run / "provenance.json").read_text())["started"]
+        for run in finished_runs(results)
+    ]
+
+
+def _check_complete(grid: Path, results: Path) -> None:
+    plan = plan_grid(load_grid(grid), results)
+    assert all(is_done(runs_dir(results) / a.folder) for a in plan.agents)
+    assert sorted(p.name for p in finished_runs(results)) == sorted(a.folder for a in plan.agents)
+    assert partial_folders(results) == []
+    assert failures(results) == []
+    assert list((results / "locks").glob("*.lock")) == []
+
+
+def test_a_killed_runner_resumes_and_runs_everything_exactly_once(
+    tiny_grid: Path, tmp_path: Path
+) -> None:
+    results = tmp_path / "results"
+    proc = _runner(tiny_grid, results)
+    deadline = time.monotonic() + 240
+    while not list(finished_runs(results)):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no run finished in time"
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the whole process group, as a power loss would
+    proc.wait()
+    done_before = {
+        p.name: json.loads((p / "provenance.json").read_text())["started"]
+        for p in finished_runs(results)
+    }
+    assert 0 < len(done_before) < 6
+
+    again = _runner(tiny_grid, results)
+    out, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err
+    _check_complete(tiny_grid, results)
+    # Finished runs were neither redone nor overwritten.
+    for name, started in done_before.items():
+        assert (
+            json.loads((runs_dir(results) / name / "provenance.json").read_text())["started"]
+            == started
+        )
+    plan = plan_grid(load_grid(tiny_grid), results)
+    finished_trainings = {a.training_id for a in plan.agents if a.folder in done_before}
+    assert _trained(out) == len(plan.trainings) - len(finished_trainings)
+
+
+def test_two_runners_on_one_folder_never_run_a_training_twice(
+    tiny_grid: Path, tmp_path: Path
+) -> None:
+    results = tmp_path / "results"
+    first, second = _runner(tiny_grid, results), _runner(tiny_grid, results)
+    out1, err1 = first.communicate(timeout=300)
+    out2, err2 = second.communicate(timeout=300)
+    assert first.returncode == 0 and second.returncode == 0, (err1, err2)
+    _check_complete(tiny_grid, results)
+    assert _trained(out1) + _trained(out2) == 4
+    # The two agents of a shared training carry its start time: 4 trainings, 4 times.
+    assert len(set(_started_times(results))) == 4
+
+
+def test_a_failing_training_is_recorded_and_the_grid_goes_on(
+    tiny_grid: Path, tmp_path: Path, monkeypatch
+) -> None:
+    plan = plan_grid(load_grid(tiny_grid), tmp_path / "results")
+    import rta_ablation.training.run as run_module
+
+    def boom(configs, run_dirs, **_):
+        raise RuntimeError("diverged")
+
+    monkeypatch.setattr(run_module, "train_shared", boom)
+    assert execute_training(plan.trainings[0], plan.results_dir) == "failed"
+    record = failures(plan.results_dir)[0]
+    assert record["error"] == "RuntimeError: diverged" and "Traceback" in record["traceback"]
+    assert list((plan.results_dir / "locks").glob("*.lock")) == []
+
+
+def test_a_stale_lock_is_taken_over_but_a_live_one_is_not(tmp_path: Path) -> None:
+    live = TrainingLock(tmp_path, "abc")
+    assert live.acquire()
+    assert not TrainingLock(tmp_path, "abc").acquire()
+    live.release()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    lock_file = tmp_path / "locks" / "abc.lock"
+    lock_file.write_text(
+        json.dumps({"host": os.uname().nodename, "pid": dead.pid, "since": time.time()})
+    )
+    taker = TrainingLock(tmp_path, "abc")
+    assert taker.acquire()
+    assert json.loads(lock_file.read_text())["pid"] == os.getpid()
+    taker.release()
+
+
+def test_ray_backend_writes_the_same_layout(tiny_grid: Path, tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray", reason="Ray is part of the dev install; see pyproject")
+    results = tmp_path / "results"
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        outcome = run_grid(
+            plan_grid(load_grid(tiny_grid), results), workers=2, backend="ray", poll=0.5
+        )
+    finally:
+        ray.shutdown()
+    assert (outcome.done, outcome.failed) == (4, 0)
+    _check_complete(tiny_grid, results)
+
+
+def test_status_and_collect(tiny_grid: Path, tmp_path: Path, capsys) -> None:
+    from rta_ablation.cli import main
+
+    results = tmp_path / "results"
+    assert main(["run", str(tiny_grid), "--results", str(results), "--workers", "2"]) == 0
+    assert main(["status", str(results)]) == 0
+    assert "6/6 agents finished" in capsys.readouterr().out
+    table = collect(results)
+    for column in (
+        "env",
+        "algo",
+        "rta",
+        "config",
+        "seed",
+        "phase",
+        "timestep",
+        "eval_rta",
+        "episode",
+        "return",
+        "length",
+        "success",
+        "interventions",
+        "violations",
+        "correction",
+    ):
+        assert column in table.columns
+    assert set(table["phase"]) == {"train", "final"}
+    assert set(table["rta"]) == {"implicit_simplex", "explicit_simplex", "implicit_asif"}
+    # 6 agents x (1 periodic + 1 final evaluation) x (with + without RTA) x 1 episode.
+    assert len(table) == 6 * 2 * 2
+    for out in (tmp_path / "all.csv", tmp_path / "all.parquet"):
+        assert main(["collect", str(results), "--out", str(out)]) == 0
+        back = pd.read_csv(out) if out.suffix == ".csv" else pd.read_parquet(out)
+        assert len(back) == len(table)
+    # Running again trains nothing.
+    assert main(["run", str(tiny_grid), "--results", str(results)]) == 0
+    assert "0 trained, 4 already done" in capsys.readouterr().out

@@ -102,20 +102,26 @@ class Progress:
     waiting: int = 0
     durations: list[float] = field(default_factory=list)
     started: float = field(default_factory=time.monotonic)
-    _last: float = 0.0
+    _last: float = -1e9
+    _changed: float = field(default_factory=time.monotonic)
 
     def eta(self) -> str:
-        """Estimated time left from the mean duration of the trainings done so far."""
+        """Time left: mean duration of the trainings done so far × those left ÷ workers,
+        less the time since the last one finished."""
         left = self.total - self.done - self.skipped - self.failed
-        if not self.durations or left <= 0:
-            return "?" if left > 0 else "0s"
+        if left <= 0:
+            return "0s"
+        if not self.durations:
+            return "?"
         seconds = sum(self.durations) / len(self.durations) * left / max(self.workers, 1)
-        return _duration(seconds)
+        return _duration(max(seconds - (time.monotonic() - self._changed), 0.0))
 
     def show(self, force: bool = False) -> None:
-        """Print the status line (at most every 10 s unless forced)."""
+        """Print the status line when `force`d (a change), else at most once a minute."""
         now = time.monotonic()
-        if not force and now - self._last < 10.0:
+        if force:
+            self._changed = now
+        elif now - self._last < 60.0:
             return
         self._last = now
         finished = self.done + self.skipped

@@ -25,6 +25,7 @@ from rta_ablation.envs.interface import (
 )
 from rta_ablation.envs.pendulum import PendulumDynamics, PendulumEnv, PendulumParams, wrap_angle
 from rta_ablation.envs.registration import ENV_IDS, make_env, register_envs
+from rta_ablation.envs.wrappers import ScaleObservation, docking_scale
 
 __all__ = [
     "ENV_IDS",
@@ -45,11 +46,13 @@ __all__ = [
     "PendulumParams",
     "RewardTerm",
     "SafeControlEnv",
+    "ScaleObservation",
     "SpeedLimit",
     "VelocityCap",
     "constraint_values",
     "cwh_continuous",
     "discretize",
+    "docking_scale",
     "make_env",
     "register_envs",
     "wrap_angle",

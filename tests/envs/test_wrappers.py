@@ -22,8 +22,9 @@ def test_observations_are_divided_by_the_scale_and_the_state_is_untouched() -> N
 
 def test_the_rta_filters_on_the_true_state_under_scaling() -> None:
     base = make_env("docking2d")
-    env = rta.RTAWrapper(ScaleObservation(base, docking_scale(2)),
-                         rta.make("explicit_simplex", base))
+    env = rta.RTAWrapper(
+        ScaleObservation(base, docking_scale(2)), rta.make("explicit_simplex", base)
+    )
     env.reset(seed=0, options={"state": [100.0, 0.0, -0.4, 0.0]})
     _, _, _, _, info = env.step(np.array([-1.0, 0.0]))
     assert info["rta"]["intervened"]

@@ -27,6 +27,9 @@ class EpisodeRow:
         correction: mean over steps of ‖u_actual − u_desired‖₂ (0 when eval_rta is False).
         infeasible: steps where the filter's QP was infeasible and the fallback ran.
         termination_reason: success, crash, out_of_bounds, timeout, unsafe or fuel.
+        worst_constraint: the smallest constraint value φ_i reached after any step (negative
+            when the episode violated; its size tells a rounding-level touch from a real
+            excursion).
         components: per reward component, its sum over the episode.
     """
 
@@ -49,6 +52,7 @@ class EpisodeRow:
     correction: float
     infeasible: int
     termination_reason: str
+    worst_constraint: float = float("nan")
     components: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -80,5 +84,6 @@ EPISODE_COLUMNS: tuple[str, ...] = (
     "correction",
     "infeasible",
     "termination_reason",
+    "worst_constraint",
 )
 """Columns every episode table has (plus one `return_<component>` per reward component)."""

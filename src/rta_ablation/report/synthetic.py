@@ -185,6 +185,7 @@ def _episodes(
         ret = np.where(success, 2.0 + rng.normal(0.0, 0.3, n), -20.0 + rng.normal(0.0, 5.0, n))
         reason = np.where(success, "success", "crash")
     zeros = np.zeros(n, dtype=np.int64)
+    violations = zeros if with_rta else rng.poisson(50.0 * (1.0 - p), n)
     return {
         "episode": np.arange(n),
         "eval_seed": 1000 + np.arange(n),
@@ -192,9 +193,10 @@ def _episodes(
         "length": length,
         "success": success,
         "interventions": rng.poisson(30.0, n) if with_rta else zeros,
-        "violations": zeros if with_rta else rng.poisson(50.0 * (1.0 - p), n),
+        "violations": violations,
         "correction": np.abs(rng.normal(0.5, 0.1, n)) if with_rta else np.zeros(n),
         "infeasible": zeros,
         "termination_reason": reason,
+        "worst_constraint": np.where(violations > 0, -1.0, 1.0) * rng.uniform(1e-6, 0.2, n),
         "return_task": ret,
     }

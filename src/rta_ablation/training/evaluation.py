@@ -117,6 +117,7 @@ class Evaluator:
         total = 0.0
         length = violations = interventions = infeasible = 0
         correction = 0.0
+        worst = float("inf")
         info: dict[str, Any] = {}
         done = False
         while not done:
@@ -127,6 +128,7 @@ class Evaluator:
             for name, value in info["reward_components"].items():
                 sums[name] += value
             violations += bool(info["violation"])
+            worst = min(worst, *info["constraints"].values())
             rta = info.get("rta")
             if rta is not None:
                 interventions += bool(rta["intervened"])
@@ -148,6 +150,7 @@ class Evaluator:
             correction=correction / length,
             infeasible=infeasible,
             termination_reason=str(info["termination_reason"]),
+            worst_constraint=worst,
             components=sums,
         )
 

@@ -227,8 +227,8 @@ class ExplicitASIF(_ASIFBase):
         if self.barrier_mode == "discrete":
             return self._discrete_rows(state, u)
         x = state[None, :]
-        h = self.barriers.values(x)  # (c, 1)
-        grad = self.barriers.gradients(x)[:, 0, :]  # (c, n)
+        h, grads = self.barriers.evaluate(x)  # (c, 1), (c, 1, n)
+        grad = grads[:, 0, :]
         alpha = self.barriers.alphas(h)
         if self.negative_rule is not None:
             alpha = np.where(h < 0.0, self.negative_rule(h, alpha), alpha)
@@ -240,8 +240,9 @@ class ExplicitASIF(_ASIFBase):
         self, state: FloatArray, u: FloatArray
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         nxt = self.model.step(state, u)[None, :]
-        h_next = self.barriers.values(nxt)[:, 0]
-        g = self.barriers.gradients(nxt)[:, 0, :] @ self.b_d
+        h, grads = self.barriers.evaluate(nxt)
+        h_next = h[:, 0]
+        g = grads[:, 0, :] @ self.b_d
         b = self._discrete_target(state) - h_next + g @ u
         return g, b, self.barriers.names
 
@@ -278,8 +279,7 @@ class ImplicitASIF(_ASIFBase):
         self, state: FloatArray, u: FloatArray
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         traj = self.closed_loop.trajectory(state)  # (K, n)
-        h = self.barriers.values(traj)  # (c, K)
-        grad = self.barriers.gradients(traj)  # (c, K, n)
+        h, grad = self.barriers.evaluate(traj)  # (c, K), (c, K, n)
         drift = self.sk @ (self.a_c @ state)  # S_k A_c s: (K, n)
         g = np.matmul(grad[:, :, None, :], self.sk_b).reshape(-1, self.model.action_dim)
         b = (-self.barriers.alphas(h) - (grad * drift).sum(axis=2)).ravel()

@@ -77,6 +77,16 @@ class SmoothSpeedLimit:
     def gradient(self, state: FloatArray) -> FloatArray:
         return np.asarray(self.batch_gradient(state[None, :])[0])
 
+    def batch_value_gradient(self, states: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Values (k,) and gradients (k × n) at each row of `states`, sharing the norms."""
+        r, v = states[:, self._r], states[:, self._v]
+        nr = np.sqrt((r * r).sum(axis=1) + self.delta)
+        nv = np.sqrt((v * v).sum(axis=1) + self.delta)
+        g = np.zeros_like(states)
+        g[:, self._r] = (self.slope / np.maximum(nr, 1e-300))[:, None] * r
+        g[:, self._v] = v / -np.maximum(nv, 1e-300)[:, None]
+        return self.v0 + self.slope * nr - nv - self.offset, g
+
     def batch_gradient(self, states: FloatArray) -> FloatArray:
         """Gradients at each row of `states` (k × n); the zero subgradient at a kink."""
         r, v = states[:, self._r], states[:, self._v]
@@ -164,6 +174,9 @@ class BarrierSet:
         self._cap_cub = np.array([b.alpha.cubic for b in caps])
         self._n_caps = len(caps)
         self._rows = np.arange(len(caps))
+        self._lin = np.array([b.alpha.linear for b in self.barriers])[:, None]
+        self._cub = np.array([b.alpha.cubic for b in self.barriers])[:, None]
+        self._value_gradient = tuple(getattr(b.h, "batch_value_gradient", None) for b in others)
 
     def __len__(self) -> int:
         return len(self.barriers)
@@ -200,13 +213,25 @@ class BarrierSet:
 
     def alphas(self, h: FloatArray) -> FloatArray:
         """α_c applied to each row of `h` (len(barriers), k)."""
-        out = np.empty_like(h)
-        for i, b in enumerate(self._others):
-            out[i] = b.alpha(h[i])
+        return np.asarray(self._lin * h + self._cub * (h * h * h))
+
+    def evaluate(self, states: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Values (len(barriers), k) and gradients (len(barriers), k, n) in one pass."""
+        k, n = states.shape
+        values = np.empty((len(self.barriers), k))
+        grads = np.zeros((len(self.barriers), k, n))
+        for i, (b, fused) in enumerate(zip(self._others, self._value_gradient, strict=True)):
+            if fused is not None:
+                values[i], grads[i] = fused(states)
+            else:
+                values[i] = [b.h(x) for x in states]
+                grads[i] = [b.h.gradient(x) for x in states]
         if self._n_caps:
-            hc = h[len(self._others) :]
-            out[len(self._others) :] = self._cap_lin[:, None] * hc + self._cap_cub[:, None] * hc**3
-        return out
+            first = len(self._others)
+            v = states[:, self._cap_index].T
+            values[first:] = self._cap_vmax2[:, None] - v * v
+            grads[first + self._rows, :, self._cap_index] = -2.0 * v
+        return values, grads
 
     def violated_at(self, state: FloatArray) -> tuple[str, ...]:
         """Names of the barriers negative at `state`."""

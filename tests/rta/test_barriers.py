@@ -1,0 +1,37 @@
+"""Barrier sets: batch, fused and single-state evaluation agree; gradients are right."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rta_ablation import rta
+
+
+@pytest.mark.parametrize("profile", rta.PROFILES)
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_every_evaluation_path_agrees(env_name: str, profile: str) -> None:
+    barriers = rta.make("implicit_asif", env_name, profile=profile).barriers
+    rng = np.random.default_rng(0)
+    dim = 2 if env_name == "docking2d" else 3
+    states = np.concatenate(
+        [rng.uniform(-150, 150, (7, dim)), rng.uniform(-3, 3, (7, dim))], axis=1
+    )
+    values, grads = barriers.evaluate(states)
+    np.testing.assert_allclose(values, barriers.values(states), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(grads, barriers.gradients(states), rtol=1e-12, atol=1e-12)
+    for k, s in enumerate(states):
+        np.testing.assert_allclose(barriers.values_at(s), values[:, k], rtol=1e-12)
+        for c, b in enumerate(barriers.barriers):
+            assert b.h(s) == pytest.approx(values[c, k], rel=1e-12)
+            numeric = np.array([(b.h(s + e) - b.h(s - e)) / 2e-6 for e in np.eye(2 * dim) * 1e-6])
+            np.testing.assert_allclose(grads[c, k], numeric, rtol=1e-5, atol=1e-6)
+    h = rng.normal(size=values.shape)
+    expected = np.vstack([b.alpha(h[i]) for i, b in enumerate(barriers.barriers)])
+    np.testing.assert_allclose(barriers.alphas(h), expected, rtol=1e-12)
+
+
+def test_speed_limit_gradient_at_rest_is_the_zero_subgradient() -> None:
+    barriers = rta.make("explicit_asif", "docking2d").barriers
+    _, grads = barriers.evaluate(np.array([[100.0, 0.0, 0.0, 0.0]]))
+    np.testing.assert_array_equal(grads[0, 0, 2:], [0.0, 0.0])

@@ -35,3 +35,16 @@ def test_speed_limit_gradient_at_rest_is_the_zero_subgradient() -> None:
     barriers = rta.make("explicit_asif", "docking2d").barriers
     _, grads = barriers.evaluate(np.array([[100.0, 0.0, 0.0, 0.0]]))
     np.testing.assert_array_equal(grads[0, 0, 2:], [0.0, 0.0])
+
+
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_single_state_evaluation_equals_the_batch(env_name: str) -> None:
+    barriers = rta.make("explicit_asif", env_name, profile="act3").barriers
+    rng = np.random.default_rng(5)
+    dim = 2 if env_name == "docking2d" else 3
+    for _ in range(20):
+        s = np.concatenate([rng.uniform(-150, 150, dim), rng.uniform(-3, 3, dim)])
+        values, grads = barriers.evaluate_at(s)
+        batch_values, batch_grads = barriers.evaluate(s[None, :])
+        np.testing.assert_allclose(values, batch_values[:, 0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(grads, batch_grads[:, 0, :], rtol=1e-12, atol=1e-12)

@@ -80,7 +80,8 @@ class BoxQP:
     ) -> tuple[FloatArray | None, str]:
         """Solution (None when not solved) and the solver's status text."""
         ax = np.hstack([self._ones, g.T]).ravel()
-        self.solver.update(q=-u_desired, Ax=ax, l=np.concatenate([self.low, b]), u=self._upper)
+        # The upper bounds never change: only q, the values of G and the lower bounds move.
+        self.solver.update(q=-u_desired, Ax=ax, l=np.concatenate([self.low, b]))
         res = self.solver.solve(raise_error=False)
         if res.info.status_val != self._solved or res.x is None:
             return None, str(res.info.status)
@@ -226,23 +227,20 @@ class ExplicitASIF(_ASIFBase):
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         if self.barrier_mode == "discrete":
             return self._discrete_rows(state, u)
-        x = state[None, :]
-        h, grads = self.barriers.evaluate(x)  # (c, 1), (c, 1, n)
-        grad = grads[:, 0, :]
-        alpha = self.barriers.alphas(h)
+        h, grad = self.barriers.evaluate_at(state)  # (c,), (c, n)
+        alpha = self.barriers.alphas(h[:, None])[:, 0]
         if self.negative_rule is not None:
             alpha = np.where(h < 0.0, self.negative_rule(h, alpha), alpha)
         g = grad @ self.b_c
-        b = -alpha[:, 0] - grad @ (self.a_c @ state)
+        b = -alpha - grad @ (self.a_c @ state)
         return g, b, self.barriers.names
 
     def _discrete_rows(
         self, state: FloatArray, u: FloatArray
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         nxt = self.model.step(state, u)[None, :]
-        h, grads = self.barriers.evaluate(nxt)
-        h_next = h[:, 0]
-        g = grads[:, 0, :] @ self.b_d
+        h_next, grad = self.barriers.evaluate_at(nxt[0])
+        g = grad @ self.b_d
         b = self._discrete_target(state) - h_next + g @ u
         return g, b, self.barriers.names
 

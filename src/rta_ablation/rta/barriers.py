@@ -77,6 +77,18 @@ class SmoothSpeedLimit:
     def gradient(self, state: FloatArray) -> FloatArray:
         return np.asarray(self.batch_gradient(state[None, :])[0])
 
+    def value_gradient(self, state: FloatArray) -> tuple[float, FloatArray]:
+        """Value and gradient at one state (plain float arithmetic for the norms)."""
+        r, v = state[self._r], state[self._v]
+        nr = math.sqrt(float(r @ r) + self.delta)
+        nv = math.sqrt(float(v @ v) + self.delta)
+        g = np.zeros(state.shape[0])
+        if nr > 0.0:
+            g[self._r] = (self.slope / nr) * r
+        if nv > 0.0:
+            g[self._v] = v / -nv
+        return self.v0 + self.slope * nr - nv - self.offset, g
+
     def batch_value_gradient(self, states: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Values (k,) and gradients (k × n) at each row of `states`, sharing the norms."""
         r, v = states[:, self._r], states[:, self._v]
@@ -177,6 +189,7 @@ class BarrierSet:
         self._lin = np.array([b.alpha.linear for b in self.barriers])[:, None]
         self._cub = np.array([b.alpha.cubic for b in self.barriers])[:, None]
         self._value_gradient = tuple(getattr(b.h, "batch_value_gradient", None) for b in others)
+        self._value_gradient_at = tuple(getattr(b.h, "value_gradient", None) for b in others)
 
     def __len__(self) -> int:
         return len(self.barriers)
@@ -214,6 +227,22 @@ class BarrierSet:
     def alphas(self, h: FloatArray) -> FloatArray:
         """α_c applied to each row of `h` (len(barriers), k)."""
         return np.asarray(self._lin * h + self._cub * (h * h * h))
+
+    def evaluate_at(self, state: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Values (len(barriers),) and gradients (len(barriers), n) at one state."""
+        values = np.empty(len(self.barriers))
+        grads = np.zeros((len(self.barriers), state.shape[0]))
+        for i, (b, fused) in enumerate(zip(self._others, self._value_gradient_at, strict=True)):
+            if fused is not None:
+                values[i], grads[i] = fused(state)
+            else:
+                values[i], grads[i] = b.h(state), b.h.gradient(state)
+        if self._n_caps:
+            first = len(self._others)
+            v = state[self._cap_index]
+            values[first:] = self._cap_vmax2 - v * v
+            grads[first + self._rows, self._cap_index] = -2.0 * v
+        return values, grads
 
     def evaluate(self, states: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Values (len(barriers), k) and gradients (len(barriers), k, n) in one pass."""

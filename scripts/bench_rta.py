@@ -18,8 +18,6 @@ import torch
 
 import rta_ablation  # noqa: F401  (registers the envs)
 from rta_ablation import rta
-from rta_ablation.envs import make_env
-from rta_ablation.rta import RTAWrapper
 
 N = 0.001027
 
@@ -69,45 +67,49 @@ def latency(calls: int, seed: int = 0) -> None:
         )
 
 
-def ppo_throughput(n_steps: int, repeats: int, env_name: str) -> None:
-    from stable_baselines3 import PPO
+def ppo_throughput(n_steps: int, repeats: int, env_name: str, preset: str) -> None:
+    """The project's own training stack (preset, callback layer, vector env), as a run uses
+    it: `rta_no_punishment` with each filter against `baseline` without one.
+
+    KL early stopping is off here so that every condition does the same 34 gradient epochs
+    per update: with it on, the epochs actually run depend on the data each filter
+    produces, and the comparison would measure that instead of the filter's cost.
+    """
+    from rta_ablation.training import RunSpec, build_learner, resolve_config
 
     torch.set_num_threads(1)
     conditions = ["none", *rta.FILTER_NAMES]
-
-    def make(cond: str):
-        env = make_env(env_name)
-        return env if cond == "none" else RTAWrapper(env, rta.make(cond, env))
-
-    models = {
-        cond: PPO(
-            "MlpPolicy",
-            make(cond),
-            n_steps=n_steps,
-            batch_size=n_steps,
-            n_epochs=34,
-            learning_rate=0.001344,
-            gamma=0.988633,
-            gae_lambda=0.904496,
+    learners = {}
+    for cond in conditions:
+        spec = RunSpec(
+            env=env_name,
+            algo="ppo",
+            rta=cond,
+            preset=preset,
             seed=0,
-            policy_kwargs={"net_arch": [64, 64]},
-            device="cpu",
-            verbose=0,
+            config="baseline" if cond == "none" else "rta_no_punishment",
+            overrides={"ppo.n_steps": n_steps, "ppo.target_kl": None},
         )
-        for cond in conditions
-    }
-    for model in models.values():  # warm-up: allocations, first episode
-        model.learn(n_steps, reset_num_timesteps=False)
+        config, _ = resolve_config(spec)
+        learners[cond] = build_learner(config)
+
+    def learn(cond: str) -> None:
+        learner = learners[cond]
+        learner.model.learn(n_steps, callback=learner.rewriter, reset_num_timesteps=False)
+
+    for cond in conditions:  # warm-up: allocations, first episode
+        learn(cond)
     rates: dict[str, list[float]] = {c: [] for c in conditions}
     rng = np.random.default_rng(0)
     for _ in range(repeats):
         for cond in rng.permutation(conditions):
             t0 = time.perf_counter()
-            models[cond].learn(n_steps, reset_num_timesteps=False)
-            rates[cond].append(n_steps / (time.perf_counter() - t0))
+            learn(str(cond))
+            rates[str(cond)].append(n_steps / (time.perf_counter() - t0))
     print(
-        f"\n## PPO rollout + update throughput on {env_name} "
-        f"(n_steps={n_steps}, full batch, 34 epochs; {repeats} interleaved repeats)\n"
+        f"\n## PPO rollout + update throughput on {env_name} (preset {preset}, "
+        f"n_steps={n_steps}, full batch, 34 epochs, no KL stop; {repeats} interleaved "
+        "repeats)\n"
     )
     print("| filter | steps/s (median) | ratio to no RTA (median of paired ratios) | min ratio |")
     print("|---|---:|---:|---:|")
@@ -127,12 +129,13 @@ def main() -> None:
     parser.add_argument("--n-steps", type=int, default=None, help="PPO rollout length")
     parser.add_argument("--repeats", type=int, default=None, help="interleaved PPO repeats")
     parser.add_argument("--env", default="docking2d", choices=["docking2d", "docking3d"])
+    parser.add_argument("--preset", default="sb3", help="PPO preset (sb3 or spinup)")
     args = parser.parse_args()
     calls = args.calls or (500 if args.quick else 5000)
     n_steps = args.n_steps or (1024 if args.quick else 4096)
     repeats = args.repeats or (1 if args.quick else 5)
     latency(calls)
-    ppo_throughput(n_steps, repeats, args.env)
+    ppo_throughput(n_steps, repeats, args.env, args.preset)
 
 
 if __name__ == "__main__":

@@ -31,7 +31,7 @@ def test_minimal_change_at_100m_closing_at_0_4(docking_env, name: str) -> None:
     u_x = MASS * (0.8 * N - 300.0 * N**2 - alpha_speed(h))
     result = f.filter(s, -np.eye(dim)[0])
     assert result.intervened and result.active_constraints == ("speed_limit",)
-    assert result.solver_status == "solved"
+    assert result.solver_status in ("projected", "solved")
     # The implicit design has the same row at φ_0 = s; its later rows are looser here.
     expected = np.zeros(dim)
     expected[0] = u_x
@@ -64,12 +64,19 @@ def near_boundary_states(dim: int, rng: np.random.Generator, count: int):
         yield np.concatenate([r, speed * heading / np.linalg.norm(heading)])
 
 
+@pytest.mark.parametrize("shortcut", [True, False])
 @pytest.mark.parametrize("profile", rta.PROFILES)
 @pytest.mark.parametrize("name", ASIFS)
-def test_osqp_solutions_agree_with_a_dense_solver(docking_env, name: str, profile: str) -> None:
+def test_qp_solutions_agree_with_a_dense_solver(
+    docking_env, name: str, profile: str, shortcut: bool
+) -> None:
+    # With the shortcut, single-active-row cases are solved by projection and the rest by
+    # OSQP; without it, OSQP solves them all. Both must match the dense solver.
     dim = docking_env.unwrapped.params.dim
     f = rta.make(name, docking_env, profile=profile)
+    f.projection_shortcut = shortcut
     rng = np.random.default_rng(7)
+    statuses: list[str] = []
     solved = 0
     for s in near_boundary_states(dim, rng, 60):
         u_d = rng.uniform(-1.5, 1.5, dim)
@@ -82,8 +89,11 @@ def test_osqp_solutions_agree_with_a_dense_solver(docking_env, name: str, profil
             assert result.infeasible
             continue
         solved += 1
+        statuses.append(result.solver_status)
         np.testing.assert_allclose(result.u_actual, reference, atol=1e-6, rtol=0)
     assert solved >= 20  # the sample must exercise the QP, not only the skip path
+    assert "solved" in statuses  # OSQP itself is exercised either way
+    assert ("projected" in statuses) is shortcut
 
 
 def test_qp_is_set_up_once_and_then_only_updated(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -165,3 +175,17 @@ def test_unknown_barrier_mode_and_parameter_are_named() -> None:
         rta.make("explicit_asif", "docking2d", barrier="exact")
     with pytest.raises(rta.RTAConfigError, match=r"unknown parameter\(s\) \['horizn'\]"):
         rta.make("implicit_asif", "docking2d", horizn=3)
+
+
+@pytest.mark.parametrize("name", ASIFS)
+def test_direct_solver_calls_equal_the_wrapper_api(name: str) -> None:
+    fast, slow = rta.make(name, "docking3d"), rta.make(name, "docking3d")
+    assert fast.qp.direct  # the installed osqp offers the compiled solver's calls
+    slow.qp.direct = False
+    fast.projection_shortcut = slow.projection_shortcut = False
+    rng = np.random.default_rng(11)
+    for s in near_boundary_states(3, rng, 40):
+        u_d = rng.uniform(-1.5, 1.5, 3)
+        a, b = fast.filter(s, u_d), slow.filter(s, u_d)
+        np.testing.assert_array_equal(a.u_actual, b.u_actual)
+        assert a.solver_status == b.solver_status

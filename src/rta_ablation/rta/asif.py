@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import osqp
@@ -29,6 +29,7 @@ INTERVENTION_TOLERANCE = 0.01
 """An ASIF intervened when ‖u_actual − u_desired‖₂ exceeds this (action units)."""
 
 _ROW_SLACK = 1e-12  # rows satisfied to rounding at u_desired skip the QP
+_PROJECTION_SLACK = 1e-10  # a projected action may miss a row by rounding only
 
 
 def _changed(u: FloatArray, u_desired: FloatArray) -> bool:
@@ -74,18 +75,35 @@ class BoxQP:
             warm_starting=True,
         )
         self._solved = osqp.SolverStatus.OSQP_SOLVED
+        # The compiled solver behind osqp.OSQP: updating and solving through it directly
+        # skips the Python wrapper's per-call bookkeeping (derivative caches, a results
+        # namespace), about half the cost of a small solve. Same solver, same numbers
+        # (tests compare both paths); the wrapper is used when it is not there.
+        ext: Any = getattr(self.solver, "_solver", None)
+        needed = ("update_data_vec", "update_data_mat", "solve", "info", "solution")
+        self.direct = ext is not None and all(hasattr(ext, name) for name in needed)
+        self._ext: Any = ext
 
     def solve(
         self, u_desired: FloatArray, g: FloatArray, b: FloatArray
     ) -> tuple[FloatArray | None, str]:
         """Solution (None when not solved) and the solver's status text."""
         ax = np.hstack([self._ones, g.T]).ravel()
+        lower = np.concatenate([self.low, b])
         # The upper bounds never change: only q, the values of G and the lower bounds move.
-        self.solver.update(q=-u_desired, Ax=ax, l=np.concatenate([self.low, b]))
-        res = self.solver.solve(raise_error=False)
-        if res.info.status_val != self._solved or res.x is None:
-            return None, str(res.info.status)
-        return np.minimum(np.maximum(res.x, self.low), self.high), str(res.info.status)
+        if self.direct:
+            ext = self._ext
+            ext.update_data_vec(q=-u_desired, l=lower, u=None)
+            ext.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+            ext.solve()
+            info, x = ext.info, ext.solution.x
+        else:
+            self.solver.update(q=-u_desired, Ax=ax, l=lower)
+            res = self.solver.solve(raise_error=False)
+            info, x = res.info, res.x
+        if info.status_val != self._solved or x is None:
+            return None, str(info.status)
+        return np.minimum(np.maximum(x, self.low), self.high), str(info.status)
 
 
 class _ASIFBase:
@@ -110,6 +128,9 @@ class _ASIFBase:
         self.low, self.high = model.action_low, model.action_high
         self.qp = BoxQP(model.action_dim, n_rows, self.low, self.high)
         self.infeasible_count = 0
+        self.projection_shortcut = True
+        self._centre = (self.high + self.low) / 2.0
+        self._half = (self.high - self.low) / 2.0 + _ROW_SLACK
 
     def reset(self) -> None:
         """No memory between steps (the QP's warm start is only a speed-up)."""
@@ -129,15 +150,55 @@ class _ASIFBase:
         """Improve a QP solution (identity here; the discrete barrier re-linearises)."""
         return u, status
 
+    def _projection(
+        self, u_desired: FloatArray, g: FloatArray, b: FloatArray, slack: FloatArray
+    ) -> tuple[FloatArray | None, str]:
+        """The QP's solution when the most violated barrier row is the only active one, else
+        None.
+
+        The projection of u_d onto that row's half-space minimises ‖u − u_d‖ over a superset
+        of the feasible set; when it satisfies the bounds and every other row it is
+        therefore the QP's solution, exactly. Most intervening steps are of this kind; the
+        others go to OSQP.
+
+        Args:
+            u_desired: the desired action (before clipping).
+            g, b: the barrier rows G u ≥ b.
+            slack: G u_d − b.
+        """
+        i = int(slack.argmin())
+        row = g[i]
+        norm2 = float(row @ row)
+        if norm2 == 0.0:
+            return None, ""
+        u = u_desired - (float(slack[i]) / norm2) * row
+        if (np.abs(u - self._centre) <= self._half).all() and (
+            g @ u - b >= -_PROJECTION_SLACK
+        ).all():
+            return np.minimum(np.maximum(u, self.low), self.high), "projected"
+        return None, ""
+
+    def min_slack(self, state: FloatArray, u: FloatArray) -> float | None:
+        """Smallest slack of the barrier rows at `u` without building them, or None when
+        this filter has no such shortcut (then the rows are built and checked)."""
+        return None
+
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
         s, u_d = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
         u_c = np.minimum(np.maximum(u_d, self.low), self.high)
+        quick = self.min_slack(s, u_c)
+        if quick is not None and quick >= -_ROW_SLACK:
+            return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
         g, b, names = self.rows(s, u_c)
         slack = g @ u_c - b
         if np.all(slack >= -_ROW_SLACK):
             return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
         active = tuple(sorted({names[i] for i in np.flatnonzero(slack < -_ROW_SLACK)}))
-        u, status = self.qp.solve(u_d, g, b)
+        u, status = (
+            self._projection(u_d, g, b, g @ u_d - b) if self.projection_shortcut else (None, "")
+        )
+        if u is None:
+            u, status = self.qp.solve(u_d, g, b)
         if u is not None:
             u, status = self.refine(s, u_d, u, status)
         if u is None:
@@ -193,6 +254,12 @@ class ExplicitASIF(_ASIFBase):
         self.barrier_mode = barrier
         self.negative_rule = negative_rule
         self.refinements = refinements
+
+    def min_slack(self, state: FloatArray, u: FloatArray) -> float | None:
+        if self.barrier_mode != "continuous" or self.negative_rule is not None:
+            return None
+        xdot = self.a_c @ state + self.b_c @ u
+        return self.barriers.min_rate(state[None, :], xdot[None, :])
 
     def _discrete_target(self, state: FloatArray) -> FloatArray:
         h_now = self.barriers.values(state[None, :])[:, 0]
@@ -268,7 +335,7 @@ class ImplicitASIF(_ASIFBase):
         points = closed_loop.steps + 1
         super().__init__(model, backup, barriers, len(barriers) * points, on_infeasible)
         self.closed_loop = closed_loop
-        self.a_c = a_c
+        self.a_c, self.b_c = a_c, b_c
         self.sk_b = np.einsum("kij,jm->kim", closed_loop.powers, b_c)  # (K, n, m)
         self.sk = closed_loop.powers
         self._names = tuple(name for name in barriers.names for _ in range(points))

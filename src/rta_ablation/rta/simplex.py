@@ -53,13 +53,20 @@ class LinearClosedLoop:
         self.powers = np.stack(powers)  # (steps + 1, n, n): M^0 .. M^steps
         self.stacked = self.powers.reshape(-1, a.shape[0])
         self.low, self.high = model.action_low, model.action_high
+        # Backup actions along the unsaturated trajectory, −K M^k s for k < steps, in one
+        # product; saturation is then one comparison with the bounds' centre and half-width.
+        self._u_stacked = np.concatenate([-k_full @ p for p in powers[:-1]]) if steps else None
+        self._centre = np.tile((self.high + self.low) / 2.0, steps)
+        self._half = np.tile((self.high - self.low) / 2.0, steps)
 
     def trajectory(self, start: FloatArray) -> FloatArray:
         """States φ_0 = start, …, φ_steps under the saturated backup: array (steps + 1, n)."""
         n = start.shape[0]
         traj = (self.stacked @ start).reshape(self.steps + 1, n)
-        u = traj[:-1] @ -self.k_full.T
-        if np.all(u >= self.low) and np.all(u <= self.high):
+        if (
+            self._u_stacked is None
+            or (np.abs(self._u_stacked @ start - self._centre) <= self._half).all()
+        ):
             return traj
         out = np.empty_like(traj)
         out[0] = start

@@ -48,3 +48,23 @@ def test_single_state_evaluation_equals_the_batch(env_name: str) -> None:
         batch_values, batch_grads = barriers.evaluate(s[None, :])
         np.testing.assert_allclose(values, batch_values[:, 0], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(grads, batch_grads[:, 0, :], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("profile", rta.PROFILES)
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_float_rows_equal_the_array_rows(env_name: str, profile: str) -> None:
+    f = rta.make("explicit_asif", env_name, profile=profile)
+    rng = np.random.default_rng(4)
+    dim = 2 if env_name == "docking2d" else 3
+    for _ in range(30):
+        s = np.concatenate([rng.uniform(-150, 150, dim), rng.uniform(-1, 1, dim)])
+        s[dim:] *= rng.choice([0.0, 1.0, 3.0])  # at rest, moving, beyond the limit (act3 rule)
+        g, b, _ = f.rows(s, np.zeros(dim))
+        terms = f.barriers.sparse_terms_at
+        f.barriers.sparse_terms_at = None
+        try:
+            g_ref, b_ref, _ = f.rows(s, np.zeros(dim))
+        finally:
+            f.barriers.sparse_terms_at = terms
+        np.testing.assert_allclose(g, g_ref, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(b, b_ref, rtol=1e-12, atol=1e-12)

@@ -177,6 +177,12 @@ class _ASIFBase:
         ).all():
             return np.minimum(np.maximum(u, self.low), self.high), "projected"
         return None, ""
+        u = u_desired - (float(slack[i]) / norm2) * row
+        if (np.abs(u - self._centre) <= self._half).all() and (
+            g @ u - b >= -_PROJECTION_SLACK
+        ).all():
+            return np.minimum(np.maximum(u, self.low), self.high), "projected"
+        return None, ""
 
     def min_slack(self, state: FloatArray, u: FloatArray) -> float | None:
         """Smallest slack of the barrier rows at `u` without building them, or None when
@@ -253,6 +259,7 @@ class ExplicitASIF(_ASIFBase):
         self.a_c, self.b_c, self.b_d = a_c, b_c, b_d
         self.barrier_mode = barrier
         self.negative_rule = negative_rule
+        self._bc_rows: list[list[float]] = b_c.tolist()
         self.refinements = refinements
 
     def min_slack(self, state: FloatArray, u: FloatArray) -> float | None:
@@ -294,6 +301,9 @@ class ExplicitASIF(_ASIFBase):
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         if self.barrier_mode == "discrete":
             return self._discrete_rows(state, u)
+        terms = self.barriers.sparse_terms_at
+        if terms is not None:
+            return self._rows_on_floats(terms(state.tolist()), (self.a_c @ state).tolist())
         h, grad = self.barriers.evaluate_at(state)  # (c,), (c, n)
         alpha = self.barriers.alphas(h[:, None])[:, 0]
         if self.negative_rule is not None:
@@ -301,6 +311,21 @@ class ExplicitASIF(_ASIFBase):
         g = grad @ self.b_c
         b = -alpha - grad @ (self.a_c @ state)
         return g, b, self.barriers.names
+
+    def _rows_on_floats(
+        self, terms: list[tuple[float, float, list[tuple[int, float]]]], drift: list[float]
+    ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
+        """The continuous rows from sparse barrier terms, on plain floats (a few dozen
+        multiplications: cheaper than the NumPy calls they replace)."""
+        bc = self._bc_rows
+        m = len(bc[0])
+        g_rows, b_vals = [], []
+        for h, alpha, grad in terms:
+            if self.negative_rule is not None and h < 0.0:
+                alpha = float(self.negative_rule(np.array([h]), np.array([alpha]))[0])
+            g_rows.append([sum(gi * bc[i][j] for i, gi in grad) for j in range(m)])
+            b_vals.append(-alpha - sum(gi * drift[i] for i, gi in grad))
+        return np.array(g_rows), np.array(b_vals), self.barriers.names
 
     def _discrete_rows(
         self, state: FloatArray, u: FloatArray

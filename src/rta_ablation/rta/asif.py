@@ -197,7 +197,7 @@ class _ASIFBase:
             return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
         g, b, names = self.rows(s, u_c)
         slack = g @ u_c - b
-        if np.all(slack >= -_ROW_SLACK):
+        if slack.min() >= -_ROW_SLACK:
             return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
         active = tuple(sorted({names[i] for i in np.flatnonzero(slack < -_ROW_SLACK)}))
         u, status = (
@@ -259,11 +259,29 @@ class ExplicitASIF(_ASIFBase):
         self.a_c, self.b_c, self.b_d = a_c, b_c, b_d
         self.barrier_mode = barrier
         self.negative_rule = negative_rule
-        self._bc_rows: list[list[float]] = b_c.tolist()
+        # Nonzeros of each row of B_c: a thrust moves only the velocity components.
+        self._bc_nonzero: list[list[tuple[int, float]]] = [
+            [(j, float(v)) for j, v in enumerate(row) if v != 0.0] for row in b_c
+        ]
+        self._cached: tuple[FloatArray, list[list[float]], list[float]] | None = None
         self.refinements = refinements
 
     def min_slack(self, state: FloatArray, u: FloatArray) -> float | None:
-        if self.barrier_mode != "continuous" or self.negative_rule is not None:
+        if self.barrier_mode != "continuous":
+            return None
+        if self.barriers.sparse_terms_at is not None:
+            # The rows themselves, on floats; kept for `rows` if the check fails.
+            g_rows, b_vals = self._float_rows(state)
+            u_list = u.tolist()
+            self._cached = (state, g_rows, b_vals)
+            low = float("inf")
+            for g, bv in zip(g_rows, b_vals, strict=True):
+                value = -bv
+                for gj, uj in zip(g, u_list, strict=True):
+                    value += gj * uj
+                low = min(low, value)
+            return low
+        if self.negative_rule is not None:
             return None
         xdot = self.a_c @ state + self.b_c @ u
         return self.barriers.min_rate(state[None, :], xdot[None, :])
@@ -301,9 +319,14 @@ class ExplicitASIF(_ASIFBase):
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         if self.barrier_mode == "discrete":
             return self._discrete_rows(state, u)
-        terms = self.barriers.sparse_terms_at
-        if terms is not None:
-            return self._rows_on_floats(terms(state.tolist()), (self.a_c @ state).tolist())
+        if self.barriers.sparse_terms_at is not None:
+            cached = self._cached
+            g_rows, b_vals = (
+                (cached[1], cached[2])
+                if cached is not None and cached[0] is state
+                else self._float_rows(state)
+            )
+            return np.array(g_rows), np.array(b_vals), self.barriers.names
         h, grad = self.barriers.evaluate_at(state)  # (c,), (c, n)
         alpha = self.barriers.alphas(h[:, None])[:, 0]
         if self.negative_rule is not None:
@@ -312,20 +335,26 @@ class ExplicitASIF(_ASIFBase):
         b = -alpha - grad @ (self.a_c @ state)
         return g, b, self.barriers.names
 
-    def _rows_on_floats(
-        self, terms: list[tuple[float, float, list[tuple[int, float]]]], drift: list[float]
-    ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
-        """The continuous rows from sparse barrier terms, on plain floats (a few dozen
-        multiplications: cheaper than the NumPy calls they replace)."""
-        bc = self._bc_rows
-        m = len(bc[0])
+    def _float_rows(self, state: FloatArray) -> tuple[list[list[float]], list[float]]:
+        """The continuous rows (G, b) as lists, from the barriers' sparse terms on plain
+        floats (a few dozen multiplications: cheaper than the NumPy calls they replace)."""
+        terms = self.barriers.sparse_terms_at
+        assert terms is not None
+        drift = (self.a_c @ state).tolist()
+        m = self.model.action_dim
         g_rows, b_vals = [], []
-        for h, alpha, grad in terms:
+        for h, alpha, grad in terms(state.tolist()):
             if self.negative_rule is not None and h < 0.0:
                 alpha = float(self.negative_rule(np.array([h]), np.array([alpha]))[0])
-            g_rows.append([sum(gi * bc[i][j] for i, gi in grad) for j in range(m)])
-            b_vals.append(-alpha - sum(gi * drift[i] for i, gi in grad))
-        return np.array(g_rows), np.array(b_vals), self.barriers.names
+            row = [0.0] * m
+            rate = 0.0
+            for i, gi in grad:
+                rate += gi * drift[i]
+                for j, bij in self._bc_nonzero[i]:
+                    row[j] += gi * bij
+            g_rows.append(row)
+            b_vals.append(-alpha - rate)
+        return g_rows, b_vals
 
     def _discrete_rows(
         self, state: FloatArray, u: FloatArray

@@ -114,3 +114,23 @@ class TestPendulumImplicitSimplex:
         for _ in range(2000):
             s = np.array([rng.uniform(-1.0, 1.0), rng.uniform(-8.0, 8.0)])
             assert self.f.fast_check(s) == self.f.reference_check(s)
+
+
+@pytest.mark.parametrize("profile", rta.PROFILES)
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_braking_certificate_is_sound_and_usually_decides(env_name: str, profile: str) -> None:
+    f = rta.make("implicit_simplex", env_name, profile=profile)
+    assert f.certificate is not None
+    rng = np.random.default_rng(8)
+    dim = 2 if env_name == "docking2d" else 3
+    certified = 0
+    for _ in range(3000):
+        d = rng.uniform(1.0, 199.0)
+        r = rng.normal(size=dim)
+        v = rng.normal(size=dim)
+        speed = (0.2 + 2 * N * d) * rng.choice([rng.uniform(0.0, 1.1), rng.uniform(1.0, 40.0)])
+        s = np.concatenate([d * r / np.linalg.norm(r), speed * v / np.linalg.norm(v)])
+        if f.certificate.safe(s):
+            certified += 1
+            assert f.reference_check(s) == (), s
+    assert certified > 1000  # it skips most of the work on ordinary states

@@ -7,6 +7,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from rta_ablation.envs.docking import LinearDynamics
 from rta_ablation.envs.interface import (
     AbsLimit,
@@ -26,7 +28,13 @@ from rta_ablation.rta.barriers import (
     SmoothSpeedLimit,
 )
 from rta_ablation.rta.base import ON_INFEASIBLE, RTAConfigError, RTAFilter
-from rta_ablation.rta.simplex import BoxSet, ExplicitSimplex, ImplicitSimplex, LinearClosedLoop
+from rta_ablation.rta.simplex import (
+    BoxSet,
+    BrakingCertificate,
+    ExplicitSimplex,
+    ImplicitSimplex,
+    LinearClosedLoop,
+)
 
 PROFILES = ("paper", "act3")
 FILTER_NAMES = ("explicit_simplex", "implicit_simplex", "explicit_asif", "implicit_asif")
@@ -145,7 +153,23 @@ def build_docking_filter(
         return ExplicitSimplex(model, backup, barriers)
     closed_loop = LinearClosedLoop(model, model.a, model.b, backup, backup.k_full, horizon)
     if name == "implicit_simplex":
-        return ImplicitSimplex(model, backup, barriers, horizon, closed_loop=closed_loop)
+        speed_barrier = barriers.barriers[0].h
+        assert isinstance(speed_barrier, SmoothSpeedLimit)
+        certificate = BrakingCertificate(
+            closed_loop,
+            backup.k_v,
+            dyn.position_index,
+            dyn.velocity_index,
+            speed_barrier.v0,
+            speed_barrier.slope,
+            speed_barrier.delta,
+            speed_barrier.offset,
+            min((c.v_max for c in caps), default=None),
+            float(min(np.min(np.abs(dyn.action_low)), np.min(np.abs(dyn.action_high)))),
+        )
+        return ImplicitSimplex(
+            model, backup, barriers, horizon, closed_loop=closed_loop, certificate=certificate
+        )
     if name == "explicit_asif":
         return ExplicitASIF(
             model,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -75,6 +76,68 @@ class LinearClosedLoop:
         return out
 
 
+class BrakingCertificate:
+    """A sufficient condition, on plain floats, that a backup trajectory stays safe.
+
+    For a linear closed loop x' = M x with position block r and velocity block v, norm
+    bounds propagate without forming the trajectory:
+    ‖r_{k+1}‖ ≥ σ_min(M_rr)‖r_k‖ − ‖M_rv‖‖v_k‖, ‖r_{k+1}‖ ≤ ‖M_rr‖‖r_k‖ + ‖M_rv‖‖v_k‖ and
+    ‖v_{k+1}‖ ≤ ‖M_vr‖‖r_k‖ + ‖M_vv‖‖v_k‖. If along them the speed limit
+    v0 + c‖r‖_δ − ‖v‖_δ − offset stays ≥ 0, ‖v‖ stays below every velocity cap and ‖K_v‖‖v‖
+    below the actuator bound (so the backup never saturates and M is the true closed loop),
+    then every predicted state is safe. When it cannot tell, the filter runs its full check:
+    the certificate only ever skips work, never changes a decision (tested).
+    """
+
+    def __init__(
+        self,
+        closed_loop: LinearClosedLoop,
+        gain_v: FloatArray,
+        position_index: tuple[int, ...],
+        velocity_index: tuple[int, ...],
+        v0: float,
+        slope: float,
+        delta: float,
+        offset: float,
+        v_max: float | None,
+        u_bound: float,
+    ) -> None:
+        m = closed_loop.powers[1]
+        p, v = list(position_index), list(velocity_index)
+        norm = lambda a: float(np.linalg.norm(a, 2))  # noqa: E731
+        self._rr_low = float(np.linalg.svd(m[np.ix_(p, p)], compute_uv=False).min())
+        self._rr, self._rv = norm(m[np.ix_(p, p)]), norm(m[np.ix_(p, v)])
+        self._vr, self._vv = norm(m[np.ix_(v, p)]), norm(m[np.ix_(v, v)])
+        self._p, self._v = p, v
+        self._steps = closed_loop.steps
+        self._v0, self._slope, self._delta, self._offset = v0 - offset, slope, delta, offset
+        self._v_cap = float("inf") if v_max is None else v_max
+        # Largest speed for which −K_v v cannot reach the bounds.
+        self._v_unsat = u_bound / max(norm(gain_v), 1e-300)
+
+    def safe(self, start: FloatArray) -> bool:
+        """True only if the whole backup trajectory from `start` is certainly safe."""
+        if self._slope < 0.0:
+            return False  # the distance bound below assumes a non-negative slope
+        x = start.tolist()
+        r_lo = r_hi = math.sqrt(sum(x[i] * x[i] for i in self._p))
+        vel = math.sqrt(sum(x[i] * x[i] for i in self._v))
+        base, slope, delta = self._v0, self._slope, self._delta
+        for k in range(self._steps + 1):
+            if k:
+                r_lo, r_hi, vel = (
+                    self._rr_low * r_lo - self._rv * vel,
+                    self._rr * r_hi + self._rv * vel,
+                    self._vr * r_hi + self._vv * vel,
+                )
+            if vel >= self._v_cap or (k < self._steps and vel > self._v_unsat):
+                return False
+            r = max(r_lo, 0.0)
+            if base + slope * math.sqrt(r * r + delta) - math.sqrt(vel * vel + delta) < 0.0:
+                return False
+        return True
+
+
 class ExplicitSimplex:
     """Use the backup when the next state under the desired action leaves the safe set h ≥ 0."""
 
@@ -105,7 +168,8 @@ class ImplicitSimplex:
     up to `horizon` steps. Any predicted state with a negative barrier means intervention.
     When `recovered` is given, reaching a state in it ends the check early as safe.
     `fast_check(start)` may replace the generic trajectory loop with an equivalent
-    specialised one (tests check the two agree).
+    specialised one (tests check the two agree); a `certificate` may skip the check where it
+    proves the trajectory safe.
     """
 
     name = "implicit_simplex"
@@ -119,6 +183,7 @@ class ImplicitSimplex:
         recovered: Callable[[FloatArray], bool] | None = None,
         closed_loop: LinearClosedLoop | None = None,
         fast_check: Callable[[FloatArray], tuple[str, ...]] | None = None,
+        certificate: BrakingCertificate | None = None,
     ) -> None:
         if horizon < 0:
             raise ValueError(f"implicit simplex horizon must be >= 0, got {horizon}")
@@ -127,6 +192,7 @@ class ImplicitSimplex:
         self.model, self._backup, self.barriers = model, backup, barriers
         self.horizon, self.recovered, self.closed_loop = horizon, recovered, closed_loop
         self.fast_check = fast_check
+        self.certificate = certificate
 
     def reset(self) -> None:
         """No memory between steps."""
@@ -139,6 +205,8 @@ class ImplicitSimplex:
         return self.model.step(np.asarray(state, dtype=np.float64), u_desired)
 
     def _unsafe(self, start: FloatArray) -> tuple[str, ...]:
+        if self.certificate is not None and self.certificate.safe(start):
+            return ()
         if self.fast_check is not None:
             return self.fast_check(start)
         return self.reference_check(start)

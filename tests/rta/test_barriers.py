@@ -68,3 +68,16 @@ def test_float_rows_equal_the_array_rows(env_name: str, profile: str) -> None:
             f.barriers.sparse_terms_at = terms
         np.testing.assert_allclose(g, g_ref, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(b, b_ref, rtol=1e-12, atol=1e-12)
+
+
+def test_min_rate_is_the_smallest_row_slack() -> None:
+    f = rta.make("implicit_asif", "docking2d")
+    rng = np.random.default_rng(9)
+    for _ in range(10):
+        s = np.concatenate([rng.uniform(-150, 150, 2), rng.uniform(-0.5, 0.5, 2)])
+        u = rng.uniform(-1, 1, 2)
+        g, b, _ = f.rows(s, u)
+        traj = f.closed_loop.trajectory(s)
+        directions = f.sk @ (f.a_c @ s + f.b_c @ u)
+        assert f.barriers.min_rate(traj, directions) == pytest.approx(float((g @ u - b).min()),
+                                                                      rel=1e-9, abs=1e-12)

@@ -177,12 +177,6 @@ class _ASIFBase:
         ).all():
             return np.minimum(np.maximum(u, self.low), self.high), "projected"
         return None, ""
-        u = u_desired - (float(slack[i]) / norm2) * row
-        if (np.abs(u - self._centre) <= self._half).all() and (
-            g @ u - b >= -_PROJECTION_SLACK
-        ).all():
-            return np.minimum(np.maximum(u, self.low), self.high), "projected"
-        return None, ""
 
     def min_slack(self, state: FloatArray, u: FloatArray) -> float | None:
         """Smallest slack of the barrier rows at `u` without building them, or None when

@@ -191,7 +191,6 @@ class BarrierSet:
         self._value_gradient = tuple(getattr(b.h, "batch_value_gradient", None) for b in others)
         self._value_gradient_at = tuple(getattr(b.h, "value_gradient", None) for b in others)
         self._fast_min = self._speed_and_caps_min() if caps or others else None
-        self._fast_rate = self._speed_and_caps_rate()
         self.sparse_terms_at = self._speed_and_caps_terms()
         """For the docking layout, `sparse_terms_at(x)` with `x` a list of floats gives, per
         barrier, (h, α(h), [(i, ∂h/∂x_i), ...]) on plain floats (nonzero partials only);
@@ -204,8 +203,6 @@ class BarrierSet:
         given directions d_k (e.g. S_k·(A_c s + B_c u) for a fixed u): the ASIF filters use
         it to decide, before building the rows, whether the desired action meets them all.
         """
-        if self._fast_rate is not None:
-            return self._fast_rate(states, directions)
         h, grads = self.evaluate(states)
         return float(((grads * directions[None, :, :]).sum(axis=2) + self.alphas(h)).min())
 
@@ -240,65 +237,6 @@ class BarrierSet:
             return out
 
         return terms
-
-    def _speed_and_caps_rate(self) -> Callable[[FloatArray, FloatArray], float] | None:
-        """`min_rate` for the docking layout (one speed limit plus velocity caps), from the
-        states and directions without forming gradients. None for other sets."""
-        if len(self._others) != 1 or not isinstance(self._others[0].h, SmoothSpeedLimit):
-            return None
-        speed = self._others[0].h
-        r_sl, v_sl = speed._r, speed._v
-        delta, base, slope = speed.delta, speed.v0 - speed.offset, speed.slope
-        lin, cub = float(self._lin[0, 0]), float(self._cub[0, 0])
-        caps = self._cap_index
-        vmax2 = self._cap_vmax2[None, :]
-        cap_lin, cap_cub = self._cap_lin[None, :], self._cap_cub[None, :]
-
-        cap_list = [int(i) for i in caps]
-        cap_terms = [
-            (float(self._cap_vmax2[j]), float(self._cap_lin[j]), float(self._cap_cub[j]))
-            for j in range(len(cap_list))
-        ]
-        pos = list(range(r_sl.start, r_sl.stop))
-        vel = list(range(v_sl.start, v_sl.stop))
-
-        def one(x: list[float], d: list[float]) -> float:
-            # One state on plain floats: a handful of numpy calls would cost more.
-            rr = sum(x[i] * x[i] for i in pos)
-            vv = sum(x[i] * x[i] for i in vel)
-            nr, nv = math.sqrt(rr + delta), math.sqrt(vv + delta)
-            h = base + slope * nr - nv
-            rate = 0.0
-            if nr > 0.0:
-                rate += slope * sum(x[i] * d[i] for i in pos) / nr
-            if nv > 0.0:
-                rate -= sum(x[i] * d[i] for i in vel) / nv
-            low = rate + lin * h + cub * h * h * h
-            for i, (vmax2_i, a1, a3) in zip(cap_list, cap_terms, strict=True):
-                hc = vmax2_i - x[i] * x[i]
-                low = min(low, -2.0 * x[i] * d[i] + a1 * hc + a3 * hc * hc * hc)
-            return low
-
-        def smallest(states: FloatArray, directions: FloatArray) -> float:
-            if states.shape[0] == 1:
-                return one(states[0].tolist(), directions[0].tolist())
-            r, v = states[:, r_sl], states[:, v_sl]
-            nr = np.sqrt(np.einsum("ij,ij->i", r, r) + delta)
-            nv = np.sqrt(np.einsum("ij,ij->i", v, v) + delta)
-            h = base + slope * nr - nv
-            # ∇h·d = slope·(r·d_r)/‖r‖ − (v·d_v)/‖v‖, the zero subgradient where a norm is 0.
-            rate = slope * np.einsum("ij,ij->i", r, directions[:, r_sl]) / np.maximum(
-                nr, 1e-300
-            ) - np.einsum("ij,ij->i", v, directions[:, v_sl]) / np.maximum(nv, 1e-300)
-            low = float((rate + lin * h + cub * (h * h * h)).min())
-            if caps.size:
-                vc = states[:, caps]
-                hc = vmax2 - vc * vc
-                slack = -2.0 * vc * directions[:, caps] + cap_lin * hc + cap_cub * (hc * hc * hc)
-                low = min(low, float(slack.min()))
-            return low
-
-        return smallest
 
     def _speed_and_caps_min(self) -> Callable[[FloatArray], float] | None:
         """For the docking layout (one speed limit plus velocity caps sharing one v_max): the

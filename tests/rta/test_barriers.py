@@ -79,5 +79,6 @@ def test_min_rate_is_the_smallest_row_slack() -> None:
         g, b, _ = f.rows(s, u)
         traj = f.closed_loop.trajectory(s)
         directions = f.sk @ (f.a_c @ s + f.b_c @ u)
-        assert f.barriers.min_rate(traj, directions) == pytest.approx(float((g @ u - b).min()),
-                                                                      rel=1e-9, abs=1e-12)
+        assert f.barriers.min_rate(traj, directions) == pytest.approx(
+            float((g @ u - b).min()), rel=1e-9, abs=1e-12
+        )

@@ -87,3 +87,10 @@ EPISODE_COLUMNS: tuple[str, ...] = (
     "worst_constraint",
 )
 """Columns every episode table has (plus one `return_<component>` per reward component)."""
+
+TRAIN_EVAL_FILE = "train_eval.csv"
+"""A run folder's table of the evaluations during training."""
+FINAL_EVAL_FILE = "final_eval.csv"
+"""A run folder's table of the final evaluation."""
+PROVENANCE_FILE = "provenance.json"
+"""A run folder's provenance record (written last: a run folder is finished with it)."""

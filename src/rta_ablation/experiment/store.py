@@ -15,16 +15,18 @@ from typing import Any
 
 import pandas as pd
 
-from rta_ablation.experiment.rows import EPISODE_COLUMNS
+from rta_ablation.experiment.rows import (
+    EPISODE_COLUMNS,
+    FINAL_EVAL_FILE,
+    PROVENANCE_FILE,
+    TRAIN_EVAL_FILE,
+)
 
 RUNS_DIR = "runs"
 LOCKS_DIR = "locks"
 FAILED_DIR = "failed"
 PLAN_FILE = "plan.json"
 GRID_FILE = "grid.yaml"
-FINAL_EVAL_FILE = "final_eval.csv"
-TRAIN_EVAL_FILE = "train_eval.csv"
-PROVENANCE_FILE = "provenance.json"
 
 
 class ResultsError(ValueError):

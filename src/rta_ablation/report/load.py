@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rta_ablation.experiment.rows import FINAL_EVAL_FILE, TRAIN_EVAL_FILE
+
 REQUIRED_COLUMNS: tuple[str, ...] = (
     "env",
     "algo",
@@ -27,7 +29,7 @@ REQUIRED_COLUMNS: tuple[str, ...] = (
 )
 """Columns a report needs; the other `EPISODE_COLUMNS` are kept when present."""
 
-ROW_FILES: tuple[str, ...] = ("final_eval.csv", "train_eval.csv")
+ROW_FILES: tuple[str, ...] = (FINAL_EVAL_FILE, TRAIN_EVAL_FILE)
 """File names of the per-run row tables inside a results folder."""
 
 EPISODE_KEY: tuple[str, ...] = (

@@ -30,7 +30,13 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 
 from rta_ablation.envs.registration import make_env
-from rta_ablation.experiment.rows import EPISODE_COLUMNS, EpisodeRow
+from rta_ablation.experiment.rows import (
+    EPISODE_COLUMNS,
+    FINAL_EVAL_FILE,
+    PROVENANCE_FILE,
+    TRAIN_EVAL_FILE,
+    EpisodeRow,
+)
 from rta_ablation.rta import RTAConfigError
 from rta_ablation.rta import make as make_filter
 from rta_ablation.training.algorithms import build_model, check_algo, load_model
@@ -64,9 +70,6 @@ from rta_ablation.training.sb3_hooks import SharedInfoDummyVecEnv, TransitionRew
 logger = logging.getLogger(__name__)
 
 CONFIG_FILE = "config.yaml"
-PROVENANCE_FILE = "provenance.json"
-TRAIN_EVAL_FILE = "train_eval.csv"
-FINAL_EVAL_FILE = "final_eval.csv"
 MODEL_FILE = "model.zip"
 TENSORBOARD_DIR = "tensorboard"
 

@@ -189,3 +189,26 @@ def test_direct_solver_calls_equal_the_wrapper_api(name: str) -> None:
         a, b = fast.filter(s, u_d), slow.filter(s, u_d)
         np.testing.assert_array_equal(a.u_actual, b.u_actual)
         assert a.solver_status == b.solver_status
+
+
+@pytest.mark.parametrize("profile", rta.PROFILES)
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_trajectory_row_kernel_equals_the_general_rows(env_name: str, profile: str) -> None:
+    fast = rta.make("implicit_asif", env_name, profile=profile)
+    plain = rta.make("implicit_asif", env_name, profile=profile)
+    assert fast.kernel is not None
+    plain.kernel = None
+    rng = np.random.default_rng(12)
+    dim = 2 if env_name == "docking2d" else 3
+    saturated = 0
+    for _ in range(200):
+        s = np.concatenate([rng.uniform(-190, 190, dim),
+                            rng.uniform(-1, 1, dim) * rng.choice([0.0, 0.5, 5.0])])
+        u = rng.uniform(-1, 1, dim)
+        saturated += fast.kernel.rows(s) is None
+        g1, b1, n1 = fast.rows(s, u)
+        g2, b2, n2 = plain.rows(s, u)
+        assert n1 == n2
+        np.testing.assert_allclose(g1, g2, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(b1, b2, rtol=1e-9, atol=1e-9)
+    assert 0 < saturated < 200  # both paths are exercised

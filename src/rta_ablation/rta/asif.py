@@ -11,7 +11,7 @@ import osqp
 import scipy.sparse as sp
 
 from rta_ablation.envs.interface import Dynamics, FloatArray
-from rta_ablation.rta.barriers import BarrierSet
+from rta_ablation.rta.barriers import AxisSpeedCap, BarrierSet, Polynomial, SmoothSpeedLimit
 from rta_ablation.rta.base import (
     ON_INFEASIBLE,
     OnInfeasible,
@@ -360,6 +360,83 @@ class ExplicitASIF(_ASIFBase):
         return g, b, self.barriers.names
 
 
+class TrajectoryRowKernel:
+    """The implicit ASIF's rows for a speed limit plus velocity caps, without the trajectory.
+
+    While the backup stays unsaturated, φ_k = M^k s and every quantity a row needs is a
+    linear or quadratic form in s: ‖r_k‖², ‖v_k‖², r_k·(S_k A_c s)_r, v_k·(S_k A_c s)_v are
+    sᵀ W s for precomputed W; r_kᵀ(S_k B_c)_r and v_kᵀ(S_k B_c)_v are sᵀ E; the caps need
+    (φ_k)_i and (S_k A_c s)_i. Three matrix-vector products give them all; the rest is a few
+    operations per point on plain floats. `rows` returns None when the backup would saturate
+    (the caller then uses the general construction).
+    """
+
+    def __init__(self, closed_loop: LinearClosedLoop, sk_b: FloatArray, a_c: FloatArray,
+                 speed: SmoothSpeedLimit, alpha_speed: Polynomial, caps: list[AxisSpeedCap],
+                 alpha_caps: list[Polynomial]) -> None:
+        powers = closed_loop.powers  # (K, n, n); S_k = M^k too
+        pos, vel = list(speed.position_index), list(speed.velocity_index)
+        drift = np.einsum("kij,jl->kil", powers, a_c)  # S_k A_c
+        quad = []
+        for pk, dk in zip(powers, drift, strict=True):
+            pr, pv = pk[pos], pk[vel]
+            quad += [pr.T @ pr, pv.T @ pv, pr.T @ dk[pos], pv.T @ dk[vel]]
+        self._quad = np.stack(quad).reshape(-1, powers.shape[2])  # (4K·n, n)
+        self._k = powers.shape[0]
+        self._n = powers.shape[2]
+        self._lin = np.concatenate(
+            [np.stack([pk[pos].T @ qk[pos] for pk, qk in zip(powers, sk_b, strict=True)]),
+             np.stack([pk[vel].T @ qk[vel] for pk, qk in zip(powers, sk_b, strict=True)])]
+        ).transpose(1, 0, 2).reshape(powers.shape[2], -1)  # (n, 2K·m)
+        idx = [c.index for c in caps]
+        self._caps_lin = np.concatenate([powers[:, idx, :].transpose(1, 0, 2),
+                                         drift[:, idx, :].transpose(1, 0, 2)]).reshape(
+            -1, powers.shape[2])  # (2·caps·K, n)
+        self._cap_sens = sk_b[:, idx, :].transpose(1, 0, 2).tolist()  # caps × K × m
+        self._caps = [(c.v_max**2, a.linear, a.cubic) for c, a in zip(caps, alpha_caps,
+                                                                       strict=True)]
+        self._speed = (speed.v0 - speed.offset, speed.slope, speed.delta,
+                       alpha_speed.linear, alpha_speed.cubic)
+        self._m = sk_b.shape[2]
+        self._closed_loop = closed_loop
+
+    def rows(self, state: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+        """(G, b) ordered barrier by barrier, then point; None if the backup saturates."""
+        cl = self._closed_loop
+        if cl._u_stacked is not None and not (
+            np.abs(cl._u_stacked @ state - cl._centre) <= cl._half
+        ).all():
+            return None
+        k_pts, m = self._k, self._m
+        quad = (self._quad @ state).reshape(-1, self._n) @ state  # (4K,)
+        q = quad.tolist()
+        lin = (state @ self._lin).tolist()  # 2K·m
+        caps = (self._caps_lin @ state).tolist()  # 2·caps·K
+        base, slope, delta, a1, a3 = self._speed
+        g_rows: list[list[float]] = []
+        b_vals: list[float] = []
+        for k in range(k_pts):
+            rr, vv, rd, vd = q[4 * k], q[4 * k + 1], q[4 * k + 2], q[4 * k + 3]
+            nr, nv = math.sqrt(max(rr, 0.0) + delta), math.sqrt(max(vv, 0.0) + delta)
+            h = base + slope * nr - nv
+            wr = slope / nr if nr > 0.0 else 0.0
+            wv = -1.0 / nv if nv > 0.0 else 0.0
+            er = lin[k * m : (k + 1) * m]
+            ev = lin[(k_pts + k) * m : (k_pts + k + 1) * m]
+            g_rows.append([wr * x + wv * y for x, y in zip(er, ev, strict=True)])
+            b_vals.append(-(a1 * h + a3 * h * h * h) - (wr * rd + wv * vd))
+        n_caps = len(self._caps)
+        for i, (vmax2, c1, c3) in enumerate(self._caps):
+            sens = self._cap_sens[i]
+            for k in range(k_pts):
+                v = caps[i * k_pts + k]
+                d = caps[(n_caps + i) * k_pts + k]
+                hc = vmax2 - v * v
+                g_rows.append([-2.0 * v * x for x in sens[k]])
+                b_vals.append(-(c1 * hc + c3 * hc * hc * hc) + 2.0 * v * d)
+        return np.array(g_rows), np.array(b_vals)
+
+
 class ImplicitASIF(_ASIFBase):
     """ASIF on the implicit safe set of the backup trajectory.
 
@@ -387,13 +464,31 @@ class ImplicitASIF(_ASIFBase):
         self.sk_b = np.einsum("kij,jm->kim", closed_loop.powers, b_c)  # (K, n, m)
         self.sk = closed_loop.powers
         self._names = tuple(name for name in barriers.names for _ in range(points))
+        self.kernel = _trajectory_kernel(closed_loop, self.sk_b, a_c, barriers)
 
     def rows(
         self, state: FloatArray, u: FloatArray
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
+        if self.kernel is not None:
+            fast = self.kernel.rows(state)
+            if fast is not None:
+                return fast[0], fast[1], self._names
         traj = self.closed_loop.trajectory(state)  # (K, n)
         h, grad = self.barriers.evaluate(traj)  # (c, K), (c, K, n)
         drift = self.sk @ (self.a_c @ state)  # S_k A_c s: (K, n)
         g = np.matmul(grad[:, :, None, :], self.sk_b).reshape(-1, self.model.action_dim)
         b = (-self.barriers.alphas(h) - (grad * drift).sum(axis=2)).ravel()
         return g, b, self._names
+
+
+def _trajectory_kernel(closed_loop: LinearClosedLoop, sk_b: FloatArray, a_c: FloatArray,
+                       barriers: BarrierSet) -> TrajectoryRowKernel | None:
+    """The row kernel when the barriers are one speed limit followed by velocity caps."""
+    first, rest = barriers.barriers[0], barriers.barriers[1:]
+    if not isinstance(first.h, SmoothSpeedLimit) or not all(
+        isinstance(b.h, AxisSpeedCap) for b in rest
+    ):
+        return None
+    caps = [b.h for b in rest if isinstance(b.h, AxisSpeedCap)]
+    return TrajectoryRowKernel(closed_loop, sk_b, a_c, first.h, first.alpha, caps,
+                               [b.alpha for b in rest])

@@ -183,12 +183,25 @@ class _ASIFBase:
         this filter has no such shortcut (then the rows are built and checked)."""
         return None
 
+    def quick_projection(
+        self, state: FloatArray, u_desired: FloatArray
+    ) -> tuple[FloatArray, tuple[str, ...]] | None:
+        """`_projection` on rows `min_slack` kept as plain floats, with the names of the
+        violated barriers; None when there are none kept or the projection does not apply."""
+        return None
+
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
         s, u_d = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
         u_c = np.minimum(np.maximum(u_d, self.low), self.high)
         quick = self.min_slack(s, u_c)
         if quick is not None and quick >= -_ROW_SLACK:
             return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
+        projected = self.quick_projection(s, u_d) if self.projection_shortcut else None
+        if projected is not None:
+            u, active = projected
+            intervened = _changed(u, u_d)
+            return RTAResult(u, intervened, active_constraints=active if intervened else (),
+                             solver_status="projected")
         g, b, names = self.rows(s, u_c)
         slack = g @ u_c - b
         if slack.min() >= -_ROW_SLACK:
@@ -257,7 +270,11 @@ class ExplicitASIF(_ASIFBase):
         self._bc_nonzero: list[list[tuple[int, float]]] = [
             [(j, float(v)) for j, v in enumerate(row) if v != 0.0] for row in b_c
         ]
-        self._cached: tuple[FloatArray, list[list[float]], list[float]] | None = None
+        self._cached: (
+            tuple[FloatArray, list[list[float]], list[float], list[float]] | None
+        ) = None
+        self._low_list: list[float] = self.low.tolist()
+        self._high_list: list[float] = self.high.tolist()
         self.refinements = refinements
 
     def min_slack(self, state: FloatArray, u: FloatArray) -> float | None:
@@ -267,18 +284,52 @@ class ExplicitASIF(_ASIFBase):
             # The rows themselves, on floats; kept for `rows` if the check fails.
             g_rows, b_vals = self._float_rows(state)
             u_list = u.tolist()
-            self._cached = (state, g_rows, b_vals)
-            low = float("inf")
+            slacks = []
             for g, bv in zip(g_rows, b_vals, strict=True):
                 value = -bv
                 for gj, uj in zip(g, u_list, strict=True):
                     value += gj * uj
-                low = min(low, value)
-            return low
+                slacks.append(value)
+            self._cached = (state, g_rows, b_vals, slacks)
+            return min(slacks)
         if self.negative_rule is not None:
             return None
         xdot = self.a_c @ state + self.b_c @ u
         return self.barriers.min_rate(state[None, :], xdot[None, :])
+
+    def quick_projection(
+        self, state: FloatArray, u_desired: FloatArray
+    ) -> tuple[FloatArray, tuple[str, ...]] | None:
+        cached = self._cached
+        if cached is None or cached[0] is not state:
+            return None
+        _, g_rows, b_vals, slacks = cached
+        ud = u_desired.tolist()
+        at_ud = []
+        for g, bv in zip(g_rows, b_vals, strict=True):
+            value = -bv
+            for gj, uj in zip(g, ud, strict=True):
+                value += gj * uj
+            at_ud.append(value)
+        i = min(range(len(at_ud)), key=at_ud.__getitem__)
+        row = g_rows[i]
+        norm2 = sum(x * x for x in row)
+        if norm2 == 0.0:
+            return None
+        step = at_ud[i] / norm2
+        u = [a - step * x for a, x in zip(ud, row, strict=True)]
+        for uj, lo, hi in zip(u, self._low_list, self._high_list, strict=True):
+            if not lo - _ROW_SLACK <= uj <= hi + _ROW_SLACK:
+                return None
+        for g, bv in zip(g_rows, b_vals, strict=True):
+            value = -bv
+            for gj, uj in zip(g, u, strict=True):
+                value += gj * uj
+            if value < -_PROJECTION_SLACK:
+                return None
+        names = self.barriers.names
+        active = tuple(sorted({names[j] for j, v in enumerate(slacks) if v < -_ROW_SLACK}))
+        return np.minimum(np.maximum(np.array(u), self.low), self.high), active
 
     def _discrete_target(self, state: FloatArray) -> FloatArray:
         h_now = self.barriers.values(state[None, :])[:, 0]

@@ -70,8 +70,9 @@ def check_inputs(
         raise InvalidActionError(f"RTA state must have shape ({state_dim},), got {s.shape}")
     if u.shape != (action_dim,):
         raise InvalidActionError(f"RTA u_desired must have shape ({action_dim},), got {u.shape}")
-    # One reduction for both arrays: this runs on every env step.
-    if not math.isfinite(float(s.sum() + u.sum())):
+    # Two dot products are the cheapest finiteness screen (NaN and inf propagate; an
+    # overflow to inf only triggers the exact check below): this runs on every env step.
+    if not math.isfinite(float(s @ s) + float(u @ u)):
         if not np.isfinite(s).all():
             raise InvalidActionError(f"RTA state contains NaN or inf: {s.tolist()}")
         if not np.isfinite(u).all():

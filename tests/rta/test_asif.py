@@ -202,8 +202,9 @@ def test_trajectory_row_kernel_equals_the_general_rows(env_name: str, profile: s
     dim = 2 if env_name == "docking2d" else 3
     saturated = 0
     for _ in range(200):
-        s = np.concatenate([rng.uniform(-190, 190, dim),
-                            rng.uniform(-1, 1, dim) * rng.choice([0.0, 0.5, 5.0])])
+        s = np.concatenate(
+            [rng.uniform(-190, 190, dim), rng.uniform(-1, 1, dim) * rng.choice([0.0, 0.5, 5.0])]
+        )
         u = rng.uniform(-1, 1, dim)
         saturated += fast.kernel.rows(s) is None
         g1, b1, n1 = fast.rows(s, u)

@@ -200,8 +200,12 @@ class _ASIFBase:
         if projected is not None:
             u, active = projected
             intervened = _changed(u, u_d)
-            return RTAResult(u, intervened, active_constraints=active if intervened else (),
-                             solver_status="projected")
+            return RTAResult(
+                u,
+                intervened,
+                active_constraints=active if intervened else (),
+                solver_status="projected",
+            )
         g, b, names = self.rows(s, u_c)
         slack = g @ u_c - b
         if slack.min() >= -_ROW_SLACK:
@@ -270,9 +274,7 @@ class ExplicitASIF(_ASIFBase):
         self._bc_nonzero: list[list[tuple[int, float]]] = [
             [(j, float(v)) for j, v in enumerate(row) if v != 0.0] for row in b_c
         ]
-        self._cached: (
-            tuple[FloatArray, list[list[float]], list[float], list[float]] | None
-        ) = None
+        self._cached: tuple[FloatArray, list[list[float]], list[float], list[float]] | None = None
         self._low_list: list[float] = self.low.tolist()
         self._high_list: list[float] = self.high.tolist()
         self.refinements = refinements
@@ -422,9 +424,16 @@ class TrajectoryRowKernel:
     (the caller then uses the general construction).
     """
 
-    def __init__(self, closed_loop: LinearClosedLoop, sk_b: FloatArray, a_c: FloatArray,
-                 speed: SmoothSpeedLimit, alpha_speed: Polynomial, caps: list[AxisSpeedCap],
-                 alpha_caps: list[Polynomial]) -> None:
+    def __init__(
+        self,
+        closed_loop: LinearClosedLoop,
+        sk_b: FloatArray,
+        a_c: FloatArray,
+        speed: SmoothSpeedLimit,
+        alpha_speed: Polynomial,
+        caps: list[AxisSpeedCap],
+        alpha_caps: list[Polynomial],
+    ) -> None:
         powers = closed_loop.powers  # (K, n, n); S_k = M^k too
         pos, vel = list(speed.position_index), list(speed.velocity_index)
         drift = np.einsum("kij,jl->kil", powers, a_c)  # S_k A_c
@@ -435,28 +444,41 @@ class TrajectoryRowKernel:
         self._quad = np.stack(quad).reshape(-1, powers.shape[2])  # (4K·n, n)
         self._k = powers.shape[0]
         self._n = powers.shape[2]
-        self._lin = np.concatenate(
-            [np.stack([pk[pos].T @ qk[pos] for pk, qk in zip(powers, sk_b, strict=True)]),
-             np.stack([pk[vel].T @ qk[vel] for pk, qk in zip(powers, sk_b, strict=True)])]
-        ).transpose(1, 0, 2).reshape(powers.shape[2], -1)  # (n, 2K·m)
+        self._lin = (
+            np.concatenate(
+                [
+                    np.stack([pk[pos].T @ qk[pos] for pk, qk in zip(powers, sk_b, strict=True)]),
+                    np.stack([pk[vel].T @ qk[vel] for pk, qk in zip(powers, sk_b, strict=True)]),
+                ]
+            )
+            .transpose(1, 0, 2)
+            .reshape(powers.shape[2], -1)
+        )  # (n, 2K·m)
         idx = [c.index for c in caps]
-        self._caps_lin = np.concatenate([powers[:, idx, :].transpose(1, 0, 2),
-                                         drift[:, idx, :].transpose(1, 0, 2)]).reshape(
-            -1, powers.shape[2])  # (2·caps·K, n)
+        self._caps_lin = np.concatenate(
+            [powers[:, idx, :].transpose(1, 0, 2), drift[:, idx, :].transpose(1, 0, 2)]
+        ).reshape(-1, powers.shape[2])  # (2·caps·K, n)
         self._cap_sens = sk_b[:, idx, :].transpose(1, 0, 2).tolist()  # caps × K × m
-        self._caps = [(c.v_max**2, a.linear, a.cubic) for c, a in zip(caps, alpha_caps,
-                                                                       strict=True)]
-        self._speed = (speed.v0 - speed.offset, speed.slope, speed.delta,
-                       alpha_speed.linear, alpha_speed.cubic)
+        self._caps = [
+            (c.v_max**2, a.linear, a.cubic) for c, a in zip(caps, alpha_caps, strict=True)
+        ]
+        self._speed = (
+            speed.v0 - speed.offset,
+            speed.slope,
+            speed.delta,
+            alpha_speed.linear,
+            alpha_speed.cubic,
+        )
         self._m = sk_b.shape[2]
         self._closed_loop = closed_loop
 
     def rows(self, state: FloatArray) -> tuple[FloatArray, FloatArray] | None:
         """(G, b) ordered barrier by barrier, then point; None if the backup saturates."""
         cl = self._closed_loop
-        if cl._u_stacked is not None and not (
-            np.abs(cl._u_stacked @ state - cl._centre) <= cl._half
-        ).all():
+        if (
+            cl._u_stacked is not None
+            and not (np.abs(cl._u_stacked @ state - cl._centre) <= cl._half).all()
+        ):
             return None
         k_pts, m = self._k, self._m
         quad = (self._quad @ state).reshape(-1, self._n) @ state  # (4K,)
@@ -532,8 +554,9 @@ class ImplicitASIF(_ASIFBase):
         return g, b, self._names
 
 
-def _trajectory_kernel(closed_loop: LinearClosedLoop, sk_b: FloatArray, a_c: FloatArray,
-                       barriers: BarrierSet) -> TrajectoryRowKernel | None:
+def _trajectory_kernel(
+    closed_loop: LinearClosedLoop, sk_b: FloatArray, a_c: FloatArray, barriers: BarrierSet
+) -> TrajectoryRowKernel | None:
     """The row kernel when the barriers are one speed limit followed by velocity caps."""
     first, rest = barriers.barriers[0], barriers.barriers[1:]
     if not isinstance(first.h, SmoothSpeedLimit) or not all(
@@ -541,5 +564,6 @@ def _trajectory_kernel(closed_loop: LinearClosedLoop, sk_b: FloatArray, a_c: Flo
     ):
         return None
     caps = [b.h for b in rest if isinstance(b.h, AxisSpeedCap)]
-    return TrajectoryRowKernel(closed_loop, sk_b, a_c, first.h, first.alpha, caps,
-                               [b.alpha for b in rest])
+    return TrajectoryRowKernel(
+        closed_loop, sk_b, a_c, first.h, first.alpha, caps, [b.alpha for b in rest]
+    )

@@ -198,12 +198,12 @@ class _ASIFBase:
             return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
         projected = self.quick_projection(s, u_d) if self.projection_shortcut else None
         if projected is not None:
-            u, active = projected
-            intervened = _changed(u, u_d)
+            u_p, active_p = projected
+            intervened = _changed(u_p, u_d)
             return RTAResult(
-                u,
+                u_p,
                 intervened,
-                active_constraints=active if intervened else (),
+                active_constraints=active_p if intervened else (),
                 solver_status="projected",
             )
         g, b, names = self.rows(s, u_c)

@@ -3,7 +3,6 @@
 from rta_ablation.rta.asif import INTERVENTION_TOLERANCE, BoxQP, ExplicitASIF, ImplicitASIF
 from rta_ablation.rta.backup import AngleFeedback, StopLQR
 from rta_ablation.rta.barriers import (
-    AxisSpeedCap,
     Barrier,
     BarrierSet,
     Polynomial,
@@ -27,7 +26,6 @@ __all__ = [
     "ON_INFEASIBLE",
     "PROFILES",
     "AngleFeedback",
-    "AxisSpeedCap",
     "Barrier",
     "BarrierSet",
     "BoxQP",

@@ -10,8 +10,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from rta_ablation.envs.interface import Dynamics, FloatArray
-from rta_ablation.rta.barriers import AxisSpeedCap, BarrierSet, Polynomial, SmoothSpeedLimit
+from rta_ablation.envs.interface import Dynamics, FloatArray, VelocityCap
+from rta_ablation.rta.barriers import BarrierSet, Polynomial, SmoothSpeedLimit
 from rta_ablation.rta.base import (
     ON_INFEASIBLE,
     OnInfeasible,
@@ -431,7 +431,7 @@ class TrajectoryRowKernel:
         a_c: FloatArray,
         speed: SmoothSpeedLimit,
         alpha_speed: Polynomial,
-        caps: list[AxisSpeedCap],
+        caps: list[VelocityCap],
         alpha_caps: list[Polynomial],
     ) -> None:
         powers = closed_loop.powers  # (K, n, n); S_k = M^k too
@@ -560,10 +560,10 @@ def _trajectory_kernel(
     """The row kernel when the barriers are one speed limit followed by velocity caps."""
     first, rest = barriers.barriers[0], barriers.barriers[1:]
     if not isinstance(first.h, SmoothSpeedLimit) or not all(
-        isinstance(b.h, AxisSpeedCap) for b in rest
+        isinstance(b.h, VelocityCap) for b in rest
     ):
         return None
-    caps = [b.h for b in rest if isinstance(b.h, AxisSpeedCap)]
+    caps = [b.h for b in rest if isinstance(b.h, VelocityCap)]
     return TrajectoryRowKernel(
         closed_loop, sk_b, a_c, first.h, first.alpha, caps, [b.alpha for b in rest]
     )

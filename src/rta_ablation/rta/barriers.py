@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rta_ablation.envs.interface import Constraint, FloatArray
+from rta_ablation.envs.interface import Constraint, FloatArray, VelocityCap
 
 
 @dataclass(frozen=True)
@@ -113,37 +113,6 @@ class SmoothSpeedLimit:
 
 
 @dataclass(frozen=True)
-class AxisSpeedCap:
-    """Velocity cap h = v_max² − v_i² along one axis (m²/s²).
-
-    Attributes:
-        index: velocity component index.
-        v_max: cap (m/s).
-        name: barrier name.
-    """
-
-    index: int
-    v_max: float
-    name: str
-
-    def __call__(self, state: FloatArray) -> float:
-        return float(self.v_max**2 - state[self.index] ** 2)
-
-    def batch(self, states: FloatArray) -> FloatArray:
-        """Values at each row of `states`."""
-        return np.asarray(self.v_max**2 - states[:, self.index] ** 2)
-
-    def gradient(self, state: FloatArray) -> FloatArray:
-        return np.asarray(self.batch_gradient(state[None, :])[0])
-
-    def batch_gradient(self, states: FloatArray) -> FloatArray:
-        """Gradients at each row of `states`."""
-        g = np.zeros_like(states)
-        g[:, self.index] = -2.0 * states[:, self.index]
-        return g
-
-
-@dataclass(frozen=True)
 class Barrier:
     """One barrier constraint of a filter: h (a Constraint) with its strengthener α.
 
@@ -171,15 +140,15 @@ class BarrierSet:
     def __init__(self, barriers: Sequence[Barrier]) -> None:
         if not barriers:
             raise ValueError("a filter needs at least one barrier constraint")
-        caps = [b for b in barriers if isinstance(b.h, AxisSpeedCap)]
-        others = [b for b in barriers if not isinstance(b.h, AxisSpeedCap)]
+        caps = [b for b in barriers if isinstance(b.h, VelocityCap)]
+        others = [b for b in barriers if not isinstance(b.h, VelocityCap)]
         # Caps last, in the order given; `names` follows the evaluation order.
         self.barriers = tuple(others + caps)
         self.names = tuple(b.name for b in self.barriers)
         self._others = tuple(others)
         self._batch = tuple(getattr(b.h, "batch", None) for b in others)
         self._batch_gradient = tuple(getattr(b.h, "batch_gradient", None) for b in others)
-        cap_functions = [b.h for b in caps if isinstance(b.h, AxisSpeedCap)]
+        cap_functions = [b.h for b in caps if isinstance(b.h, VelocityCap)]
         self._cap_index = np.array([h.index for h in cap_functions], dtype=np.intp)
         self._cap_vmax2 = np.array([h.v_max**2 for h in cap_functions])
         self._cap_lin = np.array([b.alpha.linear for b in caps])

@@ -21,7 +21,6 @@ from rta_ablation.envs.pendulum import PendulumDynamics
 from rta_ablation.rta.asif import BARRIER_MODES, ExplicitASIF, ImplicitASIF
 from rta_ablation.rta.backup import AngleFeedback, StopLQR
 from rta_ablation.rta.barriers import (
-    AxisSpeedCap,
     Barrier,
     BarrierSet,
     Polynomial,
@@ -131,7 +130,7 @@ def build_docking_filter(
                 prof.alpha_speed,
             )
         ]
-        + [Barrier(AxisSpeedCap(c.index, c.v_max, c.name), prof.alpha_cap) for c in caps]
+        + [Barrier(c, prof.alpha_cap) for c in caps]
     )
     model = (
         LinearDynamics(dyn.a_c, dyn.b_c, dyn.dt, "zoh", dyn.action_low, dyn.action_high)

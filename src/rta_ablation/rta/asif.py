@@ -474,11 +474,7 @@ class TrajectoryRowKernel:
 
     def rows(self, state: FloatArray) -> tuple[FloatArray, FloatArray] | None:
         """(G, b) ordered barrier by barrier, then point; None if the backup saturates."""
-        cl = self._closed_loop
-        if (
-            cl._u_stacked is not None
-            and not (np.abs(cl._u_stacked @ state - cl._centre) <= cl._half).all()
-        ):
+        if not self._closed_loop.unsaturated(state):
             return None
         k_pts, m = self._k, self._m
         quad = (self._quad @ state).reshape(-1, self._n) @ state  # (4K,)

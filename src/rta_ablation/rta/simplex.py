@@ -60,20 +60,22 @@ class LinearClosedLoop:
         self._centre = np.tile((self.high + self.low) / 2.0, steps)
         self._half = np.tile((self.high - self.low) / 2.0, steps)
 
+    def unsaturated(self, start: FloatArray) -> bool:
+        """The backup stays inside its bounds along the whole window from `start`, so the
+        trajectory is exactly `powers @ start`."""
+        return self._u_stacked is None or bool(
+            (np.abs(self._u_stacked @ start - self._centre) <= self._half).all()
+        )
+
     def trajectory(self, start: FloatArray) -> FloatArray:
         """States φ_0 = start, …, φ_steps under the saturated backup: array (steps + 1, n)."""
-        n = start.shape[0]
-        traj = (self.stacked @ start).reshape(self.steps + 1, n)
-        if (
-            self._u_stacked is None
-            or (np.abs(self._u_stacked @ start - self._centre) <= self._half).all()
-        ):
-            return traj
-        out = np.empty_like(traj)
-        out[0] = start
+        if self.unsaturated(start):
+            return (self.stacked @ start).reshape(self.steps + 1, start.shape[0])
+        traj = np.empty((self.steps + 1, start.shape[0]))
+        traj[0] = start
         for k in range(self.steps):
-            out[k + 1] = self.model.step(out[k], self.backup(out[k]))
-        return out
+            traj[k + 1] = self.model.step(traj[k], self.backup(traj[k]))
+        return traj
 
 
 class BrakingCertificate:

@@ -37,6 +37,17 @@ def _changed(u: FloatArray, u_desired: FloatArray) -> bool:
     return math.sqrt(float(d @ d)) > INTERVENTION_TOLERANCE
 
 
+def _float_slacks(g_rows: list[list[float]], b_vals: list[float], u: list[float]) -> list[float]:
+    """G u − b for rows kept as plain floats."""
+    out = []
+    for g, bv in zip(g_rows, b_vals, strict=True):
+        value = -bv
+        for gj, uj in zip(g, u, strict=True):
+            value += gj * uj
+        out.append(value)
+    return out
+
+
 class BoxQP:
     """min ½‖u − u_d‖² s.t. low ≤ u ≤ high and G u ≥ b, set up once in OSQP and updated.
 
@@ -285,13 +296,7 @@ class ExplicitASIF(_ASIFBase):
         if self.barriers.sparse_terms_at is not None:
             # The rows themselves, on floats; kept for `rows` if the check fails.
             g_rows, b_vals = self._float_rows(state)
-            u_list = u.tolist()
-            slacks = []
-            for g, bv in zip(g_rows, b_vals, strict=True):
-                value = -bv
-                for gj, uj in zip(g, u_list, strict=True):
-                    value += gj * uj
-                slacks.append(value)
+            slacks = _float_slacks(g_rows, b_vals, u.tolist())
             self._cached = (state, g_rows, b_vals, slacks)
             return min(slacks)
         if self.negative_rule is not None:
@@ -307,12 +312,7 @@ class ExplicitASIF(_ASIFBase):
             return None
         _, g_rows, b_vals, slacks = cached
         ud = u_desired.tolist()
-        at_ud = []
-        for g, bv in zip(g_rows, b_vals, strict=True):
-            value = -bv
-            for gj, uj in zip(g, ud, strict=True):
-                value += gj * uj
-            at_ud.append(value)
+        at_ud = _float_slacks(g_rows, b_vals, ud)
         i = min(range(len(at_ud)), key=at_ud.__getitem__)
         row = g_rows[i]
         norm2 = sum(x * x for x in row)
@@ -323,12 +323,8 @@ class ExplicitASIF(_ASIFBase):
         for uj, lo, hi in zip(u, self._low_list, self._high_list, strict=True):
             if not lo - _ROW_SLACK <= uj <= hi + _ROW_SLACK:
                 return None
-        for g, bv in zip(g_rows, b_vals, strict=True):
-            value = -bv
-            for gj, uj in zip(g, u, strict=True):
-                value += gj * uj
-            if value < -_PROJECTION_SLACK:
-                return None
+        if min(_float_slacks(g_rows, b_vals, u)) < -_PROJECTION_SLACK:
+            return None
         names = self.barriers.names
         active = tuple(sorted({names[j] for j, v in enumerate(slacks) if v < -_ROW_SLACK}))
         return np.minimum(np.maximum(np.array(u), self.low), self.high), active

@@ -70,8 +70,9 @@ def near_boundary_states(dim: int, rng: np.random.Generator, count: int):
 def test_qp_solutions_agree_with_a_dense_solver(
     docking_env, name: str, profile: str, shortcut: bool
 ) -> None:
-    # With the shortcut, single-active-row cases are solved by projection and the rest by
-    # OSQP; without it, OSQP solves them all. Both must match the dense solver.
+    # With the shortcut, single-active-row cases are solved in closed form and the rest by
+    # OSQP; without it, OSQP solves them all. Both must match the dense solver. The rows
+    # compared are all of them, caps included, so a wrongly screened cap would show.
     dim = docking_env.unwrapped.params.dim
     f = rta.make(name, docking_env, profile=profile)
     f.projection_shortcut = shortcut
@@ -92,7 +93,12 @@ def test_qp_solutions_agree_with_a_dense_solver(
         statuses.append(result.solver_status)
         np.testing.assert_allclose(result.u_actual, reference, atol=1e-6, rtol=0)
     assert solved >= 20  # the sample must exercise the QP, not only the skip path
-    assert "solved" in statuses  # OSQP itself is exercised either way
+    if shortcut and name == "explicit_asif":
+        # The caps are screened out on these states, which leaves one row and the box:
+        # the closed form solves every case, including those where the box is active.
+        assert set(statuses) == {"projected"}
+    else:
+        assert "solved" in statuses  # OSQP itself is exercised
     assert ("projected" in statuses) is shortcut
 
 
@@ -213,3 +219,79 @@ def test_trajectory_row_kernel_equals_the_general_rows(env_name: str, profile: s
         np.testing.assert_allclose(g1, g2, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(b1, b2, rtol=1e-9, atol=1e-9)
     assert 0 < saturated < 200  # both paths are exercised
+
+
+def test_box_halfspace_projection_is_the_qp_solution() -> None:
+    rng = np.random.default_rng(21)
+    kinds = {"interior": 0, "box active": 0, "infeasible": 0}
+    for _ in range(300):
+        m = int(rng.integers(1, 4))
+        u_d = rng.uniform(-2.0, 2.0, m)
+        g = rng.normal(size=m) * rng.choice([0.0, 1.0], size=m, p=[0.2, 0.8])
+        b = float(rng.uniform(-1.5, 1.5) * max(np.abs(g).sum(), 1e-3))
+        low, high = -np.ones(m), np.ones(m)
+        got = rta.box_halfspace_projection(u_d.tolist(), g.tolist(), b, low.tolist(), high.tolist())
+        reference = dense_solution(u_d, g[None, :], np.array([b]))
+        if reference is None:
+            assert got is None
+            kinds["infeasible"] += 1
+            continue
+        assert got is not None
+        np.testing.assert_allclose(got, reference, atol=1e-7)
+        assert float(g @ np.array(got)) >= b - 1e-9
+        lifted = np.abs(np.array(got)) >= 1.0 - 1e-12
+        kinds[
+            "box active" if lifted.any() and float(g @ np.clip(u_d, -1, 1)) < b else "interior"
+        ] += 1
+    assert min(kinds.values()) >= 10, kinds  # every case is exercised
+
+
+@pytest.mark.parametrize("name", ASIFS)
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_cap_screen_only_drops_rows_no_action_in_the_box_can_violate(
+    env_name: str, name: str
+) -> None:
+    f = rta.make(name, env_name)
+    screen = f.cap_screen
+    assert screen is not None and 5.0 < screen.velocity_bound < 10.0
+    dim = 2 if env_name == "docking2d" else 3
+    rng = np.random.default_rng(3)
+    n_caps = dim
+    cleared = refused = 0
+    for _ in range(400):
+        # Near the certified corner (largest velocities, positions up to 10 km) and, for
+        # the implicit design whose backup saturates above ~2.4 m/s, slower states.
+        nu = screen.velocity_bound * rng.choice([rng.uniform(0.8, 1.05), rng.uniform(0.0, 0.25)])
+        v = nu * rng.choice([-1.0, 1.0], dim) * rng.uniform(0.9, 1.0, dim)
+        s = np.concatenate([rng.uniform(-1, 1, dim) * rng.choice([200.0, 1e4]), v])
+        if not screen.clear(s.tolist()):
+            refused += 1
+            continue
+        if name == "implicit_asif" and not f.closed_loop.unsaturated(s):
+            continue
+        cleared += 1
+        g, b, names = f.rows(s, np.zeros(dim))
+        caps = [i for i, n in enumerate(names) if n.startswith("velocity_cap")]
+        assert len(caps) == n_caps * (1 if name == "explicit_asif" else f.closed_loop.steps + 1)
+        # The worst action of the box for a row g·u ≥ b is −sign(g): even it satisfies it.
+        worst = -np.abs(g[caps]).sum(axis=1) - b[caps]
+        assert worst.min() >= 0.0
+    assert cleared >= 50 and refused >= 10
+
+
+@pytest.mark.parametrize("name", ASIFS)
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_screened_filter_equals_the_unscreened_one(env_name: str, name: str) -> None:
+    fast, plain = rta.make(name, env_name), rta.make(name, env_name)
+    plain.cap_screen = None
+    dim = 2 if env_name == "docking2d" else 3
+    rng = np.random.default_rng(8)
+    for s in near_boundary_states(dim, rng, 150):
+        u_d = rng.uniform(-1.5, 1.5, dim)
+        a, b = fast.filter(s, u_d), plain.filter(s, u_d)
+        np.testing.assert_allclose(a.u_actual, b.u_actual, atol=1e-7)
+        assert (a.intervened, a.active_constraints, a.infeasible) == (
+            b.intervened,
+            b.active_constraints,
+            b.infeasible,
+        )

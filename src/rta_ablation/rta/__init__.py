@@ -1,6 +1,13 @@
 """Run time assurance filters (simplex and ASIF, explicit and implicit) and their wrapper."""
 
-from rta_ablation.rta.asif import INTERVENTION_TOLERANCE, BoxQP, ExplicitASIF, ImplicitASIF
+from rta_ablation.rta.asif import (
+    INTERVENTION_TOLERANCE,
+    BoxQP,
+    CapScreen,
+    ExplicitASIF,
+    ImplicitASIF,
+    box_halfspace_projection,
+)
 from rta_ablation.rta.backup import AngleFeedback, StopLQR
 from rta_ablation.rta.barriers import (
     Barrier,
@@ -30,6 +37,7 @@ __all__ = [
     "BarrierSet",
     "BoxQP",
     "BoxSet",
+    "CapScreen",
     "DockingProfile",
     "ExplicitASIF",
     "ExplicitSimplex",
@@ -44,6 +52,7 @@ __all__ = [
     "SmoothSpeedLimit",
     "StopLQR",
     "available_filters",
+    "box_halfspace_projection",
     "docking_profile",
     "make",
     "register",

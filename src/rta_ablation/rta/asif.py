@@ -48,6 +48,84 @@ def _float_slacks(g_rows: list[list[float]], b_vals: list[float], u: list[float]
     return out
 
 
+def _float_projection(
+    g_rows: list[list[float]],
+    b_vals: list[float],
+    u_desired: list[float],
+    low: list[float],
+    high: list[float],
+) -> list[float] | None:
+    """The QP's solution when the row most violated at u_d is its only active constraint,
+    else None.
+
+    The projection of u_d onto that row's half-space minimises ‖u − u_d‖ over a superset
+    of the feasible set; when it satisfies the bounds and every other row it is therefore
+    the QP's solution, exactly. On plain floats: the rows are few and short.
+    """
+    at_ud = _float_slacks(g_rows, b_vals, u_desired)
+    i = min(range(len(at_ud)), key=at_ud.__getitem__)
+    row = g_rows[i]
+    norm2 = sum(x * x for x in row)
+    if norm2 == 0.0:
+        return None
+    step = at_ud[i] / norm2
+    u = [a - step * x for a, x in zip(u_desired, row, strict=True)]
+    for uj, lo, hi in zip(u, low, high, strict=True):
+        if not lo - _ROW_SLACK <= uj <= hi + _ROW_SLACK:
+            return None
+    if min(_float_slacks(g_rows, b_vals, u)) < -_PROJECTION_SLACK:
+        return None
+    return u
+
+
+def box_halfspace_projection(
+    u_desired: list[float], g: list[float], b: float, low: list[float], high: list[float]
+) -> list[float] | None:
+    """argmin ½‖u − u_d‖² over low ≤ u ≤ high and g·u ≥ b, exactly; None when that set is
+    empty.
+
+    With a multiplier λ ≥ 0 for the row, the minimiser over the box is
+    u(λ) = clip(u_d + λ·g), and φ(λ) = g·u(λ) is continuous, non-decreasing and linear
+    between the breakpoints where a component reaches a bound. The optimum is u(0) when
+    φ(0) ≥ b, otherwise u(λ*) with φ(λ*) = b, found on its linear piece; when even φ at the
+    last breakpoint (every moving component at its bound) is short of b, no action in the
+    box satisfies the row.
+    """
+    m = len(u_desired)
+
+    def at(lam: float) -> list[float]:
+        return [min(max(u_desired[j] + lam * g[j], low[j]), high[j]) for j in range(m)]
+
+    def phi(u: list[float]) -> float:
+        total = 0.0
+        for gj, uj in zip(g, u, strict=True):
+            total += gj * uj
+        return total
+
+    u = at(0.0)
+    prev_lam, prev_phi = 0.0, phi(u)
+    if prev_phi >= b:
+        return u
+    breaks = sorted(
+        {
+            t
+            for gj, ud, lo, hi in zip(g, u_desired, low, high, strict=True)
+            if gj != 0.0
+            for t in ((lo - ud) / gj, (hi - ud) / gj)
+            if t > 0.0
+        }
+    )
+    for lam in breaks:
+        u = at(lam)
+        value = phi(u)
+        if value >= b:
+            return at(prev_lam + (b - prev_phi) * (lam - prev_lam) / (value - prev_phi))
+        prev_lam, prev_phi = lam, value
+    if prev_phi >= b - _PROJECTION_SLACK:
+        return u
+    return None
+
+
 class BoxQP:
     """min ½‖u − u_d‖² s.t. low ≤ u ≤ high and G u ≥ b, set up once in OSQP and updated.
 
@@ -86,6 +164,7 @@ class BoxQP:
             warm_starting=True,
         )
         self._solved = osqp.SolverStatus.OSQP_SOLVED
+        self._free = np.full(n_rows, -float(self.solver.constant("OSQP_INFTY")))
         # The compiled solver behind osqp.OSQP: updating and solving through it directly
         # skips the Python wrapper's per-call bookkeeping (derivative caches, a results
         # namespace), about half the cost of a small solve. Same solver, same numbers
@@ -98,7 +177,16 @@ class BoxQP:
     def solve(
         self, u_desired: FloatArray, g: FloatArray, b: FloatArray
     ) -> tuple[FloatArray | None, str]:
-        """Solution (None when not solved) and the solver's status text."""
+        """Solution (None when not solved) and the solver's status text.
+
+        `g` may have fewer rows than the problem was set up with: the missing rows are left
+        unconstrained (zero coefficients, no lower bound), so one setup serves row sets
+        from which provably inactive rows were dropped.
+        """
+        missing = self.n_rows - g.shape[0]
+        if missing:
+            g = np.concatenate([g, np.zeros((missing, self.n_u))])
+            b = np.concatenate([b, self._free[:missing]])
         ax = np.hstack([self._ones, g.T]).ravel()
         lower = np.concatenate([self.low, b])
         # The upper bounds never change: only q, the values of G and the lower bounds move.
@@ -115,6 +203,129 @@ class BoxQP:
         if info.status_val != self._solved or x is None:
             return None, str(info.status)
         return np.minimum(np.maximum(x, self.low), self.high), str(info.status)
+
+
+class CapScreen:
+    """A proof, from two norms of the state, that no velocity-cap row can bind.
+
+    The cap row of cap i at prediction point k is
+    −2·v_{k,i}·(S_k(A_c s + B_c u))_i + α_i(v_max² − v_{k,i}²) ≥ 0 with v_{k,i} = (P_k s)_i
+    (P_k = S_k = I for the explicit design; the unsaturated backup's M^k for the implicit
+    one). For states with |r_j| ≤ ρ and |v_j| ≤ ν and for every action in the box, sums of
+    absolute entries bound |v_{k,i}| ≤ V = a·ρ + b·ν and |(S_k(A_c s + B_c u))_i| ≤
+    D = c·ρ + d·ν + e, so while V < v_max the row's slack is at least
+    α_i(v_max² − V²) − 2·V·D, a bound that only falls as ρ or ν grow. The screen fixes
+    ρ* = `position_bound` and finds by bisection the largest ν* at which that bound is
+    positive for every cap and point.
+
+    A state with max|r_j| ≤ ρ* and max|v_j| ≤ ν* therefore has cap rows that every action
+    in the box satisfies: leaving them out of the QP leaves its feasible set, and so its
+    solution, unchanged, and they can never be the violated rows. (On docking ν* is a few
+    m/s against speed limits below 1 m/s: the caps only matter far outside the task.)
+
+    Attributes:
+        position_bound: ρ* (state units of the position block).
+        velocity_bound: ν*; negative when no velocity can be certified (screen off).
+    """
+
+    def __init__(
+        self,
+        caps: list[VelocityCap],
+        alphas: list[Polynomial],
+        points: FloatArray,
+        sens: FloatArray,
+        a_c: FloatArray,
+        b_c: FloatArray,
+        u_bound: FloatArray,
+        position_index: tuple[int, ...],
+        velocity_index: tuple[int, ...],
+        position_bound: float = 1e4,
+    ) -> None:
+        pos, vel = list(position_index), list(velocity_index)
+        self._pos = slice(pos[0], pos[-1] + 1)
+        self._vel = slice(vel[0], vel[-1] + 1)
+        self.position_bound = float(position_bound)
+        n = a_c.shape[0]
+        covered = sorted(pos + vel) == list(range(n))
+        drift = np.abs(np.einsum("kij,jl->kil", sens, a_c))  # |S_k A_c|
+        push = np.abs(np.einsum("kij,jm->kim", sens, b_c)) @ np.abs(u_bound)  # (K, n)
+        mag = np.abs(points)
+        terms = []
+        for cap, alpha in zip(caps, alphas, strict=True):
+            i = cap.index
+            for k in range(points.shape[0]):
+                terms.append(
+                    (
+                        float(mag[k, i, pos].sum()),
+                        float(mag[k, i, vel].sum()),
+                        float(drift[k, i, pos].sum()),
+                        float(drift[k, i, vel].sum()),
+                        float(push[k, i]),
+                        cap.v_max,
+                        alpha,
+                    )
+                )
+        self._terms = terms
+        self.velocity_bound = -1.0
+        if covered and terms and self.lower_bound(self.position_bound, 0.0) > 0.0:
+            lo, hi = 0.0, max(t[5] for t in terms)
+            for _ in range(80):
+                mid = 0.5 * (lo + hi)
+                if self.lower_bound(self.position_bound, mid) > 0.0:
+                    lo = mid
+                else:
+                    hi = mid
+            self.velocity_bound = lo
+
+    def lower_bound(self, rho: float, nu: float) -> float:
+        """The smallest slack any cap row can have over the state box (ρ, ν) and every
+        action (−inf when a predicted speed could reach a cap)."""
+        low = math.inf
+        for a, b, c, d, e, v_max, alpha in self._terms:
+            v = a * rho + b * nu
+            if v >= v_max:
+                return -math.inf
+            h = v_max * v_max - v * v
+            low = min(
+                low, alpha.linear * h + alpha.cubic * h * h * h - 2.0 * v * (c * rho + d * nu + e)
+            )
+        return low
+
+    def clear(self, x: list[float]) -> bool:
+        """True when the state (as a list) is inside the certified box."""
+        return (
+            max(map(abs, x[self._vel])) <= self.velocity_bound
+            and max(map(abs, x[self._pos])) <= self.position_bound
+        )
+
+
+def _cap_screen(
+    barriers: BarrierSet,
+    points: FloatArray,
+    sens: FloatArray,
+    a_c: FloatArray,
+    b_c: FloatArray,
+    u_bound: FloatArray,
+) -> CapScreen | None:
+    """The screen for a speed limit followed by velocity caps (the docking layout)."""
+    first, rest = barriers.barriers[0], barriers.barriers[1:]
+    if not rest or not isinstance(first.h, SmoothSpeedLimit):
+        return None
+    caps = [b.h for b in rest if isinstance(b.h, VelocityCap)]
+    if len(caps) != len(rest):
+        return None
+    screen = CapScreen(
+        caps,
+        [b.alpha for b in rest],
+        points,
+        sens,
+        a_c,
+        b_c,
+        u_bound,
+        first.h.position_index,
+        first.h.velocity_index,
+    )
+    return screen if screen.velocity_bound > 0.0 else None
 
 
 class _ASIFBase:
@@ -140,8 +351,13 @@ class _ASIFBase:
         self.qp = BoxQP(model.action_dim, n_rows, self.low, self.high)
         self.infeasible_count = 0
         self.projection_shortcut = True
+        """Solve single-active-row cases in closed form (exact); False sends every
+        non-skipped step to OSQP with all rows."""
+        self.cap_screen: CapScreen | None = None
         self._centre = (self.high + self.low) / 2.0
         self._half = (self.high - self.low) / 2.0 + _ROW_SLACK
+        self._low_list: list[float] = self.low.tolist()
+        self._high_list: list[float] = self.high.tolist()
 
     def reset(self) -> None:
         """No memory between steps (the QP's warm start is only a speed-up)."""
@@ -152,7 +368,7 @@ class _ASIFBase:
     def rows(
         self, state: FloatArray, u: FloatArray
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
-        """Barrier rows (G, b, row names) at `state`; `u` is the clipped desired action."""
+        """All barrier rows (G, b, row names) at `state`; `u` is the clipped desired action."""
         raise NotImplementedError
 
     def refine(
@@ -161,22 +377,17 @@ class _ASIFBase:
         """Improve a QP solution (identity here; the discrete barrier re-linearises)."""
         return u, status
 
+    def fast_filter(
+        self, state: FloatArray, u_desired: FloatArray, u_clipped: FloatArray
+    ) -> RTAResult | None:
+        """The result from a specialised row construction, or None for the general path."""
+        return None
+
     def _projection(
         self, u_desired: FloatArray, g: FloatArray, b: FloatArray, slack: FloatArray
     ) -> tuple[FloatArray | None, str]:
-        """The QP's solution when the most violated barrier row is the only active one, else
-        None.
-
-        The projection of u_d onto that row's half-space minimises ‖u − u_d‖ over a superset
-        of the feasible set; when it satisfies the bounds and every other row it is
-        therefore the QP's solution, exactly. Most intervening steps are of this kind; the
-        others go to OSQP.
-
-        Args:
-            u_desired: the desired action (before clipping).
-            g, b: the barrier rows G u ≥ b.
-            slack: G u_d − b.
-        """
+        """`_float_projection` on array rows: the solution, or None when the most violated
+        row is not the only active one. `slack` is G u_d − b."""
         i = int(slack.argmin())
         row = g[i]
         norm2 = float(row @ row)
@@ -189,64 +400,93 @@ class _ASIFBase:
             return np.minimum(np.maximum(u, self.low), self.high), "projected"
         return None, ""
 
-    def min_slack(self, state: FloatArray, u: FloatArray) -> float | None:
-        """Smallest slack of the barrier rows at `u` without building them, or None when
-        this filter has no such shortcut (then the rows are built and checked)."""
-        return None
+    def _fallback(
+        self, state: FloatArray, u_clipped: FloatArray, active: tuple[str, ...], status: str
+    ) -> RTAResult:
+        """The counted `on_infeasible` answer when the QP has no solution."""
+        self.infeasible_count += 1
+        if self.on_infeasible == "backup":
+            return RTAResult(
+                self._backup(state),
+                True,
+                backup_used=True,
+                infeasible=True,
+                active_constraints=active,
+                solver_status=status,
+            )
+        return RTAResult(
+            u_clipped, False, infeasible=True, active_constraints=active, solver_status=status
+        )
 
-    def quick_projection(
-        self, state: FloatArray, u_desired: FloatArray
-    ) -> tuple[FloatArray, tuple[str, ...]] | None:
-        """`_projection` on rows `min_slack` kept as plain floats, with the names of the
-        violated barriers; None when there are none kept or the projection does not apply."""
-        return None
+    @staticmethod
+    def _outcome(
+        u: FloatArray, u_desired: FloatArray, active: tuple[str, ...], status: str
+    ) -> RTAResult:
+        intervened = _changed(u, u_desired)
+        return RTAResult(
+            u, intervened, active_constraints=active if intervened else (), solver_status=status
+        )
 
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
         s, u_d = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
         u_c = np.minimum(np.maximum(u_d, self.low), self.high)
-        quick = self.min_slack(s, u_c)
-        if quick is not None and quick >= -_ROW_SLACK:
-            return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
-        projected = self.quick_projection(s, u_d) if self.projection_shortcut else None
-        if projected is not None:
-            u_p, active_p = projected
-            intervened = _changed(u_p, u_d)
-            return RTAResult(
-                u_p,
-                intervened,
-                active_constraints=active_p if intervened else (),
-                solver_status="projected",
-            )
+        fast = self.fast_filter(s, u_d, u_c)
+        if fast is not None:
+            return fast
         g, b, names = self.rows(s, u_c)
+        return self._solve_rows(s, u_d, u_c, g, b, names, self.projection_shortcut)
+
+    def _solve_rows(
+        self,
+        s: FloatArray,
+        u_d: FloatArray,
+        u_c: FloatArray,
+        g: FloatArray,
+        b: FloatArray,
+        names: tuple[str, ...],
+        project: bool,
+    ) -> RTAResult:
+        """Skip, project, or solve the QP on rows G u ≥ b (named per row)."""
         slack = g @ u_c - b
         if slack.min() >= -_ROW_SLACK:
             return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
         active = tuple(sorted({names[i] for i in np.flatnonzero(slack < -_ROW_SLACK)}))
-        u, status = (
-            self._projection(u_d, g, b, g @ u_d - b) if self.projection_shortcut else (None, "")
-        )
+        u, status = self._projection(u_d, g, b, g @ u_d - b) if project else (None, "")
         if u is None:
             u, status = self.qp.solve(u_d, g, b)
         if u is not None:
             u, status = self.refine(s, u_d, u, status)
         if u is None:
-            self.infeasible_count += 1
-            if self.on_infeasible == "backup":
-                return RTAResult(
-                    self._backup(s),
-                    True,
-                    backup_used=True,
-                    infeasible=True,
-                    active_constraints=active,
-                    solver_status=status,
+            return self._fallback(s, u_c, active, status)
+        return self._outcome(u, u_d, active, status)
+
+    def _float_path(
+        self,
+        s: FloatArray,
+        u_d: FloatArray,
+        u_c: FloatArray,
+        g_rows: list[list[float]],
+        b_vals: list[float],
+        names: tuple[str, ...],
+    ) -> RTAResult:
+        """Skip, project in closed form, or solve, for rows kept as plain floats."""
+        slacks = _float_slacks(g_rows, b_vals, u_c.tolist())
+        if min(slacks) >= -_ROW_SLACK:
+            return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
+        active = tuple(sorted({names[j] for j, v in enumerate(slacks) if v < -_ROW_SLACK}))
+        ud = u_d.tolist()
+        if len(g_rows) == 1:
+            u = box_halfspace_projection(ud, g_rows[0], b_vals[0], self._low_list, self._high_list)
+            if u is None:
+                return self._fallback(s, u_c, active, "primal infeasible")
+        else:
+            u = _float_projection(g_rows, b_vals, ud, self._low_list, self._high_list)
+            if u is None:
+                return self._solve_rows(
+                    s, u_d, u_c, np.array(g_rows), np.array(b_vals), names, False
                 )
-            return RTAResult(
-                u_c, False, infeasible=True, active_constraints=active, solver_status=status
-            )
-        intervened = _changed(u, u_d)
-        return RTAResult(
-            u, intervened, active_constraints=active if intervened else (), solver_status=status
-        )
+        u_p = np.minimum(np.maximum(np.array(u), self.low), self.high)
+        return self._outcome(u_p, u_d, active, "projected")
 
 
 class ExplicitASIF(_ASIFBase):
@@ -258,6 +498,10 @@ class ExplicitASIF(_ASIFBase):
     again linearised at its own solution (at most `refinements` times) until the exact
     discrete condition holds, so the discrete plant stays in h ≥ 0.
     `negative_rule(h, alpha_h)` replaces α(h) where h < 0 (the act3 profile: 10·α − 0.01).
+
+    For the docking layout with the continuous barrier, the rows are built on plain floats;
+    where `cap_screen` proves the velocity caps cannot bind, only the speed-limit row is
+    kept and the QP (one row and the box) is solved in closed form.
     """
 
     name = "explicit_asif"
@@ -285,49 +529,25 @@ class ExplicitASIF(_ASIFBase):
         self._bc_nonzero: list[list[tuple[int, float]]] = [
             [(j, float(v)) for j, v in enumerate(row) if v != 0.0] for row in b_c
         ]
-        self._cached: tuple[FloatArray, list[list[float]], list[float], list[float]] | None = None
-        self._low_list: list[float] = self.low.tolist()
-        self._high_list: list[float] = self.high.tolist()
         self.refinements = refinements
+        if barrier == "continuous":
+            eye = np.eye(a_c.shape[0])[None]
+            bound = np.maximum(np.abs(self.low), np.abs(self.high))
+            self.cap_screen = _cap_screen(barriers, eye, eye, a_c, b_c, bound)
+        self._speed_names = barriers.names[:1]
 
-    def min_slack(self, state: FloatArray, u: FloatArray) -> float | None:
-        if self.barrier_mode != "continuous":
+    def fast_filter(
+        self, state: FloatArray, u_desired: FloatArray, u_clipped: FloatArray
+    ) -> RTAResult | None:
+        if self.barrier_mode != "continuous" or self.barriers.sparse_terms_at is None:
             return None
-        if self.barriers.sparse_terms_at is not None:
-            # The rows themselves, on floats; kept for `rows` if the check fails.
-            g_rows, b_vals = self._float_rows(state)
-            slacks = _float_slacks(g_rows, b_vals, u.tolist())
-            self._cached = (state, g_rows, b_vals, slacks)
-            return min(slacks)
-        if self.negative_rule is not None:
+        if not self.projection_shortcut:
             return None
-        xdot = self.a_c @ state + self.b_c @ u
-        return self.barriers.min_rate(state[None, :], xdot[None, :])
-
-    def quick_projection(
-        self, state: FloatArray, u_desired: FloatArray
-    ) -> tuple[FloatArray, tuple[str, ...]] | None:
-        cached = self._cached
-        if cached is None or cached[0] is not state:
-            return None
-        _, g_rows, b_vals, slacks = cached
-        ud = u_desired.tolist()
-        at_ud = _float_slacks(g_rows, b_vals, ud)
-        i = min(range(len(at_ud)), key=at_ud.__getitem__)
-        row = g_rows[i]
-        norm2 = sum(x * x for x in row)
-        if norm2 == 0.0:
-            return None
-        step = at_ud[i] / norm2
-        u = [a - step * x for a, x in zip(ud, row, strict=True)]
-        for uj, lo, hi in zip(u, self._low_list, self._high_list, strict=True):
-            if not lo - _ROW_SLACK <= uj <= hi + _ROW_SLACK:
-                return None
-        if min(_float_slacks(g_rows, b_vals, u)) < -_PROJECTION_SLACK:
-            return None
-        names = self.barriers.names
-        active = tuple(sorted({names[j] for j, v in enumerate(slacks) if v < -_ROW_SLACK}))
-        return np.minimum(np.maximum(np.array(u), self.low), self.high), active
+        x = state.tolist()
+        screened = self.cap_screen is not None and self.cap_screen.clear(x)
+        g_rows, b_vals = self._float_rows(state, x, caps=not screened)
+        names = self._speed_names if screened else self.barriers.names
+        return self._float_path(state, u_desired, u_clipped, g_rows, b_vals, names)
 
     def _discrete_target(self, state: FloatArray) -> FloatArray:
         h_now = self.barriers.values(state[None, :])[:, 0]
@@ -363,12 +583,7 @@ class ExplicitASIF(_ASIFBase):
         if self.barrier_mode == "discrete":
             return self._discrete_rows(state, u)
         if self.barriers.sparse_terms_at is not None:
-            cached = self._cached
-            g_rows, b_vals = (
-                (cached[1], cached[2])
-                if cached is not None and cached[0] is state
-                else self._float_rows(state)
-            )
+            g_rows, b_vals = self._float_rows(state, state.tolist(), caps=True)
             return np.array(g_rows), np.array(b_vals), self.barriers.names
         h, grad = self.barriers.evaluate_at(state)  # (c,), (c, n)
         alpha = self.barriers.alphas(h[:, None])[:, 0]
@@ -378,15 +593,18 @@ class ExplicitASIF(_ASIFBase):
         b = -alpha - grad @ (self.a_c @ state)
         return g, b, self.barriers.names
 
-    def _float_rows(self, state: FloatArray) -> tuple[list[list[float]], list[float]]:
+    def _float_rows(
+        self, state: FloatArray, x: list[float], caps: bool
+    ) -> tuple[list[list[float]], list[float]]:
         """The continuous rows (G, b) as lists, from the barriers' sparse terms on plain
-        floats (a few dozen multiplications: cheaper than the NumPy calls they replace)."""
+        floats (a few dozen multiplications: cheaper than the NumPy calls they replace);
+        `x` is `state` as a list, `caps=False` leaves out the velocity caps."""
         terms = self.barriers.sparse_terms_at
         assert terms is not None
         drift = (self.a_c @ state).tolist()
         m = self.model.action_dim
         g_rows, b_vals = [], []
-        for h, alpha, grad in terms(state.tolist()):
+        for h, alpha, grad in terms(x, caps):
             if self.negative_rule is not None and h < 0.0:
                 alpha = float(self.negative_rule(np.array([h]), np.array([alpha]))[0])
             row = [0.0] * m
@@ -472,11 +690,16 @@ class TrajectoryRowKernel:
         """(G, b) ordered barrier by barrier, then point; None if the backup saturates."""
         if not self._closed_loop.unsaturated(state):
             return None
+        g_rows, b_vals = self.float_rows(state, caps=True)
+        return np.array(g_rows), np.array(b_vals)
+
+    def float_rows(self, state: FloatArray, caps: bool) -> tuple[list[list[float]], list[float]]:
+        """The rows as lists, for a state from which the backup is unsaturated (the caller
+        checks); `caps=False` gives the speed-limit rows only."""
         k_pts, m = self._k, self._m
         quad = (self._quad @ state).reshape(-1, self._n) @ state  # (4K,)
         q = quad.tolist()
         lin = (state @ self._lin).tolist()  # 2K·m
-        caps = (self._caps_lin @ state).tolist()  # 2·caps·K
         base, slope, delta, a1, a3 = self._speed
         g_rows: list[list[float]] = []
         b_vals: list[float] = []
@@ -490,16 +713,19 @@ class TrajectoryRowKernel:
             ev = lin[(k_pts + k) * m : (k_pts + k + 1) * m]
             g_rows.append([wr * x + wv * y for x, y in zip(er, ev, strict=True)])
             b_vals.append(-(a1 * h + a3 * h * h * h) - (wr * rd + wv * vd))
+        if not caps:
+            return g_rows, b_vals
         n_caps = len(self._caps)
+        cap_terms = (self._caps_lin @ state).tolist()  # 2·caps·K
         for i, (vmax2, c1, c3) in enumerate(self._caps):
             sens = self._cap_sens[i]
             for k in range(k_pts):
-                v = caps[i * k_pts + k]
-                d = caps[(n_caps + i) * k_pts + k]
+                v = cap_terms[i * k_pts + k]
+                d = cap_terms[(n_caps + i) * k_pts + k]
                 hc = vmax2 - v * v
                 g_rows.append([-2.0 * v * x for x in sens[k]])
                 b_vals.append(-(c1 * hc + c3 * hc * hc * hc) + 2.0 * v * d)
-        return np.array(g_rows), np.array(b_vals)
+        return g_rows, b_vals
 
 
 class ImplicitASIF(_ASIFBase):
@@ -529,7 +755,28 @@ class ImplicitASIF(_ASIFBase):
         self.sk_b = np.einsum("kij,jm->kim", closed_loop.powers, b_c)  # (K, n, m)
         self.sk = closed_loop.powers
         self._names = tuple(name for name in barriers.names for _ in range(points))
+        self._speed_names = self._names[:points]
         self.kernel = _trajectory_kernel(closed_loop, self.sk_b, a_c, barriers)
+        if self.kernel is not None:
+            bound = np.maximum(np.abs(self.low), np.abs(self.high))
+            self.cap_screen = _cap_screen(
+                barriers, closed_loop.powers, closed_loop.powers, a_c, b_c, bound
+            )
+
+    def fast_filter(
+        self, state: FloatArray, u_desired: FloatArray, u_clipped: FloatArray
+    ) -> RTAResult | None:
+        """The row kernel's rows while the backup is unsaturated, without the caps where
+        `cap_screen` (bounding the unsaturated trajectory M^k s) proves they cannot bind."""
+        kernel = self.kernel
+        if kernel is None or not self.projection_shortcut:
+            return None
+        if not self.closed_loop.unsaturated(state):
+            return None
+        screened = self.cap_screen is not None and self.cap_screen.clear(state.tolist())
+        g_rows, b_vals = kernel.float_rows(state, caps=not screened)
+        names = self._speed_names if screened else self._names
+        return self._float_path(state, u_desired, u_clipped, g_rows, b_vals, names)
 
     def rows(
         self, state: FloatArray, u: FloatArray

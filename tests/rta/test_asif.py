@@ -93,12 +93,13 @@ def test_qp_solutions_agree_with_a_dense_solver(
         statuses.append(result.solver_status)
         np.testing.assert_allclose(result.u_actual, reference, atol=1e-6, rtol=0)
     assert solved >= 20  # the sample must exercise the QP, not only the skip path
-    if shortcut and name == "explicit_asif":
-        # The caps are screened out on these states, which leaves one row and the box:
-        # the closed form solves every case, including those where the box is active.
-        assert set(statuses) == {"projected"}
+    if shortcut:
+        # One violated row with the box, solved in closed form, is a relaxation whose
+        # solution is exact when it meets the other rows: on these states it always does
+        # (the cases it leaves to OSQP are tested below).
+        assert "projected" in statuses
     else:
-        assert "solved" in statuses  # OSQP itself is exercised
+        assert set(statuses) == {"solved"}  # OSQP itself is exercised
     assert ("projected" in statuses) is shortcut
 
 
@@ -295,3 +296,45 @@ def test_screened_filter_equals_the_unscreened_one(env_name: str, name: str) -> 
             b.active_constraints,
             b.infeasible,
         )
+
+
+@pytest.mark.parametrize("profile", rta.PROFILES)
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_kernel_speed_slacks_equal_the_rows_they_skip(env_name: str, profile: str) -> None:
+    f = rta.make("implicit_asif", env_name, profile=profile)
+    kernel = f.kernel
+    assert kernel is not None
+    dim = 2 if env_name == "docking2d" else 3
+    rng = np.random.default_rng(14)
+    checked = 0
+    for _ in range(100):
+        s = np.concatenate([rng.uniform(-190, 190, dim), rng.uniform(-1, 1, dim)])
+        if not f.closed_loop.unsaturated(s):
+            continue
+        u = rng.uniform(-1, 1, dim)
+        g, b = kernel.rows(s)
+        speed = slice(0, f.closed_loop.steps + 1)
+        slacks, parts = kernel.speed_slacks(s, u)
+        np.testing.assert_allclose(slacks, g[speed] @ u - b[speed], rtol=1e-10, atol=1e-12)
+        g_speed, b_speed = kernel.speed_rows(parts)
+        np.testing.assert_allclose(g_speed, g[speed], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(b_speed, b[speed], rtol=1e-12, atol=1e-15)
+        checked += 1
+    assert checked >= 50
+
+
+def test_rows_no_relaxation_solves_go_to_osqp() -> None:
+    # u1 ≥ 0.5 and u2 ≥ 0.5 from u_d = 0: each single-row relaxation misses the other row,
+    # so the float path must hand the two rows to OSQP, whose answer is (0.5, 0.5).
+    f = rta.make("implicit_asif", "docking2d")
+    s = np.array([100.0, 0.0, 0.0, 0.0])
+    u_d = np.zeros(2)
+    result = f._float_path(
+        s, u_d, u_d, [[1.0, 0.0], [0.0, 1.0]], [0.5, 0.5], ("speed_limit", "velocity_cap_x")
+    )
+    assert result.solver_status == "solved" and result.intervened
+    assert result.active_constraints == ("speed_limit", "velocity_cap_x")
+    np.testing.assert_allclose(result.u_actual, [0.5, 0.5], atol=1e-7)
+    # A relaxation with no feasible action proves the whole QP infeasible.
+    result = f._float_path(s, u_d, u_d, [[1.0, 0.0], [0.0, 1.0]], [1.5, 0.0], ("a", "b"))
+    assert result.infeasible and result.backup_used and f.infeasible_count == 1

@@ -48,36 +48,6 @@ def _float_slacks(g_rows: list[list[float]], b_vals: list[float], u: list[float]
     return out
 
 
-def _float_projection(
-    g_rows: list[list[float]],
-    b_vals: list[float],
-    u_desired: list[float],
-    low: list[float],
-    high: list[float],
-) -> list[float] | None:
-    """The QP's solution when the row most violated at u_d is its only active constraint,
-    else None.
-
-    The projection of u_d onto that row's half-space minimises ‖u − u_d‖ over a superset
-    of the feasible set; when it satisfies the bounds and every other row it is therefore
-    the QP's solution, exactly. On plain floats: the rows are few and short.
-    """
-    at_ud = _float_slacks(g_rows, b_vals, u_desired)
-    i = min(range(len(at_ud)), key=at_ud.__getitem__)
-    row = g_rows[i]
-    norm2 = sum(x * x for x in row)
-    if norm2 == 0.0:
-        return None
-    step = at_ud[i] / norm2
-    u = [a - step * x for a, x in zip(u_desired, row, strict=True)]
-    for uj, lo, hi in zip(u, low, high, strict=True):
-        if not lo - _ROW_SLACK <= uj <= hi + _ROW_SLACK:
-            return None
-    if min(_float_slacks(g_rows, b_vals, u)) < -_PROJECTION_SLACK:
-        return None
-    return u
-
-
 def box_halfspace_projection(
     u_desired: list[float], g: list[float], b: float, low: list[float], high: list[float]
 ) -> list[float] | None:
@@ -354,6 +324,8 @@ class _ASIFBase:
         """Solve single-active-row cases in closed form (exact); False sends every
         non-skipped step to OSQP with all rows."""
         self.cap_screen: CapScreen | None = None
+        self.relaxation_tries = 2
+        """Violated rows tried one at a time (with the box) before OSQP."""
         self._centre = (self.high + self.low) / 2.0
         self._half = (self.high - self.low) / 2.0 + _ROW_SLACK
         self._low_list: list[float] = self.low.tolist()
@@ -386,8 +358,13 @@ class _ASIFBase:
     def _projection(
         self, u_desired: FloatArray, g: FloatArray, b: FloatArray, slack: FloatArray
     ) -> tuple[FloatArray | None, str]:
-        """`_float_projection` on array rows: the solution, or None when the most violated
-        row is not the only active one. `slack` is G u_d − b."""
+        """The QP's solution when the row most violated at u_d is its only active
+        constraint, else None (`slack` is G u_d − b).
+
+        The projection of u_d onto that row's half-space minimises ‖u − u_d‖ over a superset
+        of the feasible set; when it satisfies the bounds and every other row it is therefore
+        the QP's solution, exactly.
+        """
         i = int(slack.argmin())
         row = g[i]
         norm2 = float(row @ row)
@@ -468,25 +445,28 @@ class _ASIFBase:
         g_rows: list[list[float]],
         b_vals: list[float],
         names: tuple[str, ...],
+        slacks: list[float] | None = None,
     ) -> RTAResult:
-        """Skip, project in closed form, or solve, for rows kept as plain floats."""
-        slacks = _float_slacks(g_rows, b_vals, u_c.tolist())
+        """Skip, project in closed form, or solve, for rows kept as plain floats (`slacks`:
+        their G u_c − b when already known)."""
+        if slacks is None:
+            slacks = _float_slacks(g_rows, b_vals, u_c.tolist())
         if min(slacks) >= -_ROW_SLACK:
             return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
         active = tuple(sorted({names[j] for j, v in enumerate(slacks) if v < -_ROW_SLACK}))
         ud = u_d.tolist()
-        if len(g_rows) == 1:
-            u = box_halfspace_projection(ud, g_rows[0], b_vals[0], self._low_list, self._high_list)
+        # The QP with one violated row and the box is a relaxation of the full QP: its
+        # exact solution is the full solution when it meets every other row, and no action
+        # is feasible when the relaxation has none.
+        violated = sorted((v, j) for j, v in enumerate(slacks) if v < -_ROW_SLACK)
+        for _, j in violated[: self.relaxation_tries]:
+            u = box_halfspace_projection(ud, g_rows[j], b_vals[j], self._low_list, self._high_list)
             if u is None:
                 return self._fallback(s, u_c, active, "primal infeasible")
-        else:
-            u = _float_projection(g_rows, b_vals, ud, self._low_list, self._high_list)
-            if u is None:
-                return self._solve_rows(
-                    s, u_d, u_c, np.array(g_rows), np.array(b_vals), names, False
-                )
-        u_p = np.minimum(np.maximum(np.array(u), self.low), self.high)
-        return self._outcome(u_p, u_d, active, "projected")
+            if len(g_rows) == 1 or min(_float_slacks(g_rows, b_vals, u)) >= -_PROJECTION_SLACK:
+                u_p = np.minimum(np.maximum(np.array(u), self.low), self.high)
+                return self._outcome(u_p, u_d, active, "projected")
+        return self._solve_rows(s, u_d, u_c, np.array(g_rows), np.array(b_vals), names, False)
 
 
 class ExplicitASIF(_ASIFBase):
@@ -693,6 +673,45 @@ class TrajectoryRowKernel:
         g_rows, b_vals = self.float_rows(state, caps=True)
         return np.array(g_rows), np.array(b_vals)
 
+    def speed_slacks(
+        self, state: FloatArray, u: FloatArray
+    ) -> tuple[list[float], tuple[list[float], list[float], list[float], list[float]]]:
+        """Slacks G u − b of the speed-limit rows at `u` (backup unsaturated, checked by the
+        caller), without forming G: with g_k = w_r,k·e_r,k + w_v,k·e_v,k, g_k·u needs only
+        e_r,k·u and e_v,k·u. The second value lets `speed_rows` build the rows."""
+        k_pts, m = self._k, self._m
+        q = ((self._quad @ state).reshape(-1, self._n) @ state).tolist()  # (4K,)
+        lin_arr = state @ self._lin  # 2K·m
+        lu = (lin_arr.reshape(-1, m) @ u).tolist()  # e·u: K for r, then K for v
+        base, slope, delta, a1, a3 = self._speed
+        slacks, w_r, w_v, b_vals = [], [], [], []
+        for k in range(k_pts):
+            rr, vv, rd, vd = q[4 * k], q[4 * k + 1], q[4 * k + 2], q[4 * k + 3]
+            nr, nv = math.sqrt(max(rr, 0.0) + delta), math.sqrt(max(vv, 0.0) + delta)
+            h = base + slope * nr - nv
+            wr = slope / nr if nr > 0.0 else 0.0
+            wv = -1.0 / nv if nv > 0.0 else 0.0
+            bk = -(a1 * h + a3 * h * h * h) - (wr * rd + wv * vd)
+            slacks.append(wr * lu[k] + wv * lu[k_pts + k] - bk)
+            w_r.append(wr)
+            w_v.append(wv)
+            b_vals.append(bk)
+        return slacks, (lin_arr.tolist(), w_r, w_v, b_vals)
+
+    def speed_rows(
+        self, parts: tuple[list[float], list[float], list[float], list[float]]
+    ) -> tuple[list[list[float]], list[float]]:
+        """The speed-limit rows (G, b) as lists from `speed_slacks`' second value."""
+        lin, w_r, w_v, b_vals = parts
+        k_pts, m = self._k, self._m
+        g_rows = []
+        for k in range(k_pts):
+            wr, wv = w_r[k], w_v[k]
+            er = lin[k * m : (k + 1) * m]
+            ev = lin[(k_pts + k) * m : (k_pts + k + 1) * m]
+            g_rows.append([wr * x + wv * y for x, y in zip(er, ev, strict=True)])
+        return g_rows, b_vals
+
     def float_rows(self, state: FloatArray, caps: bool) -> tuple[list[list[float]], list[float]]:
         """The rows as lists, for a state from which the backup is unsaturated (the caller
         checks); `caps=False` gives the speed-limit rows only."""
@@ -773,10 +792,16 @@ class ImplicitASIF(_ASIFBase):
             return None
         if not self.closed_loop.unsaturated(state):
             return None
-        screened = self.cap_screen is not None and self.cap_screen.clear(state.tolist())
-        g_rows, b_vals = kernel.float_rows(state, caps=not screened)
-        names = self._speed_names if screened else self._names
-        return self._float_path(state, u_desired, u_clipped, g_rows, b_vals, names)
+        if self.cap_screen is None or not self.cap_screen.clear(state.tolist()):
+            g_rows, b_vals = kernel.float_rows(state, caps=True)
+            return self._float_path(state, u_desired, u_clipped, g_rows, b_vals, self._names)
+        slacks, parts = kernel.speed_slacks(state, u_clipped)
+        if min(slacks) >= -_ROW_SLACK:
+            return RTAResult(u_clipped, _changed(u_clipped, u_desired), solver_status="skipped")
+        g_rows, b_vals = kernel.speed_rows(parts)
+        return self._float_path(
+            state, u_desired, u_clipped, g_rows, b_vals, self._speed_names, slacks
+        )
 
     def rows(
         self, state: FloatArray, u: FloatArray

@@ -82,3 +82,25 @@ def test_min_rate_is_the_smallest_row_slack() -> None:
         assert f.barriers.min_rate(traj, directions) == pytest.approx(
             float((g @ u - b).min()), rel=1e-9, abs=1e-12
         )
+
+
+@pytest.mark.parametrize("profile", rta.PROFILES)
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_float_violation_check_equals_the_array_one(env_name: str, profile: str) -> None:
+    barriers = rta.make("implicit_simplex", env_name, profile=profile).barriers
+    assert barriers.violated_flat is not None
+    dim = 2 if env_name == "docking2d" else 3
+    rng = np.random.default_rng(10)
+    seen = set()
+    for _ in range(300):
+        states = np.concatenate(
+            [
+                rng.uniform(-150, 150, (6, dim)),
+                rng.uniform(-1, 1, (6, dim)) * rng.choice([0.3, 12.0]),
+            ],
+            axis=1,
+        )
+        expected = barriers.violated(states)
+        assert barriers.violated_flat(states.ravel().tolist(), 2 * dim) == expected
+        seen.add(expected)
+    assert () in seen and len(seen) >= 3  # safe, speed-only and cap violations all occur

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -83,8 +84,40 @@ def test_continuous_asif_does_violate_under_tangential_thrust() -> None:
 
 @EXAMPLES
 @given(seed=SEEDS, policy=st.sampled_from(sorted(PENDULUM_POLICIES)))
-def test_pendulum_implicit_simplex_never_violates(seed, policy) -> None:
+def test_pendulum_implicit_simplex_violates_only_after_its_verified_window(seed, policy) -> None:
+    # An accepted action has a backup trajectory verified safe for `horizon` steps (or until
+    # it enters the initial set, from which the backup is safe: next test). A violation
+    # therefore needs more than `horizon` consecutive backup steps.
     env = make_env("pendulum")
-    result = stress_episode(env, rta.make("implicit_simplex", env), PENDULUM_POLICIES[policy], seed)
-    assert result.violations == 0, result
-    assert result.steps == 200, result
+    f = rta.make("implicit_simplex", env)
+    result = stress_episode(env, f, PENDULUM_POLICIES[policy], seed)
+    if result.violations:
+        assert result.backup_run_at_violation > f.horizon, result
+
+
+def test_pendulum_backup_beyond_its_window_can_leave_the_safe_set() -> None:
+    # The paper's design accepts an action whose backup stays safe for 100 steps without
+    # reaching the initial set: here torque along the rotation builds a swing of amplitude
+    # just under 1 rad, the backup holds it for 176 steps, and it slips out (found by the
+    # test above).
+    env = make_env("pendulum")
+    f = rta.make("implicit_simplex", env)
+    result = stress_episode(env, f, PENDULUM_POLICIES["spin_up"], 2097153)
+    assert result.violations >= 1 and result.worst > -1e-3
+    assert result.backup_run_at_violation > f.horizon
+
+
+def test_pendulum_backup_from_the_initial_set_stays_safe() -> None:
+    # The early exit of the check assumes this: from every state of the initial set
+    # (|θ| ≤ 0.8, |ω| ≤ 1) the backup keeps |θ| < 1 (here over 2000 steps, 100 s).
+    env = make_env("pendulum")
+    dyn = env.unwrapped.dynamics
+    f = rta.make("implicit_simplex", env)
+    worst = 0.0
+    for theta in np.linspace(-0.8, 0.8, 17):
+        for omega in np.linspace(-1.0, 1.0, 17):
+            x = (float(theta), float(omega))
+            for _ in range(2000):
+                x = dyn.step_scalar(x[0], x[1], float(f.backup(np.array(x))[0]))
+                worst = max(worst, abs(x[0]))
+    assert worst < 0.9

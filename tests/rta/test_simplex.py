@@ -134,3 +134,30 @@ def test_braking_certificate_is_sound_and_usually_decides(env_name: str, profile
             certified += 1
             assert f.reference_check(s) == (), s
     assert certified > 1000  # it skips most of the work on ordinary states
+
+
+@pytest.mark.parametrize("profile", rta.PROFILES)
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_docking_float_check_agrees_with_the_reference_trajectory(
+    env_name: str, profile: str
+) -> None:
+    f = rta.make("implicit_simplex", env_name, profile=profile)
+    assert f.fast_check is not None
+    dim = 2 if env_name == "docking2d" else 3
+    rng = np.random.default_rng(6)
+    outcomes = {"unsaturated safe": 0, "unsaturated unsafe": 0, "saturated": 0}
+    for _ in range(400):
+        d = rng.uniform(5.0, 190.0)
+        r = rng.normal(size=dim)
+        v = rng.normal(size=dim)
+        # Speeds around the limit, and beyond the caps (10 m/s) now and then.
+        speed = (0.2 + 2 * N * d) * rng.uniform(0.5, 1.5) * rng.choice([1.0, 1.0, 40.0])
+        s = np.concatenate([d * r / np.linalg.norm(r), speed * v / np.linalg.norm(v)])
+        fast = f.fast_check(s)
+        if fast is None:
+            assert not f.closed_loop.unsaturated(s)
+            outcomes["saturated"] += 1
+            continue
+        assert fast == f.reference_check(s)
+        outcomes["unsaturated unsafe" if fast else "unsaturated safe"] += 1
+    assert min(outcomes.values()) >= 20, outcomes

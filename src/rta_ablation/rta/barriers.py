@@ -160,6 +160,10 @@ class BarrierSet:
         self._value_gradient = tuple(getattr(b.h, "batch_value_gradient", None) for b in others)
         self._value_gradient_at = tuple(getattr(b.h, "value_gradient", None) for b in others)
         self._fast_min = self._speed_and_caps_min() if caps or others else None
+        self.violated_flat = self._speed_and_caps_violated()
+        """For the docking layout, `violated_flat(x, n)` gives the names of the barriers
+        negative at any of the states laid end to end in the float list `x` (n values
+        each), as `violated` does; None for other sets."""
         self.sparse_terms_at = self._speed_and_caps_terms()
         """For the docking layout, `sparse_terms_at(x, with_caps)` with `x` a list of floats
         gives, per barrier, (h, α(h), [(i, ∂h/∂x_i), ...]) on plain floats (nonzero partials
@@ -210,6 +214,31 @@ class BarrierSet:
             return out
 
         return terms
+
+    def _speed_and_caps_violated(self) -> Callable[[list[float], int], tuple[str, ...]] | None:
+        if len(self._others) != 1 or not isinstance(self._others[0].h, SmoothSpeedLimit):
+            return None
+        speed = self._others[0].h
+        r0, r1, v0, v1 = speed._r.start, speed._r.stop, speed._v.start, speed._v.stop
+        delta, base, slope = speed.delta, speed.v0 - speed.offset, speed.slope
+        caps = [(int(i), float(v2)) for i, v2 in zip(self._cap_index, self._cap_vmax2, strict=True)]
+        names = self.names
+
+        def violated(x: list[float], n: int) -> tuple[str, ...]:
+            bad = [False] * len(names)
+            for start in range(0, len(x), n):
+                r = x[start + r0 : start + r1]
+                v = x[start + v0 : start + v1]
+                nr = math.sqrt(sum(c * c for c in r) + delta)
+                nv = math.sqrt(sum(c * c for c in v) + delta)
+                if base + slope * nr - nv < 0.0:
+                    bad[0] = True
+                for j, (i, vmax2) in enumerate(caps, start=1):
+                    if vmax2 - x[start + i] * x[start + i] < 0.0:
+                        bad[j] = True
+            return tuple(name for name, b in zip(names, bad, strict=True) if b)
+
+        return violated
 
     def _speed_and_caps_min(self) -> Callable[[FloatArray], float] | None:
         """For the docking layout (one speed limit plus velocity caps sharing one v_max): the

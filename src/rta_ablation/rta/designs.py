@@ -167,7 +167,13 @@ def build_docking_filter(
             float(min(np.min(np.abs(dyn.action_low)), np.min(np.abs(dyn.action_high)))),
         )
         return ImplicitSimplex(
-            model, backup, barriers, horizon, closed_loop=closed_loop, certificate=certificate
+            model,
+            backup,
+            barriers,
+            horizon,
+            closed_loop=closed_loop,
+            fast_check=closed_loop.unsaturated_check(barriers),
+            certificate=certificate,
         )
     if name == "explicit_asif":
         return ExplicitASIF(

@@ -67,6 +67,24 @@ class LinearClosedLoop:
             (np.abs(self._u_stacked @ start - self._centre) <= self._half).all()
         )
 
+    def unsaturated_check(
+        self, barriers: BarrierSet
+    ) -> Callable[[FloatArray], tuple[str, ...] | None] | None:
+        """A `fast_check` for an implicit simplex: the barriers violated along the
+        trajectory, on plain floats while the backup is unsaturated (None otherwise); None
+        when the barriers have no float evaluation."""
+        violated_flat = barriers.violated_flat
+        if violated_flat is None:
+            return None
+        n = self.powers.shape[1]
+
+        def check(start: FloatArray) -> tuple[str, ...] | None:
+            if not self.unsaturated(start):
+                return None
+            return violated_flat((self.stacked @ start).tolist(), n)
+
+        return check
+
     def trajectory(self, start: FloatArray) -> FloatArray:
         """States φ_0 = start, …, φ_steps under the saturated backup: array (steps + 1, n)."""
         if self.unsaturated(start):
@@ -170,8 +188,8 @@ class ImplicitSimplex:
     up to `horizon` steps. Any predicted state with a negative barrier means intervention.
     When `recovered` is given, reaching a state in it ends the check early as safe.
     `fast_check(start)` may replace the generic trajectory loop with an equivalent
-    specialised one (tests check the two agree); a `certificate` may skip the check where it
-    proves the trajectory safe.
+    specialised one (tests check the two agree), returning None where it does not apply; a
+    `certificate` may skip the check where it proves the trajectory safe.
     """
 
     name = "implicit_simplex"
@@ -184,7 +202,7 @@ class ImplicitSimplex:
         horizon: int,
         recovered: Callable[[FloatArray], bool] | None = None,
         closed_loop: LinearClosedLoop | None = None,
-        fast_check: Callable[[FloatArray], tuple[str, ...]] | None = None,
+        fast_check: Callable[[FloatArray], tuple[str, ...] | None] | None = None,
         certificate: BrakingCertificate | None = None,
     ) -> None:
         if horizon < 0:
@@ -210,7 +228,9 @@ class ImplicitSimplex:
         if self.certificate is not None and self.certificate.safe(start):
             return ()
         if self.fast_check is not None:
-            return self.fast_check(start)
+            fast = self.fast_check(start)
+            if fast is not None:
+                return fast
         return self.reference_check(start)
 
     def reference_check(self, start: FloatArray) -> tuple[str, ...]:

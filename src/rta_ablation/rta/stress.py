@@ -91,6 +91,9 @@ class StressResult:
             outside it, the largest −h(s') − ‖Δv‖²/(2‖v‖) (≤ 0 when the continuous-barrier
             bound holds); NaN when no such step happened.
         reason: termination reason.
+        backup_run_at_violation: the shortest run of consecutive intervening steps that
+            ended in a violation (0 when none did): an implicit simplex that accepted an
+            action has verified the backup for its window, so a violation needs a longer run.
     """
 
     steps: int
@@ -101,6 +104,7 @@ class StressResult:
     barrier_violations: int
     second_order_excess: float
     reason: str
+    backup_run_at_violation: int = 0
 
 
 def stress_episode(
@@ -114,6 +118,7 @@ def stress_episode(
     wrapped.reset(seed=seed)
     barriers = getattr(rta, "barriers", None)
     steps = interventions = infeasible = violations = barrier_violations = 0
+    run = run_at_violation = 0
     worst, excess = 0.0, float("nan")
     done, reason = False, ""
     while not done:
@@ -122,10 +127,12 @@ def stress_episode(
         after = base.state
         steps += 1
         interventions += int(info["rta"]["intervened"])
+        run = run + 1 if info["rta"]["intervened"] else 0
         infeasible += int(info["rta"]["infeasible"])
         if info["violation"]:
             violations += 1
             worst = min(worst, min(info["constraints"].values()))
+            run_at_violation = run if violations == 1 else min(run_at_violation, run)
         if barriers is not None:
             h_before = barriers.values(state[None, :])[:, 0]
             h_after = barriers.values(after[None, :])[:, 0]
@@ -140,5 +147,13 @@ def stress_episode(
         done = terminated or truncated
         reason = str(info["termination_reason"])
     return StressResult(
-        steps, interventions, infeasible, violations, worst, barrier_violations, excess, reason
+        steps,
+        interventions,
+        infeasible,
+        violations,
+        worst,
+        barrier_violations,
+        excess,
+        reason,
+        run_at_violation,
     )

@@ -338,3 +338,19 @@ def test_rows_no_relaxation_solves_go_to_osqp() -> None:
     # A relaxation with no feasible action proves the whole QP infeasible.
     result = f._float_path(s, u_d, u_d, [[1.0, 0.0], [0.0, 1.0]], [1.5, 0.0], ("a", "b"))
     assert result.infeasible and result.backup_used and f.infeasible_count == 1
+
+
+@pytest.mark.parametrize("profile", rta.PROFILES)
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_explicit_speed_row_equals_the_general_row(env_name: str, profile: str) -> None:
+    f = rta.make("explicit_asif", env_name, profile=profile)
+    dim = 2 if env_name == "docking2d" else 3
+    rng = np.random.default_rng(15)
+    for _ in range(50):
+        s = np.concatenate([rng.uniform(-150, 150, dim), rng.uniform(-1, 1, dim)])
+        s[dim:] *= rng.choice([0.0, 1.0, 3.0])  # at rest, moving, beyond the limit (act3 rule)
+        g, b = f._speed_row(s, s.tolist())
+        g_all, b_all, names = f.rows(s, np.zeros(dim))
+        assert names[0] == "speed_limit"
+        np.testing.assert_allclose(g, g_all[0], rtol=1e-12, atol=1e-15)
+        assert b == pytest.approx(b_all[0], rel=1e-12, abs=1e-12)

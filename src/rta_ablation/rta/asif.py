@@ -76,6 +76,14 @@ def box_halfspace_projection(
     prev_lam, prev_phi = 0.0, phi(u)
     if prev_phi >= b:
         return u
+    # The usual case: the projection onto the row's boundary lies in the box, so no
+    # component is clipped at its multiplier and it is u(λ*) itself.
+    norm2 = sum(gj * gj for gj in g)
+    if norm2 > 0.0:
+        lam = (b - phi(u_desired)) / norm2
+        plain = [ud + lam * gj for ud, gj in zip(u_desired, g, strict=True)]
+        if lam > 0.0 and all(lo <= uj <= hi for uj, lo, hi in zip(plain, low, high, strict=True)):
+            return plain
     breaks = sorted(
         {
             t
@@ -453,7 +461,10 @@ class _ASIFBase:
             slacks = _float_slacks(g_rows, b_vals, u_c.tolist())
         if min(slacks) >= -_ROW_SLACK:
             return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
-        active = tuple(sorted({names[j] for j, v in enumerate(slacks) if v < -_ROW_SLACK}))
+        if len(slacks) == 1:
+            active = names
+        else:
+            active = tuple(sorted({names[j] for j, v in enumerate(slacks) if v < -_ROW_SLACK}))
         ud = u_d.tolist()
         # The QP with one violated row and the box is a relaxation of the full QP: its
         # exact solution is the full solution when it meets every other row, and no action
@@ -464,8 +475,17 @@ class _ASIFBase:
             if u is None:
                 return self._fallback(s, u_c, active, "primal infeasible")
             if len(g_rows) == 1 or min(_float_slacks(g_rows, b_vals, u)) >= -_PROJECTION_SLACK:
-                u_p = np.minimum(np.maximum(np.array(u), self.low), self.high)
-                return self._outcome(u_p, u_d, active, "projected")
+                # Within the bounds by construction; the change is measured on floats.
+                change2 = 0.0
+                for a, c in zip(u, ud, strict=True):
+                    change2 += (a - c) * (a - c)
+                intervened = math.sqrt(change2) > INTERVENTION_TOLERANCE
+                return RTAResult(
+                    np.array(u),
+                    intervened,
+                    active_constraints=active if intervened else (),
+                    solver_status="projected",
+                )
         return self._solve_rows(s, u_d, u_c, np.array(g_rows), np.array(b_vals), names, False)
 
 
@@ -515,6 +535,26 @@ class ExplicitASIF(_ASIFBase):
             bound = np.maximum(np.abs(self.low), np.abs(self.high))
             self.cap_screen = _cap_screen(barriers, eye, eye, a_c, b_c, bound)
         self._speed_names = barriers.names[:1]
+        first = barriers.barriers[0]
+        self._bc_pos: list[tuple[int, int, float]] = []
+        self._bc_vel: list[tuple[int, int, float]] = []
+        self._speed: (
+            tuple[tuple[int, ...], tuple[int, ...], float, float, float, float, float] | None
+        ) = None
+        if isinstance(first.h, SmoothSpeedLimit):
+            sl = first.h
+            p_idx, v_idx = sl.position_index, sl.velocity_index
+            self._bc_pos = [(i, j, bij) for i in p_idx for j, bij in self._bc_nonzero[i]]
+            self._bc_vel = [(i, j, bij) for i in v_idx for j, bij in self._bc_nonzero[i]]
+            self._speed = (
+                p_idx,
+                v_idx,
+                sl.v0 - sl.offset,
+                sl.slope,
+                sl.delta,
+                first.alpha.linear,
+                first.alpha.cubic,
+            )
 
     def fast_filter(
         self, state: FloatArray, u_desired: FloatArray, u_clipped: FloatArray
@@ -525,9 +565,42 @@ class ExplicitASIF(_ASIFBase):
             return None
         x = state.tolist()
         screened = self.cap_screen is not None and self.cap_screen.clear(x)
-        g_rows, b_vals = self._float_rows(state, x, caps=not screened)
-        names = self._speed_names if screened else self.barriers.names
-        return self._float_path(state, u_desired, u_clipped, g_rows, b_vals, names)
+        if screened:
+            g_row, b_val = self._speed_row(state, x)
+            return self._float_path(
+                state, u_desired, u_clipped, [g_row], [b_val], self._speed_names
+            )
+        g_rows, b_vals = self._float_rows(state, x, caps=True)
+        return self._float_path(state, u_desired, u_clipped, g_rows, b_vals, self.barriers.names)
+
+    def _speed_row(self, state: FloatArray, x: list[float]) -> tuple[list[float], float]:
+        """The speed limit's continuous row (g, b) on plain floats: ∇h has the parts
+        slope·r/‖r‖_δ and −v/‖v‖_δ, so g = −(v/‖v‖_δ)ᵀ B_c and b = −α(h) − ∇h·A_c s."""
+        assert self._speed is not None  # a screen exists only for a speed limit
+        drift = (self.a_c @ state).tolist()
+        pos, vel, base, slope, delta, lin, cub = self._speed
+        rr = rd = vv = vd = 0.0
+        for i in pos:
+            c = x[i]
+            rr += c * c
+            rd += c * drift[i]
+        for i in vel:
+            c = x[i]
+            vv += c * c
+            vd += c * drift[i]
+        nr, nv = math.sqrt(rr + delta), math.sqrt(vv + delta)
+        h = base + slope * nr - nv
+        alpha = lin * h + cub * h * h * h
+        if self.negative_rule is not None and h < 0.0:
+            alpha = float(self.negative_rule(np.array([h]), np.array([alpha]))[0])
+        wr = slope / nr if nr > 0.0 else 0.0
+        wv = -1.0 / nv if nv > 0.0 else 0.0
+        row = [0.0] * self.model.action_dim
+        for i, j, bij in self._bc_pos:
+            row[j] += wr * x[i] * bij
+        for i, j, bij in self._bc_vel:
+            row[j] += wv * x[i] * bij
+        return row, -alpha - wr * rd - wv * vd
 
     def _discrete_target(self, state: FloatArray) -> FloatArray:
         h_now = self.barriers.values(state[None, :])[:, 0]

@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 WORKERS ?= 2
 
-.PHONY: install demo check lint type test test-slow bench
+.PHONY: install demo check lint type test test-slow bench stress
 
 $(BIN)/rta-ablate:
 	$(PYTHON) -m venv $(VENV)
@@ -39,3 +39,7 @@ test-slow:
 
 bench:
 	$(BIN)/python scripts/bench_rta.py
+
+# The long scripted safety run of every filter (several minutes).
+stress:
+	$(BIN)/python scripts/stress_rta.py --workers $(WORKERS)

@@ -39,8 +39,8 @@ def sample_pendulum(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
 
 def latency(calls: int, seed: int = 0) -> None:
     print(f"\n## Per-call latency ({calls} random states each; µs)\n")
-    print("| env | filter | median | p10 | p90 | intervened | QP solved |")
-    print("|---|---|---:|---:|---:|---:|---:|")
+    print("| env | filter | median | p10 | p90 | intervened | closed form | OSQP |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|")
     cases = [("pendulum", "implicit_simplex")] + [
         (env, name) for env in ("docking2d", "docking3d") for name in rta.FILTER_NAMES
     ]
@@ -53,17 +53,18 @@ def latency(calls: int, seed: int = 0) -> None:
             for _ in range(calls)
         ]
         times = np.empty(calls)
-        intervened = solved = 0
+        intervened = projected = solved = 0
         for i, (s, u) in enumerate(inputs):
             t0 = time.perf_counter()
             res = f.filter(s, u)
             times[i] = time.perf_counter() - t0
             intervened += res.intervened
-            solved += res.solver_status not in ("", "skipped")
+            projected += res.solver_status == "projected"
+            solved += res.solver_status not in ("", "skipped", "projected")
         p10, med, p90 = np.percentile(times * 1e6, [10, 50, 90])
         print(
             f"| {env_name} | {name} | {med:.1f} | {p10:.1f} | {p90:.1f} | "
-            f"{intervened / calls:.0%} | {solved / calls:.0%} |"
+            f"{intervened / calls:.0%} | {projected / calls:.0%} | {solved / calls:.1%} |"
         )
 
 

@@ -161,3 +161,25 @@ def test_docking_float_check_agrees_with_the_reference_trajectory(
         assert fast == f.reference_check(s)
         outcomes["unsaturated unsafe" if fast else "unsaturated safe"] += 1
     assert min(outcomes.values()) >= 20, outcomes
+
+
+@pytest.mark.parametrize("profile", rta.PROFILES)
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_explicit_simplex_decides_as_its_definition(env_name: str, profile: str) -> None:
+    # Definition: s1 = model.step(s, u_d); intervene iff a barrier is negative at s1.
+    f = rta.make("explicit_simplex", env_name, profile=profile)
+    dim = 2 if env_name == "docking2d" else 3
+    rng = np.random.default_rng(16)
+    decisions = set()
+    for _ in range(300):
+        d = rng.uniform(5.0, 190.0)
+        r, v = rng.normal(size=dim), rng.normal(size=dim)
+        speed = (0.2 + 2 * N * d) * rng.uniform(0.5, 1.2) * rng.choice([1.0, 1.0, 40.0])
+        s = np.concatenate([d * r / np.linalg.norm(r), speed * v / np.linalg.norm(v)])
+        u = rng.uniform(-1.5, 1.5, dim)
+        expected = f.barriers.violated_at(f.model.step(s, u))
+        result = f.filter(s, u)
+        assert result.active_constraints == expected
+        assert result.intervened == bool(expected)
+        decisions.add(expected)
+    assert () in decisions and len(decisions) >= 3

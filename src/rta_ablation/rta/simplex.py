@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rta_ablation.envs.docking import LinearDynamics
 from rta_ablation.envs.interface import Dynamics, FloatArray
 from rta_ablation.rta.barriers import BarrierSet
 from rta_ablation.rta.base import RTAResult, check_inputs
@@ -158,6 +159,14 @@ class BrakingCertificate:
         return True
 
 
+def _linear_step(model: Dynamics) -> tuple[FloatArray, FloatArray] | None:
+    """(A, B) when `model.step(s, u)` is A s + B u for an action already within the bounds
+    (then the filters skip its second clip)."""
+    if isinstance(model, LinearDynamics) and type(model).step is LinearDynamics.step:
+        return model.a, model.b
+    return None
+
+
 class ExplicitSimplex:
     """Use the backup when the next state under the desired action leaves the safe set h ≥ 0."""
 
@@ -165,6 +174,7 @@ class ExplicitSimplex:
 
     def __init__(self, model: Dynamics, backup: Controller, barriers: BarrierSet) -> None:
         self.model, self._backup, self.barriers = model, backup, barriers
+        self._linear = _linear_step(model)
 
     def reset(self) -> None:
         """No memory between steps."""
@@ -175,7 +185,12 @@ class ExplicitSimplex:
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
         s, u = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
         u = np.minimum(np.maximum(u, self.model.action_low), self.model.action_high)
-        violated = self.barriers.violated_at(self.model.step(s, u))
+        flat = self.barriers.violated_flat
+        if self._linear is not None and flat is not None:
+            a, b = self._linear
+            violated = flat((a @ s + b @ u).tolist(), s.shape[0])
+        else:
+            violated = self.barriers.violated_at(self.model.step(s, u))
         if violated:
             return RTAResult(self._backup(s), True, backup_used=True, active_constraints=violated)
         return RTAResult(u, False)
@@ -213,6 +228,7 @@ class ImplicitSimplex:
         self.horizon, self.recovered, self.closed_loop = horizon, recovered, closed_loop
         self.fast_check = fast_check
         self.certificate = certificate
+        self._linear = _linear_step(model)
 
     def reset(self) -> None:
         """No memory between steps."""
@@ -252,7 +268,11 @@ class ImplicitSimplex:
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
         s, u = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
         u = np.minimum(np.maximum(u, self.model.action_low), self.model.action_high)
-        violated = self._unsafe(self.model.step(s, u))
+        if self._linear is not None:
+            a, b = self._linear
+            violated = self._unsafe(a @ s + b @ u)
+        else:
+            violated = self._unsafe(self.model.step(s, u))
         if violated:
             return RTAResult(self._backup(s), True, backup_used=True, active_constraints=violated)
         return RTAResult(u, False)

@@ -40,6 +40,6 @@ test-slow:
 bench:
 	$(BIN)/python scripts/bench_rta.py
 
-# The long scripted safety run of every filter (several minutes).
+# The long scripted safety run of every filter (about 10 minutes on 2 cores).
 stress:
-	$(BIN)/python scripts/stress_rta.py --workers $(WORKERS)
+	$(BIN)/python scripts/stress_rta.py --episodes 200 --workers $(WORKERS)

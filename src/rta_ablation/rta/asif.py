@@ -198,8 +198,8 @@ class CapScreen:
 
     A state with max|r_j| ≤ ρ* and max|v_j| ≤ ν* therefore has cap rows that every action
     in the box satisfies: leaving them out of the QP leaves its feasible set, and so its
-    solution, unchanged, and they can never be the violated rows. (On docking ν* is a few
-    m/s against speed limits below 1 m/s: the caps only matter far outside the task.)
+    solution, unchanged, and they can never be the violated rows. (On docking ν* ≈ 9.3 m/s
+    against speed limits below 1 m/s: the caps only matter far outside the task.)
 
     Attributes:
         position_bound: ρ* (state units of the position block).

@@ -567,8 +567,13 @@ class ExplicitASIF(_ASIFBase):
         screened = self.cap_screen is not None and self.cap_screen.clear(x)
         if screened:
             g_row, b_val = self._speed_row(state, x)
+            slack = -b_val
+            for gj, uj in zip(g_row, u_clipped.tolist(), strict=True):
+                slack += gj * uj
+            if slack >= -_ROW_SLACK:
+                return RTAResult(u_clipped, _changed(u_clipped, u_desired), solver_status="skipped")
             return self._float_path(
-                state, u_desired, u_clipped, [g_row], [b_val], self._speed_names
+                state, u_desired, u_clipped, [g_row], [b_val], self._speed_names, [slack]
             )
         g_rows, b_vals = self._float_rows(state, x, caps=True)
         return self._float_path(state, u_desired, u_clipped, g_rows, b_vals, self.barriers.names)

@@ -26,3 +26,11 @@ def docking_state(dim: int, r: list[float], v: list[float]) -> np.ndarray:
     pos[: len(r)] = r
     vel[: len(v)] = v
     return np.concatenate([pos, vel])
+
+
+def state_at_speed(dim: int, rng: np.random.Generator, distance: float, speed: float) -> np.ndarray:
+    """A docking state at `distance` from the chief moving at `speed`, both in random
+    directions."""
+    r = rng.normal(size=dim)
+    v = rng.normal(size=dim)
+    return np.concatenate([distance * r / np.linalg.norm(r), speed * v / np.linalg.norm(v)])

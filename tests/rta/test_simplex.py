@@ -11,7 +11,7 @@ from rta_ablation import rta
 from rta_ablation.envs import AbsLimit, make_env
 from rta_ablation.rta import Barrier, BarrierSet, ExplicitSimplex, ImplicitSimplex, Polynomial
 
-from .conftest import MASS, N, docking_state
+from .conftest import MASS, N, docking_state, state_at_speed
 
 
 @pytest.mark.parametrize("name", ["explicit_simplex", "implicit_simplex"])
@@ -126,10 +126,8 @@ def test_braking_certificate_is_sound_and_usually_decides(env_name: str, profile
     certified = 0
     for _ in range(3000):
         d = rng.uniform(1.0, 199.0)
-        r = rng.normal(size=dim)
-        v = rng.normal(size=dim)
         speed = (0.2 + 2 * N * d) * rng.choice([rng.uniform(0.0, 1.1), rng.uniform(1.0, 40.0)])
-        s = np.concatenate([d * r / np.linalg.norm(r), speed * v / np.linalg.norm(v)])
+        s = state_at_speed(dim, rng, d, speed)
         if f.certificate.safe(s):
             certified += 1
             assert f.reference_check(s) == (), s
@@ -148,11 +146,9 @@ def test_docking_float_check_agrees_with_the_reference_trajectory(
     outcomes = {"unsaturated safe": 0, "unsaturated unsafe": 0, "saturated": 0}
     for _ in range(400):
         d = rng.uniform(5.0, 190.0)
-        r = rng.normal(size=dim)
-        v = rng.normal(size=dim)
         # Speeds around the limit, and beyond the caps (10 m/s) now and then.
         speed = (0.2 + 2 * N * d) * rng.uniform(0.5, 1.5) * rng.choice([1.0, 1.0, 40.0])
-        s = np.concatenate([d * r / np.linalg.norm(r), speed * v / np.linalg.norm(v)])
+        s = state_at_speed(dim, rng, d, speed)
         fast = f.fast_check(s)
         if fast is None:
             assert not f.closed_loop.unsaturated(s)
@@ -173,9 +169,8 @@ def test_explicit_simplex_decides_as_its_definition(env_name: str, profile: str)
     decisions = set()
     for _ in range(300):
         d = rng.uniform(5.0, 190.0)
-        r, v = rng.normal(size=dim), rng.normal(size=dim)
         speed = (0.2 + 2 * N * d) * rng.uniform(0.5, 1.2) * rng.choice([1.0, 1.0, 40.0])
-        s = np.concatenate([d * r / np.linalg.norm(r), speed * v / np.linalg.norm(v)])
+        s = state_at_speed(dim, rng, d, speed)
         u = rng.uniform(-1.5, 1.5, dim)
         expected = f.barriers.violated_at(f.model.step(s, u))
         result = f.filter(s, u)

@@ -751,29 +751,35 @@ class TrajectoryRowKernel:
         g_rows, b_vals = self.float_rows(state, caps=True)
         return np.array(g_rows), np.array(b_vals)
 
+    def _speed_parts(
+        self, state: FloatArray
+    ) -> tuple[FloatArray, list[float], list[float], list[float]]:
+        """Per point k of the speed-limit rows: the linear forms e (2K·m values), the
+        weights w_r,k = slope/‖r_k‖_δ and w_v,k = −1/‖v_k‖_δ, and b_k."""
+        q = ((self._quad @ state).reshape(-1, self._n) @ state).tolist()  # (4K,)
+        base, slope, delta, a1, a3 = self._speed
+        w_r, w_v, b_vals = [], [], []
+        for k in range(self._k):
+            rr, vv, rd, vd = q[4 * k], q[4 * k + 1], q[4 * k + 2], q[4 * k + 3]
+            nr, nv = math.sqrt(max(rr, 0.0) + delta), math.sqrt(max(vv, 0.0) + delta)
+            h = base + slope * nr - nv
+            wr = slope / nr if nr > 0.0 else 0.0
+            wv = -1.0 / nv if nv > 0.0 else 0.0
+            w_r.append(wr)
+            w_v.append(wv)
+            b_vals.append(-(a1 * h + a3 * h * h * h) - (wr * rd + wv * vd))
+        return state @ self._lin, w_r, w_v, b_vals
+
     def speed_slacks(
         self, state: FloatArray, u: FloatArray
     ) -> tuple[list[float], tuple[list[float], list[float], list[float], list[float]]]:
         """Slacks G u − b of the speed-limit rows at `u` (backup unsaturated, checked by the
         caller), without forming G: with g_k = w_r,k·e_r,k + w_v,k·e_v,k, g_k·u needs only
         e_r,k·u and e_v,k·u. The second value lets `speed_rows` build the rows."""
-        k_pts, m = self._k, self._m
-        q = ((self._quad @ state).reshape(-1, self._n) @ state).tolist()  # (4K,)
-        lin_arr = state @ self._lin  # 2K·m
-        lu = (lin_arr.reshape(-1, m) @ u).tolist()  # e·u: K for r, then K for v
-        base, slope, delta, a1, a3 = self._speed
-        slacks, w_r, w_v, b_vals = [], [], [], []
-        for k in range(k_pts):
-            rr, vv, rd, vd = q[4 * k], q[4 * k + 1], q[4 * k + 2], q[4 * k + 3]
-            nr, nv = math.sqrt(max(rr, 0.0) + delta), math.sqrt(max(vv, 0.0) + delta)
-            h = base + slope * nr - nv
-            wr = slope / nr if nr > 0.0 else 0.0
-            wv = -1.0 / nv if nv > 0.0 else 0.0
-            bk = -(a1 * h + a3 * h * h * h) - (wr * rd + wv * vd)
-            slacks.append(wr * lu[k] + wv * lu[k_pts + k] - bk)
-            w_r.append(wr)
-            w_v.append(wv)
-            b_vals.append(bk)
+        lin_arr, w_r, w_v, b_vals = self._speed_parts(state)
+        k_pts = self._k
+        lu = (lin_arr.reshape(-1, self._m) @ u).tolist()  # e·u: K for r, then K for v
+        slacks = [w_r[k] * lu[k] + w_v[k] * lu[k_pts + k] - b_vals[k] for k in range(k_pts)]
         return slacks, (lin_arr.tolist(), w_r, w_v, b_vals)
 
     def speed_rows(
@@ -793,25 +799,11 @@ class TrajectoryRowKernel:
     def float_rows(self, state: FloatArray, caps: bool) -> tuple[list[list[float]], list[float]]:
         """The rows as lists, for a state from which the backup is unsaturated (the caller
         checks); `caps=False` gives the speed-limit rows only."""
-        k_pts, m = self._k, self._m
-        quad = (self._quad @ state).reshape(-1, self._n) @ state  # (4K,)
-        q = quad.tolist()
-        lin = (state @ self._lin).tolist()  # 2K·m
-        base, slope, delta, a1, a3 = self._speed
-        g_rows: list[list[float]] = []
-        b_vals: list[float] = []
-        for k in range(k_pts):
-            rr, vv, rd, vd = q[4 * k], q[4 * k + 1], q[4 * k + 2], q[4 * k + 3]
-            nr, nv = math.sqrt(max(rr, 0.0) + delta), math.sqrt(max(vv, 0.0) + delta)
-            h = base + slope * nr - nv
-            wr = slope / nr if nr > 0.0 else 0.0
-            wv = -1.0 / nv if nv > 0.0 else 0.0
-            er = lin[k * m : (k + 1) * m]
-            ev = lin[(k_pts + k) * m : (k_pts + k + 1) * m]
-            g_rows.append([wr * x + wv * y for x, y in zip(er, ev, strict=True)])
-            b_vals.append(-(a1 * h + a3 * h * h * h) - (wr * rd + wv * vd))
+        lin_arr, w_r, w_v, b_speed = self._speed_parts(state)
+        g_rows, b_vals = self.speed_rows((lin_arr.tolist(), w_r, w_v, list(b_speed)))
         if not caps:
             return g_rows, b_vals
+        k_pts = self._k
         n_caps = len(self._caps)
         cap_terms = (self._caps_lin @ state).tolist()  # 2·caps·K
         for i, (vmax2, c1, c3) in enumerate(self._caps):

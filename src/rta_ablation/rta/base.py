@@ -28,7 +28,9 @@ class RTAResult(NamedTuple):
         active_constraints: names of the constraints that caused the intervention.
         infeasible: the QP had no solution (or the solver failed) and the fallback ran.
         solver_status: the QP solver's status text, "skipped" when the desired action already
-            satisfied every barrier row, "" for filters without a QP.
+            satisfied every barrier row, "projected" when an exact closed form solved the QP
+            (the exact-infeasible case reports "primal infeasible"), "" for filters without
+            a QP.
 
     A NamedTuple rather than a dataclass: one is made on every env step.
     """

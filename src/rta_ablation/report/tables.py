@@ -135,7 +135,7 @@ def appendix_table(
         notes.append(PAPER_NOTE)
     if partial:
         notes.insert(0, _partial_note(partial))
-    title = f"{display_name('algo', algo)} {display_name('env', env)} {display_name('rta', rta)}"
+    title = _group_title(env, rta, algo)
     return Table(
         title=title,
         label=f"tab:{algo}_{env}_{rta}",
@@ -283,17 +283,10 @@ def iqm_stats_table(
                 Cell(text=_mode_label(eval_rta)),
                 Cell(text=str(int(sel["n_seeds"].max()))),
             ]
-            for metric in ("return", "success"):
-                m = sel[sel["metric"] == metric]
-                if len(m):
-                    r = m.iloc[0]
-                    interval = (float(r["lower"]), float(r["upper"]))
-                    cells.append(Cell(mean=float(r["iqm"]), interval=interval, digits=digits))
-                else:
-                    cells.append(Cell())
+            cells += _bootstrap_cells(sel, "iqm", digits)
             rows.append(Row(cells=tuple(cells)))
     title = "IQM of final return and success, "
-    title += f"{display_name('algo', algo)} {display_name('env', env)} {display_name('rta', rta)}"
+    title += _group_title(env, rta, algo)
     return Table(
         title=title,
         label=f"tab:iqm_{algo}_{env}_{rta}",
@@ -334,17 +327,10 @@ def poi_stats_table(
                 Cell(text=display_name("config", str(cy))),
                 Cell(text=_mode_label(eval_rta)),
             ]
-            for metric in ("return", "success"):
-                m = sel[sel["metric"] == metric]
-                if len(m):
-                    r = m.iloc[0]
-                    interval = (float(r["lower"]), float(r["upper"]))
-                    cells.append(Cell(mean=float(r["poi"]), interval=interval, digits=digits))
-                else:
-                    cells.append(Cell())
+            cells += _bootstrap_cells(sel, "poi", digits)
             rows.append(Row(cells=tuple(cells)))
     title = "Probability of improvement between configurations, "
-    title += f"{display_name('algo', algo)} {display_name('env', env)} {display_name('rta', rta)}"
+    title += _group_title(env, rta, algo)
     return Table(
         title=title,
         label=f"tab:poi_{algo}_{env}_{rta}",
@@ -451,6 +437,24 @@ def to_latex(table: Table) -> str:
         lines.append("\\end{minipage}")
     lines.append("\\end{table}")
     return "\n".join(lines) + "\n"
+
+
+def _group_title(env: str, rta: str, algo: str) -> str:
+    return f"{display_name('algo', algo)} {display_name('env', env)} {display_name('rta', rta)}"
+
+
+def _bootstrap_cells(sel: pd.DataFrame, column: str, digits: int) -> list[Cell]:
+    """Return and success cells: `column` with its [lower, upper] interval, blank if absent."""
+    cells = []
+    for metric in ("return", "success"):
+        m = sel[sel["metric"] == metric]
+        if len(m):
+            r = m.iloc[0]
+            interval = (float(r["lower"]), float(r["upper"]))
+            cells.append(Cell(mean=float(r[column]), interval=interval, digits=digits))
+        else:
+            cells.append(Cell())
+    return cells
 
 
 def _mode_label(eval_rta: bool) -> str:

@@ -66,16 +66,11 @@ def plot_config_comparison(
         (curves["algo"] == algo) & (curves["rta"] == rta) & (curves["eval_rta"] == eval_rta)
     ]
     envs = ordered("env", part["env"])
-    panels = [
-        [(part[part["env"] == env], metric, display_name("env", env)) for metric in METRIC_LABELS]
-        for env in envs
-    ]
     title = (
         f"Configurations: {display_name('algo', algo)}, {display_name('rta', rta)}, "
         f"{_mode_title(eval_rta)}"
     )
-    planned = {env: plan.planned(env, algo) if plan else 0 for env in envs}
-    return _curve_grid(panels, hue="config", title=title, planned=planned)
+    return _per_env_grid(part, envs, algo, plan, hue="config", title=title)
 
 
 def plot_rta_comparison(
@@ -106,16 +101,29 @@ def plot_rta_comparison(
     ]
     approaches = part.groupby("env")["rta"].nunique()
     envs = ordered("env", (str(e) for e, n in approaches.items() if n >= 2))
-    panels = [
-        [(part[part["env"] == env], metric, display_name("env", env)) for metric in METRIC_LABELS]
-        for env in envs
-    ]
     title = (
         f"RTA approaches: {display_name('algo', algo)}, {display_name('config', config)}, "
         f"{_mode_title(eval_rta)}"
     )
+    return _per_env_grid(part, envs, algo, plan, hue="rta", title=title)
+
+
+def _per_env_grid(
+    part: pd.DataFrame,
+    envs: list[str],
+    algo: str,
+    plan: SeedPlan | None,
+    *,
+    hue: str,
+    title: str,
+) -> Figure:
+    """One row of (return, success) curve panels per env, one curve per `hue` value."""
+    panels = [
+        [(part[part["env"] == env], metric, display_name("env", env)) for metric in METRIC_LABELS]
+        for env in envs
+    ]
     planned = {env: plan.planned(env, algo) if plan else 0 for env in envs}
-    return _curve_grid(panels, hue="rta", title=title, planned=planned)
+    return _curve_grid(panels, hue=hue, title=title, planned=planned)
 
 
 def plot_iqm_intervals(

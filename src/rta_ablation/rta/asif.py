@@ -332,10 +332,10 @@ class _ASIFBase:
         """Solve single-active-row cases in closed form (exact); False sends every
         non-skipped step to OSQP with all rows."""
         self.cap_screen: CapScreen | None = None
+        self.refines = False
+        """Whether `refine` changes QP solutions (the discrete barrier)."""
         self.relaxation_tries = 2
         """Violated rows tried one at a time (with the box) before OSQP."""
-        self._centre = (self.high + self.low) / 2.0
-        self._half = (self.high - self.low) / 2.0 + _ROW_SLACK
         self._low_list: list[float] = self.low.tolist()
         self._high_list: list[float] = self.high.tolist()
 
@@ -362,28 +362,6 @@ class _ASIFBase:
     ) -> RTAResult | None:
         """The result from a specialised row construction, or None for the general path."""
         return None
-
-    def _projection(
-        self, u_desired: FloatArray, g: FloatArray, b: FloatArray, slack: FloatArray
-    ) -> tuple[FloatArray | None, str]:
-        """The QP's solution when the row most violated at u_d is its only active
-        constraint, else None (`slack` is G u_d − b).
-
-        The projection of u_d onto that row's half-space minimises ‖u − u_d‖ over a superset
-        of the feasible set; when it satisfies the bounds and every other row it is therefore
-        the QP's solution, exactly.
-        """
-        i = int(slack.argmin())
-        row = g[i]
-        norm2 = float(row @ row)
-        if norm2 == 0.0:
-            return None, ""
-        u = u_desired - (float(slack[i]) / norm2) * row
-        if (np.abs(u - self._centre) <= self._half).all() and (
-            g @ u - b >= -_PROJECTION_SLACK
-        ).all():
-            return np.minimum(np.maximum(u, self.low), self.high), "projected"
-        return None, ""
 
     def _fallback(
         self, state: FloatArray, u_clipped: FloatArray, active: tuple[str, ...], status: str
@@ -419,26 +397,25 @@ class _ASIFBase:
         if fast is not None:
             return fast
         g, b, names = self.rows(s, u_c)
-        return self._solve_rows(s, u_d, u_c, g, b, names, self.projection_shortcut)
+        if self.projection_shortcut:
+            return self._float_path(s, u_d, u_c, g.tolist(), b.tolist(), names)
+        slack = g @ u_c - b
+        if slack.min() >= -_ROW_SLACK:
+            return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
+        active = tuple(sorted({names[i] for i in np.flatnonzero(slack < -_ROW_SLACK)}))
+        return self._solve(s, u_d, u_c, g, b, active)
 
-    def _solve_rows(
+    def _solve(
         self,
         s: FloatArray,
         u_d: FloatArray,
         u_c: FloatArray,
         g: FloatArray,
         b: FloatArray,
-        names: tuple[str, ...],
-        project: bool,
+        active: tuple[str, ...],
     ) -> RTAResult:
-        """Skip, project, or solve the QP on rows G u ≥ b (named per row)."""
-        slack = g @ u_c - b
-        if slack.min() >= -_ROW_SLACK:
-            return RTAResult(u_c, _changed(u_c, u_d), solver_status="skipped")
-        active = tuple(sorted({names[i] for i in np.flatnonzero(slack < -_ROW_SLACK)}))
-        u, status = self._projection(u_d, g, b, g @ u_d - b) if project else (None, "")
-        if u is None:
-            u, status = self.qp.solve(u_d, g, b)
+        """OSQP on rows G u ≥ b that u_c violates (`active`: their barrier names)."""
+        u, status = self.qp.solve(u_d, g, b)
         if u is not None:
             u, status = self.refine(s, u_d, u, status)
         if u is None:
@@ -475,18 +452,35 @@ class _ASIFBase:
             if u is None:
                 return self._fallback(s, u_c, active, "primal infeasible")
             if len(g_rows) == 1 or min(_float_slacks(g_rows, b_vals, u)) >= -_PROJECTION_SLACK:
-                # Within the bounds by construction; the change is measured on floats.
-                change2 = 0.0
-                for a, c in zip(u, ud, strict=True):
-                    change2 += (a - c) * (a - c)
-                intervened = math.sqrt(change2) > INTERVENTION_TOLERANCE
-                return RTAResult(
-                    np.array(u),
-                    intervened,
-                    active_constraints=active if intervened else (),
-                    solver_status="projected",
-                )
-        return self._solve_rows(s, u_d, u_c, np.array(g_rows), np.array(b_vals), names, False)
+                return self._projected(s, u_d, u_c, u, ud, active)
+        return self._solve(s, u_d, u_c, np.array(g_rows), np.array(b_vals), active)
+
+    def _projected(
+        self,
+        s: FloatArray,
+        u_d: FloatArray,
+        u_c: FloatArray,
+        u: list[float],
+        ud: list[float],
+        active: tuple[str, ...],
+    ) -> RTAResult:
+        """The result for an exact closed-form solution `u` (within the bounds by
+        construction), after `refine`; the change is measured on floats."""
+        if self.refines:
+            refined, status = self.refine(s, u_d, np.array(u), "projected")
+            if refined is None:
+                return self._fallback(s, u_c, active, status)
+            return self._outcome(refined, u_d, active, status)
+        change2 = 0.0
+        for a, c in zip(u, ud, strict=True):
+            change2 += (a - c) * (a - c)
+        intervened = math.sqrt(change2) > INTERVENTION_TOLERANCE
+        return RTAResult(
+            np.array(u),
+            intervened,
+            active_constraints=active if intervened else (),
+            solver_status="projected",
+        )
 
 
 class ExplicitASIF(_ASIFBase):
@@ -524,6 +518,7 @@ class ExplicitASIF(_ASIFBase):
         super().__init__(model, backup, barriers, len(barriers), on_infeasible)
         self.a_c, self.b_c, self.b_d = a_c, b_c, b_d
         self.barrier_mode = barrier
+        self.refines = barrier == "discrete"
         self.negative_rule = negative_rule
         # Nonzeros of each row of B_c: a thrust moves only the velocity components.
         self._bc_nonzero: list[list[tuple[int, float]]] = [
@@ -575,7 +570,7 @@ class ExplicitASIF(_ASIFBase):
             return self._float_path(
                 state, u_desired, u_clipped, [g_row], [b_val], self._speed_names, [slack]
             )
-        g_rows, b_vals = self._float_rows(state, x, caps=True)
+        g_rows, b_vals = self._float_rows(state, x)
         return self._float_path(state, u_desired, u_clipped, g_rows, b_vals, self.barriers.names)
 
     def _speed_row(self, state: FloatArray, x: list[float]) -> tuple[list[float], float]:
@@ -641,7 +636,7 @@ class ExplicitASIF(_ASIFBase):
         if self.barrier_mode == "discrete":
             return self._discrete_rows(state, u)
         if self.barriers.sparse_terms_at is not None:
-            g_rows, b_vals = self._float_rows(state, state.tolist(), caps=True)
+            g_rows, b_vals = self._float_rows(state, state.tolist())
             return np.array(g_rows), np.array(b_vals), self.barriers.names
         h, grad = self.barriers.evaluate_at(state)  # (c,), (c, n)
         alpha = self.barriers.alphas(h[:, None])[:, 0]
@@ -652,17 +647,17 @@ class ExplicitASIF(_ASIFBase):
         return g, b, self.barriers.names
 
     def _float_rows(
-        self, state: FloatArray, x: list[float], caps: bool
+        self, state: FloatArray, x: list[float]
     ) -> tuple[list[list[float]], list[float]]:
         """The continuous rows (G, b) as lists, from the barriers' sparse terms on plain
         floats (a few dozen multiplications: cheaper than the NumPy calls they replace);
-        `x` is `state` as a list, `caps=False` leaves out the velocity caps."""
+        `x` is `state` as a list."""
         terms = self.barriers.sparse_terms_at
         assert terms is not None
         drift = (self.a_c @ state).tolist()
         m = self.model.action_dim
         g_rows, b_vals = [], []
-        for h, alpha, grad in terms(x, caps):
+        for h, alpha, grad in terms(x):
             if self.negative_rule is not None and h < 0.0:
                 alpha = float(self.negative_rule(np.array([h]), np.array([alpha]))[0])
             row = [0.0] * m

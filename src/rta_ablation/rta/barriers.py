@@ -165,9 +165,9 @@ class BarrierSet:
         negative at any of the states laid end to end in the float list `x` (n values
         each), as `violated` does; None for other sets."""
         self.sparse_terms_at = self._speed_and_caps_terms()
-        """For the docking layout, `sparse_terms_at(x, with_caps)` with `x` a list of floats
-        gives, per barrier, (h, α(h), [(i, ∂h/∂x_i), ...]) on plain floats (nonzero partials
-        only), the speed limit alone when `with_caps` is False; None for other sets."""
+        """For the docking layout, `sparse_terms_at(x)` with `x` a list of floats gives, per
+        barrier, (h, α(h), [(i, ∂h/∂x_i), ...]) on plain floats (nonzero partials only);
+        None for other sets."""
 
     def min_rate(self, states: FloatArray, directions: FloatArray) -> float:
         """min over barriers c and rows k of ∇h_c(x_k)·d_k + α_c(h_c(x_k)).
@@ -181,7 +181,7 @@ class BarrierSet:
 
     def _speed_and_caps_terms(
         self,
-    ) -> Callable[[list[float], bool], list[tuple[float, float, list[tuple[int, float]]]]] | None:
+    ) -> Callable[[list[float]], list[tuple[float, float, list[tuple[int, float]]]]] | None:
         if len(self._others) != 1 or not isinstance(self._others[0].h, SmoothSpeedLimit):
             return None
         speed = self._others[0].h
@@ -196,9 +196,7 @@ class BarrierSet:
             )
         ]
 
-        def terms(
-            x: list[float], with_caps: bool = True
-        ) -> list[tuple[float, float, list[tuple[int, float]]]]:
+        def terms(x: list[float]) -> list[tuple[float, float, list[tuple[int, float]]]]:
             nr = math.sqrt(sum(x[i] * x[i] for i in pos) + delta)
             nv = math.sqrt(sum(x[i] * x[i] for i in vel) + delta)
             h = base + slope * nr - nv
@@ -206,8 +204,6 @@ class BarrierSet:
             if nv > 0.0:
                 grad += [(i, -x[i] / nv) for i in vel]
             out = [(h, lin * h + cub * h * h * h, grad)]
-            if not with_caps:
-                return out
             for i, vmax2, a1, a3 in caps:
                 hc = vmax2 - x[i] * x[i]
                 out.append((hc, a1 * hc + a3 * hc * hc * hc, [(i, -2.0 * x[i])]))

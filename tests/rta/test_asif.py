@@ -349,7 +349,7 @@ def test_explicit_speed_row_equals_the_general_row(env_name: str, profile: str) 
     for _ in range(50):
         s = np.concatenate([rng.uniform(-150, 150, dim), rng.uniform(-1, 1, dim)])
         s[dim:] *= rng.choice([0.0, 1.0, 3.0])  # at rest, moving, beyond the limit (act3 rule)
-        g, b = f._speed_row(s, s.tolist())
+        g, b = f._speed_row(s.tolist(), (f.a_c @ s).tolist())
         g_all, b_all, names = f.rows(s, np.zeros(dim))
         assert names[0] == "speed_limit"
         np.testing.assert_allclose(g, g_all[0], rtol=1e-12, atol=1e-15)

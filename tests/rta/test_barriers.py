@@ -60,12 +60,12 @@ def test_float_rows_equal_the_array_rows(env_name: str, profile: str) -> None:
         s = np.concatenate([rng.uniform(-150, 150, dim), rng.uniform(-1, 1, dim)])
         s[dim:] *= rng.choice([0.0, 1.0, 3.0])  # at rest, moving, beyond the limit (act3 rule)
         g, b, _ = f.rows(s, np.zeros(dim))
-        terms = f.barriers.sparse_terms_at
-        f.barriers.sparse_terms_at = None
+        caps = f._caps
+        f._caps = None  # the array construction from the barriers' gradients
         try:
             g_ref, b_ref, _ = f.rows(s, np.zeros(dim))
         finally:
-            f.barriers.sparse_terms_at = terms
+            f._caps = caps
         np.testing.assert_allclose(g, g_ref, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(b, b_ref, rtol=1e-12, atol=1e-12)
 

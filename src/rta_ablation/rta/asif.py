@@ -536,7 +536,17 @@ class ExplicitASIF(_ASIFBase):
         self._speed: (
             tuple[tuple[int, ...], tuple[int, ...], float, float, float, float, float] | None
         ) = None
-        if isinstance(first.h, SmoothSpeedLimit):
+        # The float rows: a speed limit followed by velocity caps only (the docking layout).
+        self._caps: list[tuple[int, float, float, float]] | None = None
+        rest = barriers.barriers[1:]
+        if isinstance(first.h, SmoothSpeedLimit) and all(
+            isinstance(b.h, VelocityCap) for b in rest
+        ):
+            self._caps = [
+                (b.h.index, b.h.v_max**2, b.alpha.linear, b.alpha.cubic)
+                for b in rest
+                if isinstance(b.h, VelocityCap)
+            ]
             sl = first.h
             p_idx, v_idx = sl.position_index, sl.velocity_index
             self._bc_pos = [(i, j, bij) for i in p_idx for j, bij in self._bc_nonzero[i]]
@@ -554,14 +564,14 @@ class ExplicitASIF(_ASIFBase):
     def fast_filter(
         self, state: FloatArray, u_desired: FloatArray, u_clipped: FloatArray
     ) -> RTAResult | None:
-        if self.barrier_mode != "continuous" or self.barriers.sparse_terms_at is None:
+        if self.barrier_mode != "continuous" or self._caps is None:
             return None
         if not self.projection_shortcut:
             return None
         x = state.tolist()
         screened = self.cap_screen is not None and self.cap_screen.clear(x)
         if screened:
-            g_row, b_val = self._speed_row(state, x)
+            g_row, b_val = self._speed_row(x, (self.a_c @ state).tolist())
             slack = -b_val
             for gj, uj in zip(g_row, u_clipped.tolist(), strict=True):
                 slack += gj * uj
@@ -573,11 +583,11 @@ class ExplicitASIF(_ASIFBase):
         g_rows, b_vals = self._float_rows(state, x)
         return self._float_path(state, u_desired, u_clipped, g_rows, b_vals, self.barriers.names)
 
-    def _speed_row(self, state: FloatArray, x: list[float]) -> tuple[list[float], float]:
-        """The speed limit's continuous row (g, b) on plain floats: ∇h has the parts
-        slope·r/‖r‖_δ and −v/‖v‖_δ, so g = −(v/‖v‖_δ)ᵀ B_c and b = −α(h) − ∇h·A_c s."""
-        assert self._speed is not None  # a screen exists only for a speed limit
-        drift = (self.a_c @ state).tolist()
+    def _speed_row(self, x: list[float], drift: list[float]) -> tuple[list[float], float]:
+        """The speed limit's continuous row (g, b) on plain floats (`x` the state, `drift`
+        A_c s): ∇h has the parts slope·r/‖r‖_δ and −v/‖v‖_δ, so g = ∇hᵀ B_c and
+        b = −α(h) − ∇h·A_c s."""
+        assert self._speed is not None
         pos, vel, base, slope, delta, lin, cub = self._speed
         rr = rd = vv = vd = 0.0
         for i in pos:
@@ -635,7 +645,7 @@ class ExplicitASIF(_ASIFBase):
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         if self.barrier_mode == "discrete":
             return self._discrete_rows(state, u)
-        if self.barriers.sparse_terms_at is not None:
+        if self._caps is not None:
             g_rows, b_vals = self._float_rows(state, state.tolist())
             return np.array(g_rows), np.array(b_vals), self.barriers.names
         h, grad = self.barriers.evaluate_at(state)  # (c,), (c, n)
@@ -649,25 +659,25 @@ class ExplicitASIF(_ASIFBase):
     def _float_rows(
         self, state: FloatArray, x: list[float]
     ) -> tuple[list[list[float]], list[float]]:
-        """The continuous rows (G, b) as lists, from the barriers' sparse terms on plain
-        floats (a few dozen multiplications: cheaper than the NumPy calls they replace);
-        `x` is `state` as a list."""
-        terms = self.barriers.sparse_terms_at
-        assert terms is not None
+        """The continuous rows (G, b) of the speed limit and the velocity caps as lists, on
+        plain floats (a few dozen multiplications: cheaper than the NumPy calls they
+        replace); `x` is `state` as a list. A cap h = v_max² − v_i² has ∇h = −2v_i e_i."""
+        assert self._caps is not None
         drift = (self.a_c @ state).tolist()
+        g_row, b_val = self._speed_row(x, drift)
+        g_rows, b_vals = [g_row], [b_val]
         m = self.model.action_dim
-        g_rows, b_vals = [], []
-        for h, alpha, grad in terms(x):
+        for i, vmax2, a1, a3 in self._caps:
+            v = x[i]
+            h = vmax2 - v * v
+            alpha = a1 * h + a3 * h * h * h
             if self.negative_rule is not None and h < 0.0:
                 alpha = float(self.negative_rule(np.array([h]), np.array([alpha]))[0])
             row = [0.0] * m
-            rate = 0.0
-            for i, gi in grad:
-                rate += gi * drift[i]
-                for j, bij in self._bc_nonzero[i]:
-                    row[j] += gi * bij
+            for j, bij in self._bc_nonzero[i]:
+                row[j] = -2.0 * v * bij
             g_rows.append(row)
-            b_vals.append(-alpha - rate)
+            b_vals.append(-alpha + 2.0 * v * drift[i])
         return g_rows, b_vals
 
     def _discrete_rows(

@@ -164,10 +164,6 @@ class BarrierSet:
         """For the docking layout, `violated_flat(x, n)` gives the names of the barriers
         negative at any of the states laid end to end in the float list `x` (n values
         each), as `violated` does; None for other sets."""
-        self.sparse_terms_at = self._speed_and_caps_terms()
-        """For the docking layout, `sparse_terms_at(x)` with `x` a list of floats gives, per
-        barrier, (h, α(h), [(i, ∂h/∂x_i), ...]) on plain floats (nonzero partials only);
-        None for other sets."""
 
     def min_rate(self, states: FloatArray, directions: FloatArray) -> float:
         """min over barriers c and rows k of ∇h_c(x_k)·d_k + α_c(h_c(x_k)).
@@ -178,38 +174,6 @@ class BarrierSet:
         """
         h, grads = self.evaluate(states)
         return float(((grads * directions[None, :, :]).sum(axis=2) + self.alphas(h)).min())
-
-    def _speed_and_caps_terms(
-        self,
-    ) -> Callable[[list[float]], list[tuple[float, float, list[tuple[int, float]]]]] | None:
-        if len(self._others) != 1 or not isinstance(self._others[0].h, SmoothSpeedLimit):
-            return None
-        speed = self._others[0].h
-        pos = list(range(speed._r.start, speed._r.stop))
-        vel = list(range(speed._v.start, speed._v.stop))
-        delta, base, slope = speed.delta, speed.v0 - speed.offset, speed.slope
-        lin, cub = float(self._lin[0, 0]), float(self._cub[0, 0])
-        caps = [
-            (int(i), float(v2), float(a1), float(a3))
-            for i, v2, a1, a3 in zip(
-                self._cap_index, self._cap_vmax2, self._cap_lin, self._cap_cub, strict=True
-            )
-        ]
-
-        def terms(x: list[float]) -> list[tuple[float, float, list[tuple[int, float]]]]:
-            nr = math.sqrt(sum(x[i] * x[i] for i in pos) + delta)
-            nv = math.sqrt(sum(x[i] * x[i] for i in vel) + delta)
-            h = base + slope * nr - nv
-            grad = [(i, slope * x[i] / nr) for i in pos] if nr > 0.0 else []
-            if nv > 0.0:
-                grad += [(i, -x[i] / nv) for i in vel]
-            out = [(h, lin * h + cub * h * h * h, grad)]
-            for i, vmax2, a1, a3 in caps:
-                hc = vmax2 - x[i] * x[i]
-                out.append((hc, a1 * hc + a3 * hc * hc * hc, [(i, -2.0 * x[i])]))
-            return out
-
-        return terms
 
     def _speed_and_caps_violated(self) -> Callable[[list[float], int], tuple[str, ...]] | None:
         if len(self._others) != 1 or not isinstance(self._others[0].h, SmoothSpeedLimit):

@@ -162,8 +162,10 @@ def test_docking_float_check_agrees_with_the_reference_trajectory(
 @pytest.mark.parametrize("profile", rta.PROFILES)
 @pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
 def test_explicit_simplex_decides_as_its_definition(env_name: str, profile: str) -> None:
-    # Definition: s1 = model.step(s, u_d); intervene iff a barrier is negative at s1.
+    # Definition: s1 = model.step(s, u_d) (act3: A s + B u_d with the raw u_d); intervene
+    # iff a barrier is negative at s1.
     f = rta.make("explicit_simplex", env_name, profile=profile)
+    assert f.predict_raw == (profile == "act3")
     dim = 2 if env_name == "docking2d" else 3
     rng = np.random.default_rng(16)
     decisions = set()
@@ -172,7 +174,8 @@ def test_explicit_simplex_decides_as_its_definition(env_name: str, profile: str)
         speed = (0.2 + 2 * N * d) * rng.uniform(0.5, 1.2) * rng.choice([1.0, 1.0, 40.0])
         s = state_at_speed(dim, rng, d, speed)
         u = rng.uniform(-1.5, 1.5, dim)
-        expected = f.barriers.violated_at(f.model.step(s, u))
+        s1 = f.model.a @ s + f.model.b @ u if f.predict_raw else f.model.step(s, u)
+        expected = f.barriers.violated_at(s1)
         result = f.filter(s, u)
         assert result.active_constraints == expected
         assert result.intervened == bool(expected)

@@ -25,11 +25,13 @@ from rta_ablation.envs.interface import (
 )
 from rta_ablation.envs.pendulum import PendulumDynamics, PendulumEnv, PendulumParams, wrap_angle
 from rta_ablation.envs.registration import ENV_IDS, make_env, register_envs
+from rta_ablation.envs.variants import TASK_VARIANTS, variant_overrides
 from rta_ablation.envs.wrappers import ScaleObservation, docking_scale
 
 __all__ = [
     "ENV_IDS",
     "INTERVENTION_TERM",
+    "TASK_VARIANTS",
     "TERMINATION_REASONS",
     "AbsLimit",
     "Constraint",
@@ -55,5 +57,6 @@ __all__ = [
     "docking_scale",
     "make_env",
     "register_envs",
+    "variant_overrides",
     "wrap_angle",
 ]

@@ -46,6 +46,15 @@ class DockingParams:
         max_distance: beyond this distance the episode ends out of bounds (m).
         max_steps: timeout (steps).
         speed_limit_slope: c in φ1 = ν_D − ν_H + c·d_H (1/s); None means 2n.
+        speed_limit_offset: distance (m) from which the task's speed limit grows: the limit
+            is ν_D + c·max(d_H − offset, 0). 0 is the paper's text (φ1); the docking radius
+            (20 m) is the environments' authors' reward code, where the limit reaches ν_D at
+            the docking region's edge. It defines the `speed_limit` constraint, hence the
+            over-speed penalty, the `violations` metric and `worst_constraint`; the filters'
+            design barriers are their own parameters (docs/rta.md).
+        observation_scale: None (the agent observes the state in m and m/s, the paper's
+            text) or (position scale in m, velocity scale in m/s): observations are the state
+            divided by them. The RTA always sees the true state.
         v_max: per-axis velocity cap (m/s).
         proximity_gain: dense reward per metre closed (1/m).
         intervention_penalty: magnitude of the `rta_intervening` component.
@@ -65,6 +74,8 @@ class DockingParams:
     max_distance: float = 200.0
     max_steps: int = 1000
     speed_limit_slope: float | None = None
+    speed_limit_offset: float = 0.0
+    observation_scale: tuple[float, float] | None = None
     v_max: float = 10.0
     proximity_gain: float = 0.0125
     intervention_penalty: float = 0.001
@@ -114,6 +125,37 @@ class DockingParams:
             raise InvalidParameterError(
                 f"DockingParams.speed_limit_slope must be >= 0 or None, got {slope!r}"
             )
+        offset = self.speed_limit_offset
+        if not (
+            isinstance(offset, (int, float))
+            and not isinstance(offset, bool)
+            and math.isfinite(offset)
+            and 0.0 <= offset < self.init_radius_min
+        ):
+            raise InvalidParameterError(
+                "DockingParams.speed_limit_offset must be a distance in [0, init_radius_min = "
+                f"{self.init_radius_min}) m, got {offset!r}"
+            )
+        if self.observation_scale is not None:
+            scale = self.observation_scale
+            ok = (
+                isinstance(scale, (list, tuple))
+                and len(scale) == 2
+                and all(
+                    isinstance(x, (int, float))
+                    and not isinstance(x, bool)
+                    and math.isfinite(x)
+                    and x > 0.0
+                    for x in scale
+                )
+            )
+            if not ok:
+                raise InvalidParameterError(
+                    "DockingParams.observation_scale must be null or [position scale (m), "
+                    f"velocity scale (m/s)], two positive numbers, got {scale!r}"
+                )
+            # YAML gives a list: store the tuple the annotation promises.
+            object.__setattr__(self, "observation_scale", (float(scale[0]), float(scale[1])))
         if self.max_delta_v is not None and not self.max_delta_v > 0.0:
             raise InvalidParameterError(
                 f"DockingParams.max_delta_v must be > 0 or None, got {self.max_delta_v!r}"
@@ -201,7 +243,8 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Observation space
     The state, float32: [x, y, ẋ, ẏ] in 2D, [x, y, z, ẋ, ẏ, ż] in 3D (m, m/s). Positions are
-    bounded by ±2·max_distance (±400 m), velocities only by the float32 range.
+    bounded by ±2·max_distance (±400 m), velocities only by the float32 range. With
+    `observation_scale = (p, q)` positions are divided by p (m) and velocities by q (m/s).
 
     ## Dynamics
     s' = A s + B u with the paper's Euler matrices A = I + A_c·Δt, B = B_c·Δt (Δt = 1 s,
@@ -210,7 +253,8 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Reward (components in `info["reward_components"]`; all count in the returned reward)
     - `proximity`: 0.0125·(d_H(t−1) − d_H(t)) every step;
     - `terminal`: +1 docked, −1 crash, out of bounds, timeout or Δv budget spent;
-    - `over_speed_limit` (safety): −0.1 − 0.1·(ν_H − (ν_D + c·d_H)) when φ1 < 0;
+    - `over_speed_limit` (safety): −0.1 − 0.1·(ν_H − limit(d_H)) when ν_H > limit(d_H),
+      limit(d) = ν_D + c·max(d − speed_limit_offset, 0);
     - `rta_intervening` (safety): −0.001 on a step the RTA intervened (filled by the wrapper).
 
     ## Starting state
@@ -224,7 +268,8 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
     `timeout` after 1000 steps — truncation (bootstrap).
 
     ## Constraints
-    `speed_limit` φ1 = ν_D − ν_H + c·d_H (c = 2n) and `velocity_cap_{x,y,z}` φ = v_max² − v_i².
+    `speed_limit` φ = limit(d_H) − ν_H (c = 2n; with offset 0 the paper's φ1 = ν_D − ν_H + c·d_H)
+    and `velocity_cap_{x,y,z}` φ = v_max² − v_i².
     Violations do not end the episode.
     """
 
@@ -240,16 +285,15 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
             VelocityCap(index=i, v_max=p.v_max, name=f"velocity_cap_{axis}")
             for i, axis in zip(vel, "xyz", strict=False)
         ]
-        self._constraints: tuple[Constraint, ...] = (
-            SpeedLimit(
-                position_index=pos,
-                velocity_index=vel,
-                v0=p.docking_speed,
-                slope=p.slope,
-                name="speed_limit",
-            ),
-            *caps,
+        self._speed_limit = SpeedLimit(
+            position_index=pos,
+            velocity_index=vel,
+            v0=p.docking_speed,
+            slope=p.slope,
+            name="speed_limit",
+            offset=p.speed_limit_offset,
         )
+        self._constraints: tuple[Constraint, ...] = (self._speed_limit, *caps)
         self.action_space = gym.spaces.Box(-p.max_thrust, p.max_thrust, (p.dim,), dtype=np.float32)
         # Finite bounds (Gymnasium's checker warns on infinite ones). An episode ends once
         # d_H > max_distance, so its positions stay within twice that unless the deputy
@@ -257,6 +301,16 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         high = np.concatenate(
             [np.full(p.dim, 2.0 * p.max_distance), np.full(p.dim, np.finfo(np.float32).max)]
         ).astype(np.float32)
+        if p.observation_scale is not None:
+            pos_scale, vel_scale = p.observation_scale
+            self._obs_scale: FloatArray | None = np.concatenate(
+                [np.full(p.dim, pos_scale), np.full(p.dim, vel_scale)]
+            )
+            high = np.minimum(
+                high.astype(np.float64) / self._obs_scale, np.finfo(np.float32).max
+            ).astype(np.float32)
+        else:
+            self._obs_scale = None
         self.observation_space = gym.spaces.Box(-high, high, dtype=np.float32)
         self._state = np.zeros(2 * p.dim)
         self._steps = 0
@@ -285,6 +339,11 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
             ),
         }
 
+    def _observation(self) -> np.ndarray:
+        if self._obs_scale is None:
+            return self._state.astype(np.float32)
+        return (self._state / self._obs_scale).astype(np.float32)
+
     def _distance_speed(self, state: FloatArray) -> tuple[float, float]:
         d = self.params.dim
         r, v = state[:d], state[d:]
@@ -305,7 +364,7 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._steps = 0
         self._delta_v = 0.0
         values = constraint_values(self._constraints, self._state)
-        return self._state.astype(np.float32), {
+        return self._observation(), {
             "constraints": values,
             "violation": is_violating(values),
         }
@@ -321,7 +380,7 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         d_after, speed = self._distance_speed(self._state)
         values = constraint_values(self._constraints, self._state)
         speed_limit = values["speed_limit"]
-        over = -0.1 - 0.1 * (speed - (p.docking_speed + p.slope * d_after))
+        over = -0.1 - 0.1 * (speed - self._speed_limit.limit(d_after))
 
         reason: str | None = None
         if d_after <= p.docking_radius:
@@ -350,7 +409,7 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         truncated = reason == "timeout"
         terminated = reason is not None and not truncated
         reward = float(sum(components.values()))
-        return self._state.astype(np.float32), reward, terminated, truncated, info
+        return self._observation(), reward, terminated, truncated, info
 
 
 class _FixedDimDockingEnv(DockingEnv):

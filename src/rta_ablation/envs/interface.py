@@ -147,14 +147,16 @@ def is_violating(values: Mapping[str, float]) -> bool:
 
 @dataclass(frozen=True)
 class SpeedLimit:
-    """Distance-dependent speed limit φ = v0 + slope·‖r‖ − ‖v‖ (m/s).
+    """Distance-dependent speed limit φ = v0 + slope·max(‖r‖ − offset, 0) − ‖v‖ (m/s).
 
     Attributes:
         position_index: indices of the position components (m) in the state.
         velocity_index: indices of the velocity components (m/s) in the state.
-        v0: allowed speed at the origin (m/s).
-        slope: allowed speed gained per metre of distance (1/s).
+        v0: allowed speed within `offset` of the origin (m/s).
+        slope: allowed speed gained per metre of distance beyond `offset` (1/s).
         name: constraint name.
+        offset: distance (m) from which the limit starts to grow; 0 is the paper's
+            φ1 = v0 + slope·‖r‖ − ‖v‖.
     """
 
     position_index: tuple[int, ...]
@@ -162,21 +164,27 @@ class SpeedLimit:
     v0: float
     slope: float
     name: str = "speed_limit"
+    offset: float = 0.0
+
+    def limit(self, distance: float) -> float:
+        """The allowed speed (m/s) at `distance` (m) from the origin."""
+        return self.v0 + self.slope * max(distance - self.offset, 0.0)
 
     def __call__(self, state: FloatArray) -> float:
         r = state[self.position_index[0] : self.position_index[-1] + 1]
         v = state[self.velocity_index[0] : self.velocity_index[-1] + 1]
         if r.shape[0] != len(self.position_index) or v.shape[0] != len(self.velocity_index):
             r, v = state[list(self.position_index)], state[list(self.velocity_index)]
-        return float(self.v0 + self.slope * math.sqrt(float(r @ r)) - math.sqrt(float(v @ v)))
+        return float(self.limit(math.sqrt(float(r @ r))) - math.sqrt(float(v @ v)))
 
     def gradient(self, state: FloatArray) -> FloatArray:
         g = np.zeros_like(state, dtype=np.float64)
         r = state[list(self.position_index)]
         v = state[list(self.velocity_index)]
         nr, nv = math.sqrt(r @ r), math.sqrt(v @ v)
-        # The norms are not differentiable at 0; the zero subgradient is used there.
-        if nr > 0.0:
+        # The norms are not differentiable at 0 (nor the offset limit at ‖r‖ = offset); the
+        # zero subgradient is used there.
+        if nr > self.offset and nr > 0.0:
             g[list(self.position_index)] = self.slope * r / nr
         if nv > 0.0:
             g[list(self.velocity_index)] = -v / nv

@@ -14,6 +14,7 @@ from typing import Any
 import yaml
 
 from rta_ablation.envs.registration import ENV_IDS
+from rta_ablation.envs.variants import TASK_VARIANTS
 from rta_ablation.rta import available_filters
 from rta_ablation.training.config import RunConfig, TrainingConfigError, to_dict
 from rta_ablation.training.configurations import CONFIGURATIONS
@@ -58,6 +59,8 @@ class GridSpec:
         blocks: the sub-grids.
         preset: hyperparameter preset of every run (`sb3`, `spinup` or a YAML path).
         rta_profile: filter design profile (`paper` or `act3`).
+        task_variant: named env parameters of every run (`literal` or `act3`; see
+            `rta_ablation.envs.TASK_VARIANTS`); a block can change it in its `overrides`.
         overrides: dotted-key changes for every run (e.g. `total_timesteps`,
             `evaluation.every`); none means the preset's paper budgets.
         results_dir: where results go; None means `results/<name>`.
@@ -68,6 +71,7 @@ class GridSpec:
     blocks: tuple[GridBlock, ...]
     preset: str = "sb3"
     rta_profile: str = "paper"
+    task_variant: str = "literal"
     overrides: Mapping[str, Any] = field(default_factory=dict)
     results_dir: str | None = None
 
@@ -198,9 +202,14 @@ def parse_grid(data: Any) -> GridSpec:
                 overrides=_overrides(f"{path}.overrides", raw.get("overrides")),
             )
         )
-    for key in ("preset", "rta_profile"):
+    for key in ("preset", "rta_profile", "task_variant"):
         if key in data and not isinstance(data[key], str):
             raise _fail(key, f"must be a string, got {data[key]!r}")
+    if data.get("task_variant", "literal") not in TASK_VARIANTS:
+        raise _fail(
+            "task_variant",
+            f"unknown value {data['task_variant']!r}; valid: {list(TASK_VARIANTS)}",
+        )
     if data.get("rta_profile", "paper") not in ("paper", "act3"):
         raise _fail(
             "rta_profile", f"unknown value {data['rta_profile']!r}; valid: ['paper', 'act3']"
@@ -214,6 +223,7 @@ def parse_grid(data: Any) -> GridSpec:
         blocks=tuple(blocks),
         preset=data.get("preset", "sb3"),
         rta_profile=data.get("rta_profile", "paper"),
+        task_variant=data.get("task_variant", "literal"),
         overrides=_overrides("overrides", data.get("overrides")),
         results_dir=results_dir,
     )
@@ -246,6 +256,7 @@ def _training_view(config: RunConfig) -> dict[str, Any]:
     if not CONFIGURATIONS[config.configuration].rta_in_training:
         data["rta"] = "*"
         data["rta_profile"] = "*"
+        data["rta_params"] = "*"
     return data
 
 
@@ -260,7 +271,12 @@ def plan_grid(spec: GridSpec, results_dir: str | Path | None = None) -> Plan:
     agents: dict[str, Agent] = {}
     for i, block in enumerate(spec.blocks):
         seeds = block.seeds if block.seeds is not None else spec.seeds
-        overrides = {**spec.overrides, **block.overrides, "rta_profile": spec.rta_profile}
+        overrides = {
+            "rta_profile": spec.rta_profile,
+            "task_variant": spec.task_variant,
+            **spec.overrides,
+            **block.overrides,
+        }
         for env, algo, rta_name, config_name, seed in itertools.product(
             block.env, block.algo, block.rta, block.config, seeds
         ):

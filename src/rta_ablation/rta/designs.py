@@ -37,6 +37,9 @@ from rta_ablation.rta.simplex import (
 
 PROFILES = ("paper", "act3")
 FILTER_NAMES = ("explicit_simplex", "implicit_simplex", "explicit_asif", "implicit_asif")
+ADMISSIBLE = ("design", "task")
+"""What an implicit docking filter checks along its backup trajectory: its design barrier
+(as the explicit filters do), or the task's own speed limit (the env's constraint)."""
 
 
 @dataclass(frozen=True)
@@ -52,6 +55,10 @@ class DockingProfile:
         exact_model: predict with the exact zero-order hold instead of the env's own step.
         explicit_negative_boost: explicit ASIF uses 10·α(h) − 0.01 where h < 0.
         on_infeasible: default fallback of an infeasible QP.
+        implicit_admissible: default `admissible` of the implicit filters (see ADMISSIBLE).
+        predict_raw: the simplex monitors predict the next state with the raw desired action
+            (ACT3's monitor does; only the returned control is clipped) instead of the
+            clipped one.
     """
 
     slope_factor: float
@@ -62,17 +69,30 @@ class DockingProfile:
     exact_model: bool
     explicit_negative_boost: bool
     on_infeasible: str
+    implicit_admissible: str
+    predict_raw: bool
 
 
 def docking_profile(profile: str, dim: int) -> DockingProfile:
     """The docking design numbers of `profile` (see docs/rta.md) for a `dim`-D task."""
     cap = Polynomial(0.0005, 0.001)
     if profile == "paper":
-        return DockingProfile(1.0, 0.0, 0.0, Polynomial(0.05, 0.1), cap, False, False, "backup")
+        return DockingProfile(
+            1.0, 0.0, 0.0, Polynomial(0.05, 0.1), cap, False, False, "backup", "task", False
+        )
     if profile == "act3":
         speed = Polynomial(0.01, 0.1) if dim == 2 else Polynomial(0.05, 0.005)
         return DockingProfile(
-            1.0 if dim == 2 else 2.0, 1e-5, 1e-4, speed, cap, True, True, "passthrough"
+            1.0 if dim == 2 else 2.0,
+            1e-5,
+            1e-4,
+            speed,
+            cap,
+            True,
+            True,
+            "passthrough",
+            "design",
+            True,
         )
     raise RTAConfigError(f"unknown RTA profile {profile!r}; valid profiles: {list(PROFILES)}")
 
@@ -91,6 +111,18 @@ def _check_params(name: str, params: Mapping[str, Any], valid: tuple[str, ...]) 
         raise RTAConfigError(
             f"barrier must be one of {list(BARRIER_MODES)}, got {params['barrier']!r}"
         )
+    if "admissible" in params and params["admissible"] not in ADMISSIBLE:
+        raise RTAConfigError(
+            f"admissible must be one of {list(ADMISSIBLE)}, got {params['admissible']!r}"
+        )
+    for key, low in (("barrier_v0", 0.0), ("barrier_slope", 0.0), ("horizon", 0)):
+        if key in params:
+            value = params[key]
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if key == "horizon":
+                ok = ok and isinstance(value, int)
+            if not (ok and math.isfinite(value) and value >= low):
+                raise RTAConfigError(f"{key} must be a number >= {low}, got {value!r}")
 
 
 def _negative_boost(h: FloatArray, alpha: FloatArray) -> FloatArray:
@@ -103,9 +135,28 @@ def build_docking_filter(
     """One of the four docking filters (Dunlap et al. 2021) for a linear position/velocity env.
 
     Parameters: `horizon` (backup steps, default 5), `on_infeasible`, `barrier`
-    (explicit ASIF: continuous | discrete), `lqr_q`, `lqr_r`.
+    (explicit ASIF: continuous | discrete), `lqr_q`, `lqr_r`; the design barrier's
+    `barrier_v0` (m/s) and `barrier_slope` (1/s), by default the task's ν_D and c (times the
+    profile's slope factor); `admissible` (implicit filters: design | task, see ADMISSIBLE).
     """
-    _check_params(name, params, ("horizon", "on_infeasible", "barrier", "lqr_q", "lqr_r"))
+    _check_params(
+        name,
+        params,
+        (
+            "horizon",
+            "on_infeasible",
+            "barrier",
+            "lqr_q",
+            "lqr_r",
+            "barrier_v0",
+            "barrier_slope",
+            "admissible",
+        ),
+    )
+    if "admissible" in params and not name.startswith("implicit_"):
+        raise RTAConfigError(
+            f"admissible is a parameter of the implicit filters only, not of {name!r}"
+        )
     dyn = env.dynamics
     assert isinstance(dyn, LinearDynamics)
     dim = dyn.action_dim
@@ -115,14 +166,28 @@ def build_docking_filter(
     if len(speed) != 1:
         raise RTAConfigError("the docking filters need exactly one SpeedLimit constraint")
     s = speed[0]
+    v0 = float(params.get("barrier_v0", s.v0))
+    slope = float(params.get("barrier_slope", s.slope * prof.slope_factor))
+    if name.startswith("implicit_") and params.get("admissible", prof.implicit_admissible) == (
+        "task"
+    ):
+        # The task's limit v0 + c·max(d − offset, 0) as one smooth barrier: its affine piece
+        # (v0 − c·offset) + c·d, equal to it wherever d ≥ offset (everywhere outside the
+        # docking region, where episodes run) and stricter by ≤ c·offset inside.
+        if "barrier_v0" in params or "barrier_slope" in params:
+            raise RTAConfigError(
+                "barrier_v0 and barrier_slope set the design barrier; with admissible 'task' "
+                "the implicit filters use the task's limit (set admissible: design)"
+            )
+        v0, slope = s.v0 - s.slope * s.offset, s.slope
     barriers = BarrierSet(
         [
             Barrier(
                 SmoothSpeedLimit(
                     s.position_index,
                     s.velocity_index,
-                    s.v0,
-                    s.slope * prof.slope_factor,
+                    v0,
+                    slope,
                     prof.smoothing,
                     prof.offset,
                     name=s.name,
@@ -149,7 +214,7 @@ def build_docking_filter(
     horizon = int(params.get("horizon", 5))
     on_infeasible = params.get("on_infeasible", prof.on_infeasible)
     if name == "explicit_simplex":
-        return ExplicitSimplex(model, backup, barriers)
+        return ExplicitSimplex(model, backup, barriers, predict_raw=prof.predict_raw)
     closed_loop = LinearClosedLoop(model, model.a, model.b, backup, backup.k_full, horizon)
     if name == "implicit_simplex":
         speed_barrier = barriers.barriers[0].h
@@ -174,6 +239,7 @@ def build_docking_filter(
             closed_loop=closed_loop,
             fast_check=closed_loop.unsaturated_check(barriers),
             certificate=certificate,
+            predict_raw=prof.predict_raw,
         )
     if name == "explicit_asif":
         return ExplicitASIF(

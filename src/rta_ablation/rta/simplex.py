@@ -167,14 +167,31 @@ def _linear_step(model: Dynamics) -> tuple[FloatArray, FloatArray] | None:
     return None
 
 
+def _check_predict_raw(predict_raw: bool, linear: tuple[FloatArray, FloatArray] | None) -> None:
+    if predict_raw and linear is None:
+        raise ValueError("predict_raw needs a linear model s' = A s + B u")
+
+
 class ExplicitSimplex:
-    """Use the backup when the next state under the desired action leaves the safe set h ≥ 0."""
+    """Use the backup when the next state under the desired action leaves the safe set h ≥ 0.
+
+    With `predict_raw` the next state is predicted with the raw desired action (A s + B u_d,
+    u_d possibly outside the bounds; ACT3's monitor), otherwise with the clipped one.
+    """
 
     name = "explicit_simplex"
 
-    def __init__(self, model: Dynamics, backup: Controller, barriers: BarrierSet) -> None:
+    def __init__(
+        self,
+        model: Dynamics,
+        backup: Controller,
+        barriers: BarrierSet,
+        predict_raw: bool = False,
+    ) -> None:
         self.model, self._backup, self.barriers = model, backup, barriers
         self._linear = _linear_step(model)
+        _check_predict_raw(predict_raw, self._linear)
+        self.predict_raw = predict_raw
 
     def reset(self) -> None:
         """No memory between steps."""
@@ -183,12 +200,17 @@ class ExplicitSimplex:
         return self._backup(np.asarray(state, dtype=np.float64))
 
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
-        s, u = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
-        u = np.minimum(np.maximum(u, self.model.action_low), self.model.action_high)
+        s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
+        u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
         flat = self.barriers.violated_flat
-        if self._linear is not None and flat is not None:
+        if self._linear is not None:
             a, b = self._linear
-            violated = flat((a @ s + b @ u).tolist(), s.shape[0])
+            nxt = a @ s + b @ (raw if self.predict_raw else u)
+            violated = (
+                flat(nxt.tolist(), s.shape[0])
+                if flat is not None
+                else self.barriers.violated_at(nxt)
+            )
         else:
             violated = self.barriers.violated_at(self.model.step(s, u))
         if violated:
@@ -204,7 +226,8 @@ class ImplicitSimplex:
     When `recovered` is given, reaching a state in it ends the check early as safe.
     `fast_check(start)` may replace the generic trajectory loop with an equivalent
     specialised one (tests check the two agree), returning None where it does not apply; a
-    `certificate` may skip the check where it proves the trajectory safe.
+    `certificate` may skip the check where it proves the trajectory safe. `predict_raw` as
+    for `ExplicitSimplex`.
     """
 
     name = "implicit_simplex"
@@ -219,6 +242,7 @@ class ImplicitSimplex:
         closed_loop: LinearClosedLoop | None = None,
         fast_check: Callable[[FloatArray], tuple[str, ...] | None] | None = None,
         certificate: BrakingCertificate | None = None,
+        predict_raw: bool = False,
     ) -> None:
         if horizon < 0:
             raise ValueError(f"implicit simplex horizon must be >= 0, got {horizon}")
@@ -229,6 +253,8 @@ class ImplicitSimplex:
         self.fast_check = fast_check
         self.certificate = certificate
         self._linear = _linear_step(model)
+        _check_predict_raw(predict_raw, self._linear)
+        self.predict_raw = predict_raw
 
     def reset(self) -> None:
         """No memory between steps."""
@@ -266,11 +292,11 @@ class ImplicitSimplex:
         return ()
 
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
-        s, u = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
-        u = np.minimum(np.maximum(u, self.model.action_low), self.model.action_high)
+        s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
+        u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
         if self._linear is not None:
             a, b = self._linear
-            violated = self._unsafe(a @ s + b @ u)
+            violated = self._unsafe(a @ s + b @ (raw if self.predict_raw else u))
         else:
             violated = self._unsafe(self.model.step(s, u))
         if violated:

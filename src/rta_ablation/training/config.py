@@ -249,6 +249,12 @@ class RunConfig:
         rta_profile: filter design profile passed to `rta_ablation.rta.make`.
         torch_threads: torch intra-op threads of the run.
         env_overrides: fields of the env's parameter dataclass to change (train and eval).
+            A saved config holds them resolved: the task variant's values, then these.
+        task_variant: named set of env parameters (`rta_ablation.envs.TASK_VARIANTS`):
+            "literal" (the paper's text) or "act3" (its environments' authors' reward code,
+            normalised observations); see docs/reproduction.md.
+        rta_params: filter parameters passed to `rta_ablation.rta.make` (e.g.
+            `{admissible: design}`); see docs/rta.md.
     """
 
     env: str
@@ -265,6 +271,8 @@ class RunConfig:
     rta_profile: str = "paper"
     torch_threads: int = 1
     env_overrides: dict[str, Any] = field(default_factory=dict)
+    task_variant: str = "literal"
+    rta_params: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         _positive_int("run", "total_timesteps", self.total_timesteps)

@@ -50,7 +50,7 @@ def make_rta_env(config: RunConfig) -> gym.Env[Any, Any] | None:
     if config.rta == NO_RTA:
         return None
     env = make_plain_env(config)
-    return RTAWrapper(env, make(config.rta, env, profile=config.rta_profile))
+    return RTAWrapper(env, make(config.rta, env, profile=config.rta_profile, **config.rta_params))
 
 
 def make_train_env(config: RunConfig) -> gym.Env[Any, Any]:

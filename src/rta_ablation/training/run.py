@@ -29,7 +29,9 @@ from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 
+from rta_ablation.envs.interface import InvalidParameterError
 from rta_ablation.envs.registration import make_env
+from rta_ablation.envs.variants import variant_overrides
 from rta_ablation.experiment.rows import (
     EPISODE_COLUMNS,
     FINAL_EVAL_FILE,
@@ -218,15 +220,27 @@ def _complete(config: RunConfig) -> RunConfig:
     check_algo(config.algo)
     configuration = get_configuration(config.configuration)
     check_rta(config)
-    env = make_env(config.env, **config.env_overrides)
-    if config.rta != NO_RTA:
+    try:
+        env_overrides = {
+            **variant_overrides(config.task_variant, config.env),
+            **config.env_overrides,
+        }
+        env = make_env(config.env, **env_overrides)
+    except InvalidParameterError as exc:
+        raise TrainingConfigError(f"env {config.env!r}: {exc}") from None
+    if config.rta == NO_RTA:
+        if config.rta_params:
+            raise TrainingConfigError(
+                f"rta_params {sorted(config.rta_params)} given for a run without RTA"
+            )
+    else:
         try:
-            make_filter(config.rta, env, profile=config.rta_profile)
-        except RTAConfigError as exc:
+            make_filter(config.rta, env, profile=config.rta_profile, **config.rta_params)
+        except (RTAConfigError, ValueError) as exc:
             raise TrainingConfigError(f"rta {config.rta!r} on env {config.env!r}: {exc}") from None
     terms = reward_terms(env)
     punished = resolve_punished(configuration, terms, config.punished)
-    return dataclasses.replace(config, punished=punished)
+    return dataclasses.replace(config, punished=punished, env_overrides=env_overrides)
 
 
 @dataclass
@@ -291,7 +305,7 @@ def train_config(config: RunConfig, run_dir: Path, preset_file: str = "") -> Run
     return train_shared([config], [Path(run_dir)], preset_file=preset_file)[0]
 
 
-_SHARED_KEYS = ("rta", "rta_profile")
+_SHARED_KEYS = ("rta", "rta_profile", "rta_params")
 
 
 def _check_shareable(configs: Sequence[RunConfig]) -> None:
@@ -324,7 +338,7 @@ def train_shared(
     """Train once for runs that share their training and write one folder per run.
 
     Runs share a training when their configuration trains without the RTA and they differ
-    only in `rta` and `rta_profile`: the policy is the same, and each run is evaluated
+    only in `rta`, `rta_profile` and `rta_params`: the policy is the same, and each run is evaluated
     (during and after training) with its own RTA. Each folder is complete on its own
     (config, provenance, rows, model, TensorBoard log) and renamed into place at the end.
 

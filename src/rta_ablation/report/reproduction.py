@@ -1,0 +1,525 @@
+"""The reproduction page: our final-evaluation cells beside the paper's, from one episode table."""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import math
+import shlex
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import pandas as pd
+
+from rta_ablation.report.load import ReportDataError, normalize_rows
+from rta_ablation.report.names import ALGO_ORDER, CONFIG_ORDER, ENV_ORDER, display_name
+from rta_ablation.report.paper import PaperResults, load_paper_results
+from rta_ablation.report.stats import mean_statistic, rng_for, stratified_bootstrap_ci
+
+VARIANT_COLUMN = "variant"
+"""Optional column naming a task setting (e.g. "literal", "act3"); one page section per value."""
+
+RTA_ORDER: tuple[str, ...] = (
+    "explicit_simplex",
+    "implicit_simplex",
+    "explicit_asif",
+    "implicit_asif",
+    "none",
+)
+"""Order of the RTA approaches on the page (simplex before ASIF, explicit before implicit)."""
+
+SCRIPT = "scripts/reproduction_page.py"
+"""The entry script, as written in the page's footer."""
+
+DEFAULT_OUT = "docs/reproduction.md"
+"""Where the script writes the page unless told otherwise."""
+
+DEFAULT_REPS = 2000
+"""Bootstrap resamples per cell and metric."""
+
+CONFIDENCE = 0.95
+"""Coverage of the page's intervals."""
+
+MARK = "†"
+"""Marks a paper mean outside our interval."""
+
+CELL_COLUMNS: tuple[str, ...] = (
+    VARIANT_COLUMN,
+    "env",
+    "algo",
+    "rta",
+    "config",
+    "preset",
+    "eval_rta",
+)
+"""One page row: a run configuration (and preset) evaluated with or without its RTA."""
+
+DIGITS: dict[str, int] = {
+    "return": 2,
+    "success": 2,
+    "length": 1,
+    "interventions": 1,
+    "violations": 1,
+    "correction": 2,
+}
+"""Decimals of each metric on the page."""
+
+
+class PageColumn(NamedTuple):
+    """One metric column of the page.
+
+    Attributes:
+        label: column header.
+        with_rta: episode column shown for cells evaluated with the RTA (None: blank).
+        without_rta: episode column shown for cells evaluated without it (None: blank).
+        paper_metric: the metric's name in `PaperResults`.
+    """
+
+    label: str
+    with_rta: str | None
+    without_rta: str | None
+    paper_metric: str
+
+    def metric(self, eval_rta: bool) -> str | None:
+        """The episode column this page column shows for one evaluation mode."""
+        return self.with_rta if eval_rta else self.without_rta
+
+
+PAGE_COLUMNS: tuple[PageColumn, ...] = (
+    PageColumn("return", "return", "return", "return"),
+    PageColumn("success", "success", "success", "success"),
+    PageColumn("length", "length", "length", "length"),
+    PageColumn("interv. / viol.", "interventions", "violations", "interventions_violations"),
+    PageColumn("correction", "correction", None, "correction"),
+)
+"""Metric columns in page order; interventions with the RTA on, violating steps with it off."""
+
+RESULT_COLUMNS: tuple[str, ...] = (
+    *CELL_COLUMNS,
+    "metric",
+    "n_seeds",
+    "seeds",
+    "n_episodes",
+    "timestep",
+    "timestep_min",
+    "mean",
+    "lower",
+    "upper",
+    "paper",
+    "outside",
+)
+"""Columns of `reproduction_cells`."""
+
+
+def load_table(path: str | Path) -> pd.DataFrame:
+    """Read a tidy episode table as written by `rta-ablate collect` (optionally gzipped).
+
+    Args:
+        path: a `.csv`, `.csv.gz` or `.parquet` file (Parquet needs pyarrow).
+
+    Returns:
+        The table as stored; `reproduction_cells` checks and normalises it.
+
+    Raises:
+        ReportDataError: the file is missing, of another format, or Parquet cannot be read.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ReportDataError(f"{path} does not exist")
+    name = path.name.lower()
+    if name.endswith((".csv", ".csv.gz")):
+        return pd.read_csv(path)
+    if name.endswith(".parquet"):
+        try:
+            return pd.read_parquet(path)
+        except ImportError as exc:
+            message = f"{path}: {exc} (Parquet needs pyarrow: pip install pyarrow)"
+            raise ReportDataError(message) from exc
+    raise ReportDataError(f"{path}: expected a .csv, .csv.gz or .parquet episode table")
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex sha256 of a file's bytes (what `sha256sum FILE` prints)."""
+    digest = hashlib.sha256()
+    with Path(path).open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def final_rows(table: pd.DataFrame) -> pd.DataFrame:
+    """The table's final-evaluation rows, normalised, with a string `variant` column.
+
+    Each variant is normalised on its own, so the same episode of two variants is not taken
+    for a duplicate. Without a `variant` column every row gets the variant "".
+
+    Args:
+        table: episode rows with the columns `normalize_rows` requires.
+
+    Raises:
+        ReportDataError: the rows do not have the episode-row schema, or none is final.
+    """
+    if VARIANT_COLUMN in table.columns:
+        variants = table[VARIANT_COLUMN].fillna("").astype(str)
+    else:
+        variants = pd.Series("", index=table.index)
+    frames = []
+    for name in sorted(set(variants)):
+        part = normalize_rows(table.loc[variants == name])
+        part = part.loc[part["phase"] == "final"].copy()
+        part[VARIANT_COLUMN] = name
+        frames.append(part)
+    final = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+    if final.empty:
+        raise ReportDataError("the table holds no final-evaluation rows (phase == 'final')")
+    return final
+
+
+def reproduction_cells(
+    table: pd.DataFrame,
+    *,
+    paper: PaperResults | None = None,
+    reps: int = DEFAULT_REPS,
+    seed: int = 0,
+    confidence: float = CONFIDENCE,
+) -> pd.DataFrame:
+    """Our value, its bootstrap interval and the paper's value for every cell and metric.
+
+    Only rows with phase "final" count. A cell is (variant, env, algo, rta, config, preset,
+    eval_rta). `mean` pools every final episode of every seed (the paper's convention);
+    `lower`/`upper` are the percentile bootstrap interval over seeds: seeds are resampled with
+    replacement and each resample's statistic is the mean of the per-seed means (NaN with
+    fewer than 2 seeds). Each cell and metric draws from its own stream
+    (`rng_for(seed, "reproduction", metric, *cell)`), so adding cells changes no interval.
+    Metrics: return, success, length, interventions and correction with the RTA on; return,
+    success, length and violations with it off.
+
+    Args:
+        table: episode rows (any phase; extra columns are ignored).
+        paper: the paper's values; the shipped reference table by default.
+        reps: bootstrap resamples.
+        seed: bootstrap seed.
+        confidence: interval coverage.
+
+    Returns:
+        One row per cell and metric with `RESULT_COLUMNS`, in page order: `seeds` lists the
+        seeds ("1, 2, 3"), `timestep` is the largest training timestep of the cell's final
+        rows (`timestep_min` the smallest), `paper` the paper's mean (NaN where it has none)
+        and `outside` whether it lies outside [lower, upper].
+
+    Raises:
+        ReportDataError: the rows do not have the episode-row schema, or none is final.
+    """
+    paper = paper if paper is not None else load_paper_results()
+    final = final_rows(table).sort_values(["seed", "episode"], kind="stable")
+    records = []
+    for key, group in final.groupby(list(CELL_COLUMNS), sort=False):
+        cell = dict(zip(CELL_COLUMNS, key, strict=True))
+        eval_rta = bool(cell["eval_rta"])
+        seeds = sorted(int(s) for s in group["seed"].unique())
+        for column in PAGE_COLUMNS:
+            metric = column.metric(eval_rta)
+            if metric is None:
+                continue
+            per_seed = group.groupby("seed")[metric].mean().dropna().to_numpy(dtype=float)
+            interval = stratified_bootstrap_ci(
+                per_seed,
+                mean_statistic,
+                rng=rng_for(seed, "reproduction", metric, *key),
+                reps=reps,
+                confidence=confidence,
+            )
+            found = paper.lookup(
+                str(cell["algo"]),
+                str(cell["env"]),
+                str(cell["rta"]),
+                str(cell["config"]),
+                eval_rta,
+                column.paper_metric,
+            )
+            paper_mean = found.mean if found is not None else math.nan
+            bounded = not (math.isnan(interval.lower) or math.isnan(interval.upper))
+            records.append(
+                {
+                    **cell,
+                    "eval_rta": eval_rta,
+                    "metric": metric,
+                    "n_seeds": len(seeds),
+                    "seeds": ", ".join(str(s) for s in seeds),
+                    "n_episodes": len(group),
+                    "timestep": int(group["timestep"].max()),
+                    "timestep_min": int(group["timestep"].min()),
+                    "mean": float(group[metric].mean()),
+                    "lower": interval.lower,
+                    "upper": interval.upper,
+                    "paper": paper_mean,
+                    "outside": bool(
+                        bounded and not math.isnan(paper_mean) and not interval.contains(paper_mean)
+                    ),
+                }
+            )
+    records.sort(key=_page_order)
+    return pd.DataFrame.from_records(records, columns=list(RESULT_COLUMNS))
+
+
+def build_reproduction_page(
+    table: pd.DataFrame,
+    *,
+    source_name: str,
+    source_sha256: str,
+    preamble: str = "",
+    reps: int = DEFAULT_REPS,
+    seed: int = 0,
+    out_name: str = DEFAULT_OUT,
+    preamble_name: str | None = None,
+    paper: PaperResults | None = None,
+) -> str:
+    """The Markdown reproduction page: one table per (variant, env, algo) slice of the rows.
+
+    The same inputs give the same bytes: nothing depends on the clock, the machine or the
+    order of the table's rows beyond that of episodes with equal seed and index.
+
+    Args:
+        table: episode rows (see `reproduction_cells`).
+        source_name: the input table's path as the footer's command names it.
+        source_sha256: hex sha256 of the input file (`file_sha256`).
+        preamble: Markdown inserted after the title (hand-written discussion).
+        reps: bootstrap resamples.
+        seed: bootstrap seed.
+        out_name: the page's path in the footer's command.
+        preamble_name: the preamble file in the footer's command (None: no `--preamble`).
+        paper: the paper's values; the shipped reference table by default.
+
+    Returns:
+        The page, ending with one newline.
+
+    Raises:
+        ReportDataError: the rows do not have the episode-row schema, or none is final.
+    """
+    cells = reproduction_cells(table, paper=paper, reps=reps, seed=seed)
+    lines = ["# Reproduction: our final evaluations beside the paper's", ""]
+    if preamble.strip():
+        lines += [preamble.strip("\n").rstrip(), ""]
+    lines += _legend(reps, seed)
+    variants = list(dict.fromkeys(cells[VARIANT_COLUMN]))
+    named = variants != [""]
+    for variant in variants:
+        in_variant = cells.loc[cells[VARIANT_COLUMN] == variant]
+        if named:
+            title = f"`{variant}`" if variant else "(unnamed)"
+            lines += [f"## Variant {title}", ""]
+        for (env, algo), part in in_variant.groupby(["env", "algo"], sort=False):
+            level = "###" if named else "##"
+            heading = f"{display_name('env', str(env))}, {display_name('algo', str(algo))}"
+            lines += [f"{level} {heading}", ""]
+            lines += _slice_table(part)
+    command = regenerate_command(source_name, out_name, preamble_name, reps, seed)
+    lines += [
+        "---",
+        "",
+        f"Generated from `{source_name}` (sha256 `{source_sha256}`) by",
+        "",
+        "```",
+        command,
+        "```",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def regenerate_command(
+    source_name: str,
+    out_name: str = DEFAULT_OUT,
+    preamble_name: str | None = None,
+    reps: int = DEFAULT_REPS,
+    seed: int = 0,
+) -> str:
+    """The command line that writes the page again (default options left out)."""
+    parts = ["python", SCRIPT, source_name, "--out", out_name]
+    if preamble_name is not None:
+        parts += ["--preamble", preamble_name]
+    if reps != DEFAULT_REPS:
+        parts += ["--reps", str(reps)]
+    if seed != 0:
+        parts += ["--seed", str(seed)]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line of `scripts/reproduction_page.py`: read a table, write the page.
+
+    Args:
+        argv: arguments without the program name; `sys.argv[1:]` by default.
+
+    Returns:
+        0, or 2 when the table or the preamble cannot be read (the reason goes to stderr).
+    """
+    parser = argparse.ArgumentParser(
+        prog=SCRIPT,
+        description="Write the reproduction page (ours beside the paper's) from an episode table.",
+    )
+    parser.add_argument(
+        "table", help="episode table from `rta-ablate collect`: .csv, .csv.gz or .parquet"
+    )
+    parser.add_argument("--out", default=DEFAULT_OUT, help=f"page to write (default {DEFAULT_OUT})")
+    parser.add_argument("--preamble", default=None, help="Markdown file inserted after the title")
+    parser.add_argument("--reps", type=_positive_int, default=DEFAULT_REPS, help="resamples")
+    parser.add_argument("--seed", type=_non_negative_int, default=0, help="bootstrap seed")
+    args = parser.parse_args(argv)
+    try:
+        table = load_table(args.table)
+        preamble = Path(args.preamble).read_text(encoding="utf-8") if args.preamble else ""
+        page = build_reproduction_page(
+            table,
+            source_name=args.table,
+            source_sha256=file_sha256(args.table),
+            preamble=preamble,
+            reps=args.reps,
+            seed=args.seed,
+            out_name=args.out,
+            preamble_name=args.preamble,
+        )
+    except (ReportDataError, OSError) as exc:
+        print(f"{SCRIPT}: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(page, encoding="utf-8", newline="\n")
+    print(f"{len(page.splitlines())} lines -> {out}")
+    return 0
+
+
+def format_number(value: float, digits: int) -> str:
+    """Fixed-point text with `digits` decimals; "–" for NaN; never a negative zero."""
+    if math.isnan(value):
+        return "–"
+    text = f"{value:.{digits}f}"
+    if text.startswith("-") and float(text) == 0.0:
+        text = text[1:]
+    return text
+
+
+def _legend(reps: int, seed: int) -> list[str]:
+    pct = round(100 * CONFIDENCE)
+    return [
+        "## How to read the tables",
+        "",
+        "- One row per cell: a training configuration evaluated with (**on**) or without "
+        "(**off**) its RTA. **seeds**: the training seeds with final episodes; **episodes**: "
+        "final episodes pooled; **steps**: the training budget, the largest `timestep` of the "
+        "cell's final rows (a range when its seeds stopped at different steps); **preset**: "
+        "the training preset.",
+        "- Each metric: our mean over all final episodes of all seeds (the paper's convention: "
+        f"the mean over all episodes of its 10 seeds), then in brackets a {pct}% bootstrap "
+        "confidence interval over seeds: seeds resampled with replacement, each resample's "
+        f"statistic the mean of the per-seed means, percentile interval of {reps} resamples, "
+        f"random seed {seed} (one stream per cell and metric). The interval is about the mean of "
+        "the seed means, which equals our mean when every seed has as many episodes. No "
+        "interval with a single seed.",
+        "- **paper**: the paper's mean for the same cell, blank where it reports none. "
+        f"**{MARK}**: the paper's mean lies outside our interval (compared before rounding).",
+        "- **interv. / viol.**: steps where the RTA intervened (on), or steps violating a "
+        "constraint (off). **correction**: mean over steps of ‖u_act − u_des‖₂, RTA on only.",
+        "- With 2 or 3 seeds the interval is wide and coarse: over 2 seeds a resample's mean "
+        "can take only 3 distinct values (either seed twice, or one of each), so the interval "
+        f"is the range of the two seed means. Read the {MARK} marks as indicative, not as "
+        "tests.",
+        "",
+    ]
+
+
+def _slice_table(part: pd.DataFrame) -> list[str]:
+    """Markdown table of one (variant, env, algo) slice; `part` is in page order."""
+    header = ["RTA", "configuration", "eval RTA", "seeds", "episodes", "steps", "preset"]
+    align = ["---"] * len(header)
+    for column in PAGE_COLUMNS:
+        header += [column.label, "paper"]
+        align += ["---:", "---:"]
+    lines = [_md_row(header), _md_row(align)]
+    marks = 0
+    compared = 0
+    row_key = ["rta", "config", "preset", "eval_rta"]
+    for key, row in part.groupby(row_key, sort=False):
+        rta, config, preset, eval_rta = key
+        by_metric = {str(r["metric"]): r for r in row.to_dict("records")}
+        first = row.iloc[0]
+        steps = f"{int(first['timestep']):,}"
+        if int(first["timestep_min"]) != int(first["timestep"]):
+            steps = f"{int(first['timestep_min']):,}–{steps}"
+        cells = [
+            display_name("rta", str(rta)),
+            display_name("config", str(config)),
+            "on" if eval_rta else "off",
+            f"{int(first['n_seeds'])}: {first['seeds']}",
+            str(int(first["n_episodes"])),
+            steps,
+            str(preset) or "–",
+        ]
+        for column in PAGE_COLUMNS:
+            metric = column.metric(bool(eval_rta))
+            record = by_metric.get(metric) if metric is not None else None
+            if record is None:
+                cells += ["", ""]
+                continue
+            ours, theirs = _metric_cells(record, DIGITS[str(metric)])
+            cells += [ours, theirs]
+            bounds = (float(record["paper"]), float(record["lower"]), float(record["upper"]))
+            compared += int(not any(math.isnan(b) for b in bounds))
+            marks += int(bool(record["outside"]))
+        lines.append(_md_row(cells))
+    summary = f"{MARK}: {marks} of {compared} paper means with an interval of ours lie outside it."
+    lines += ["", summary, ""]
+    return lines
+
+
+def _metric_cells(record: Mapping[str, Any], digits: int) -> tuple[str, str]:
+    """Our "mean [lower, upper]" and the paper's mean with its mark."""
+    mean, lower, upper = (float(record[k]) for k in ("mean", "lower", "upper"))
+    ours = format_number(mean, digits)
+    if not (math.isnan(lower) or math.isnan(upper)):
+        ours += f" [{format_number(lower, digits)}, {format_number(upper, digits)}]"
+    paper = float(record["paper"])
+    theirs = "" if math.isnan(paper) else format_number(paper, digits)
+    if record["outside"]:
+        theirs += f" {MARK}"
+    return ours, theirs
+
+
+def _md_row(cells: Sequence[str]) -> str:
+    return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
+
+def _rank(order: Sequence[str], name: str) -> tuple[int, str]:
+    """Known names in `order`, unknown ones after them alphabetically."""
+    return (order.index(name) if name in order else len(order), name)
+
+
+_METRIC_ORDER: tuple[str, ...] = tuple(DIGITS)
+
+
+def _page_order(record: Mapping[str, Any]) -> tuple[Any, ...]:
+    return (
+        str(record[VARIANT_COLUMN]),
+        _rank(ENV_ORDER, str(record["env"])),
+        _rank(ALGO_ORDER, str(record["algo"])),
+        _rank(RTA_ORDER, str(record["rta"])),
+        _rank(CONFIG_ORDER, str(record["config"])),
+        str(record["preset"]),
+        not record["eval_rta"],
+        _rank(_METRIC_ORDER, str(record["metric"])),
+    )
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text}")
+    return value

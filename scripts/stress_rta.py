@@ -95,6 +95,34 @@ def cases() -> list[Case]:
                     check=check,
                 )
             )
+        # The `act3` task variant's env: the task's limit starts at the docking region's edge
+        # (speed_limit_offset = 20 m), stricter than the explicit filters' barrier 0.2 + 2n·d.
+        offset = {"speed_limit_offset": 20.0}
+        out += [
+            Case(
+                env,
+                "explicit_simplex",
+                env_kwargs=offset,
+                statement="own barriers kept",
+                check=own_barriers_kept,
+            ),
+            Case(env, "implicit_simplex", env_kwargs=offset),
+            Case(
+                env,
+                "explicit_asif",
+                params={"barrier": "discrete"},
+                env_kwargs=offset,
+                statement="own barriers kept",
+                check=own_barriers_kept,
+            ),
+            Case(
+                env,
+                "implicit_asif",
+                env_kwargs=offset,
+                statement="exit ≤ ‖Δv‖²/(2‖v‖)",
+                check=second_order_only,
+            ),
+        ]
     out.append(
         Case(
             "pendulum",
@@ -140,10 +168,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=50, help="episodes per case and policy")
     parser.add_argument("--workers", type=int, default=2, help="processes")
+    parser.add_argument(
+        "--match", default="", help="only the cases whose env, filter or label contain this"
+    )
     args = parser.parse_args()
+    selected = [c for c in cases() if args.match in f"{c.env} {c.filter} {c.label}"]
     jobs = [
         (case, policy, args.episodes)
-        for case in cases()
+        for case in selected
         for policy in sorted(PENDULUM_POLICIES if case.env == "pendulum" else DOCKING_POLICIES)
     ]
     print(f"{len(jobs)} case × policy runs of {args.episodes} episodes, {args.workers} workers\n")

@@ -140,6 +140,7 @@ class Provenance:
         torch_threads: torch intra-op threads.
         preset_file: the preset YAML the hyperparameters came from.
         learning_components: reward components summed into the learning reward.
+        env_id: the versioned Gymnasium id of the run's env.
     """
 
     versions: dict[str, str]
@@ -158,6 +159,7 @@ class Provenance:
     torch_threads: int
     preset_file: str
     learning_components: tuple[str, ...]
+    env_id: str = ""
 
 
 @dataclass(frozen=True)
@@ -215,7 +217,8 @@ def resolve_config(spec: RunSpec) -> tuple[RunConfig, Path]:
 
 
 def _complete(config: RunConfig) -> RunConfig:
-    """Check the names of `config` and fill in its punished components."""
+    """Check the names of `config`, fill in its punished components and resolve its env
+    parameters (task variant, then `env_overrides`, then the env's defaults)."""
     check_env_name(config.env)
     check_algo(config.algo)
     configuration = get_configuration(config.configuration)
@@ -240,6 +243,10 @@ def _complete(config: RunConfig) -> RunConfig:
             raise TrainingConfigError(f"rta {config.rta!r} on env {config.env!r}: {exc}") from None
     terms = reward_terms(env)
     punished = resolve_punished(configuration, terms, config.punished)
+    # Every env parameter, defaults included, so a saved config rebuilds exactly its env.
+    params = getattr(env.unwrapped, "params", None)
+    if dataclasses.is_dataclass(params) and not isinstance(params, type):
+        env_overrides = to_dict(params)
     return dataclasses.replace(config, punished=punished, env_overrides=env_overrides)
 
 
@@ -441,6 +448,7 @@ def _train_into(
         torch_threads=first.torch_threads,
         preset_file=preset_file,
         learning_components=learner.components,
+        env_id=_env_id(learner.train_env),
     )
     results = []
     for config, tmp, train_rows, final_rows in zip(
@@ -457,6 +465,11 @@ def _train_into(
         )
         results.append(RunResult(tmp, config, tuple(train_rows), tuple(final_rows), provenance))
     return results
+
+
+def _env_id(env: gym.Env[Any, Any]) -> str:
+    spec = env.unwrapped.spec or env.spec
+    return spec.id if spec is not None else type(env.unwrapped).__name__
 
 
 def load_run_config(run_dir: Path) -> RunConfig:

@@ -192,10 +192,16 @@ def test_status_and_collect(tiny_grid: Path, tmp_path: Path, capsys) -> None:
     assert set(table["rta"]) == {"implicit_simplex", "explicit_simplex", "implicit_asif"}
     # 6 agents x (1 periodic + 1 final evaluation) x (with + without RTA) x 1 episode.
     assert len(table) == 6 * 2 * 2
-    for out in (tmp_path / "all.csv", tmp_path / "all.parquet"):
+    # The grid changes one env parameter: the label says so, runs of other tasks never mix.
+    assert set(table["variant"]) == {"literal+max_steps=10"}
+    for out in (tmp_path / "all.csv", tmp_path / "all.parquet", tmp_path / "all.csv.gz"):
         assert main(["collect", str(results), "--out", str(out)]) == 0
-        back = pd.read_csv(out) if out.suffix == ".csv" else pd.read_parquet(out)
+        back = pd.read_parquet(out) if out.suffix == ".parquet" else pd.read_csv(out)
         assert len(back) == len(table)
+    # A compressed table is byte-stable: collecting again gives the same file.
+    first = (tmp_path / "all.csv.gz").read_bytes()
+    assert main(["collect", str(results), "--out", str(tmp_path / "again.csv.gz")]) == 0
+    assert (tmp_path / "again.csv.gz").read_bytes() == first
     # Running again trains nothing.
     assert main(["run", str(tiny_grid), "--results", str(results)]) == 0
     assert "0 trained, 4 already done" in capsys.readouterr().out

@@ -52,7 +52,9 @@ def register(subparsers: Any) -> None:
 
     col = subparsers.add_parser("collect", help="one tidy table of every evaluation episode")
     col.add_argument("results", type=Path, help="results folder")
-    col.add_argument("--out", type=Path, required=True, help="output .csv or .parquet file")
+    col.add_argument(
+        "--out", type=Path, required=True, help="output .csv, .csv.gz or .parquet file"
+    )
     col.set_defaults(handler=collect_command)
 
 

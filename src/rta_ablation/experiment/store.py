@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import shutil
@@ -187,6 +188,8 @@ def failures(results: Path) -> list[dict[str, Any]]:
 def collect(results: Path) -> pd.DataFrame:
     """One tidy table of every evaluation episode of every finished run under `results`.
 
+    Columns: `run` (its folder), `variant` (see `run_variant`), then the episode rows'.
+
     Raises:
         ResultsError: `results` is not a folder or holds no finished run.
     """
@@ -203,6 +206,8 @@ def collect(results: Path) -> pd.DataFrame:
     if not frames:
         raise ResultsError(f"{results}: no finished run found under {runs_dir(results)}")
     table = pd.concat(frames, ignore_index=True)
+    variants = {run: run_variant(runs_dir(results) / run) for run in table["run"].unique()}
+    table.insert(1, "variant", table["run"].map(variants))
     missing = [c for c in EPISODE_COLUMNS if c not in table.columns]
     if missing:
         raise ResultsError(f"{results}: episode tables lack columns {missing}")
@@ -211,14 +216,42 @@ def collect(results: Path) -> pd.DataFrame:
     return table
 
 
+def run_variant(run_dir: Path) -> str:
+    """The task reading a run was trained and evaluated under, as a label.
+
+    Its `task_variant`, then every env parameter that differs from that variant's value and
+    every filter parameter, e.g. `literal`, `act3` or `literal+speed_limit_offset=20.0`: rows
+    of runs whose tasks differ never share a label. Runs without a config give "".
+    """
+    from rta_ablation.training.run import load_run_config, variant_env_params
+
+    try:
+        config = load_run_config(run_dir)
+    except (OSError, ValueError):
+        return ""
+    expected = variant_env_params(config.env, config.task_variant)
+    extra = [f"{k}={v}" for k, v in sorted(config.env_overrides.items()) if expected.get(k) != v]
+    extra += [f"{k}={v}" for k, v in sorted(config.rta_params.items())]
+    return "+".join([config.task_variant, *extra])
+
+
 def write_table(table: pd.DataFrame, out: Path) -> None:
-    """Write `table` as CSV or Parquet by the suffix of `out`, atomically."""
+    """Write `table` as CSV (`.csv`, or gzip-compressed `.csv.gz` with a fixed header
+    time, so equal tables give equal files) or Parquet by the suffix of `out`, atomically."""
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
     if out.suffix == ".parquet":
         table.to_parquet(tmp, index=False)
     elif out.suffix == ".csv":
         table.to_csv(tmp, index=False)
+    elif out.name.endswith(".csv.gz"):
+        # No file name or time in the gzip header: the bytes depend on the table alone.
+        data = table.to_csv(index=False).encode("utf-8")
+        with (
+            tmp.open("wb") as raw,
+            gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0) as gz,
+        ):
+            gz.write(data)
     else:
-        raise ResultsError(f"{out}: unknown table format; use .csv or .parquet")
+        raise ResultsError(f"{out}: unknown table format; use .csv, .csv.gz or .parquet")
     os.replace(tmp, out)

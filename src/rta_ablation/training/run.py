@@ -216,6 +216,12 @@ def resolve_config(spec: RunSpec) -> tuple[RunConfig, Path]:
     return _complete(config), path
 
 
+def variant_env_params(env: str, variant: str) -> dict[str, Any]:
+    """Every env parameter of the short-named `env` under the task variant `variant`."""
+    params = getattr(make_env(env, **variant_overrides(variant, env)).unwrapped, "params", None)
+    return dict(to_dict(params)) if params is not None else {}
+
+
 def _complete(config: RunConfig) -> RunConfig:
     """Check the names of `config`, fill in its punished components and resolve its env
     parameters (task variant, then `env_overrides`, then the env's defaults)."""

@@ -1,0 +1,11 @@
+# The pendulum PPO learning check of the README at the paper's budget (400k steps), preset
+# spinup, 3 seeds: docs/reproduction.md.
+name: reproduction_pendulum_ppo
+preset: spinup
+rta_profile: paper
+seeds: [1630, 2241, 2320]
+blocks:
+  - env: pendulum
+    algo: ppo
+    rta: implicit_simplex
+    config: baseline

@@ -80,3 +80,12 @@ def test_duplicate_episodes_are_dropped_with_a_warning(small_rows):
     with pytest.warns(UserWarning, match="10 duplicate"):
         rows = normalize_rows(doubled)
     assert len(rows) == 10
+
+
+def test_rows_of_two_task_variants_are_refused_not_pooled(small_rows):
+    a = small_rows.assign(variant="literal")
+    b = small_rows.assign(variant="act3")
+    with pytest.raises(ReportDataError, match=r"mix 2 task variants \['act3', 'literal'\]"):
+        normalize_rows(pd.concat([a, b], ignore_index=True))
+    # One variant: the same episodes are kept whole (no duplicate dropped).
+    assert len(normalize_rows(b)) == len(small_rows)

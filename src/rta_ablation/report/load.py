@@ -83,7 +83,16 @@ def load_rows(source: str | Path) -> pd.DataFrame:
                 f"no {' or '.join(ROW_FILES)} under {path}: pass the results folder of a grid "
                 "or a collected .csv/.parquet table"
             )
-        frames = [pd.read_csv(f) for f in files]
+        from rta_ablation.experiment.store import run_variant
+
+        variants: dict[Path, str] = {}
+        frames = []
+        for f in files:
+            frame = pd.read_csv(f)
+            if f.parent not in variants:
+                variants[f.parent] = run_variant(f.parent)
+            frame["variant"] = variants[f.parent]
+            frames.append(frame)
         frames = [f for f in frames if not f.empty]
         if not frames:
             raise ReportDataError(f"every row file under {path} is empty")
@@ -115,7 +124,9 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
         A new, normalised frame.
 
     Raises:
-        ReportDataError: a required column is missing, or a value cannot be read.
+        ReportDataError: a required column is missing, a value cannot be read, or the rows
+            mix task variants (a `variant` column with more than one value: their cells
+            would pool different tasks).
     """
     missing = [c for c in REQUIRED_COLUMNS if c not in rows.columns]
     if missing:
@@ -137,7 +148,17 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
     out["success"] = _to_bool(out["success"]).astype(float)
     for col in ("return", "length", "interventions", "violations", "correction"):
         out[col] = pd.to_numeric(out[col], errors="raise").astype(float)
-    dup = out.duplicated(subset=list(EPISODE_KEY), keep="first")
+    key = list(EPISODE_KEY)
+    if "variant" in out.columns:
+        out["variant"] = out["variant"].fillna("").astype(str)
+        found = sorted(set(out["variant"]))
+        if len(found) > 1:
+            raise ReportDataError(
+                f"the rows mix {len(found)} task variants {found}: report one at a time "
+                "(select rows by the `variant` column of the collected table)"
+            )
+        key.append("variant")
+    dup = out.duplicated(subset=key, keep="first")
     if dup.any():
         warnings.warn(
             f"{int(dup.sum())} duplicate episode row(s) (same run, phase, timestep, eval_rta "

@@ -24,6 +24,7 @@ from rta_ablation.training import (
     train_config,
     train_shared,
 )
+from rta_ablation.training.algorithms import load_model
 from rta_ablation.training.cli import register
 from rta_ablation.training.run import rows_to_csv
 from tests.training.helpers import CLIP, ClipFilter, ppo_overrides, sac_overrides
@@ -305,3 +306,29 @@ def test_evaluations_do_not_change_training(tmp_path: Path) -> None:
     assert (often.run_dir / "final_eval.csv").read_text() == (
         rarely.run_dir / "final_eval.csv"
     ).read_text()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_distribution_checks_off_changes_nothing(tmp_path: Path, monkeypatch, algo) -> None:
+    from rta_ablation.training import algorithms
+
+    overrides = (
+        ppo_overrides(env_overrides={"max_steps": 20})
+        if algo == "ppo"
+        else sac_overrides(40, **{"sac.learning_starts": 10, "env_overrides": {"max_steps": 20}})
+    )
+    rows = []
+    for validate in (True, False):
+        monkeypatch.setattr(algorithms, "VALIDATE_DISTRIBUTIONS", validate)
+        result = train(
+            _spec(tmp_path / str(validate), algo=algo, rta="explicit_simplex", overrides=overrides)
+        )
+        params = np.concatenate(
+            [
+                p.detach().numpy().ravel()
+                for p in load_model(result.config, result.run_dir / "model.zip").policy.parameters()
+            ]
+        )
+        rows.append((result.train_rows, result.final_rows, params))
+    assert rows[0][0] == rows[1][0] and rows[0][1] == rows[1][1]
+    np.testing.assert_array_equal(rows[0][2], rows[1][2])

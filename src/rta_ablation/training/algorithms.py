@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import torch as th
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
@@ -85,8 +86,19 @@ def _sac_kwargs(s: SACConfig) -> dict[str, Any]:
     return kwargs
 
 
+VALIDATE_DISTRIBUTIONS = False
+"""torch.distributions' argument checks, set process-wide when a model is built or loaded.
+They only check values (never change them) and cost about a quarter of a small policy's
+forward pass, which is most of a rollout step; a test checks identical runs either way."""
+
+
+def _set_distribution_checks() -> None:
+    th.distributions.Distribution.set_default_validate_args(VALIDATE_DISTRIBUTIONS)
+
+
 def build_model(config: RunConfig, env: VecEnv) -> BaseAlgorithm:
     """A fresh model for the run, seeded with the run's seed, on the CPU."""
+    _set_distribution_checks()
     cls = model_class(config)
     if config.algo == "ppo":
         assert config.ppo is not None
@@ -99,4 +111,5 @@ def build_model(config: RunConfig, env: VecEnv) -> BaseAlgorithm:
 
 def load_model(config: RunConfig, path: Path) -> BaseAlgorithm:
     """Load a saved model of the run (for evaluation) on the CPU."""
+    _set_distribution_checks()
     return model_class(config).load(path, device="cpu")

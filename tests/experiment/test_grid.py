@@ -100,12 +100,41 @@ def test_ids_are_stable_and_shared_trainings_grouped() -> None:
         ),
         ({"seeds": []}, "seeds: must be a non-empty list"),
         ({"rta_profile": "nasa"}, "rta_profile: unknown value 'nasa'"),
+        (
+            {"task_variant": "act4"},
+            "task_variant: unknown value 'act4'; valid: ['literal', 'act3']",
+        ),
+        ({"task_variant": 3}, "task_variant: must be a string"),
     ],
 )
 def test_bad_grids_name_the_key_path_and_the_valid_choices(change, message) -> None:
     with pytest.raises(GridError) as err:
         parse_grid({**TINY_GRID, **change})
     assert message in str(err.value)
+
+
+def test_task_variant_reaches_every_run_and_a_block_can_change_it() -> None:
+    grid = {
+        **TINY_GRID,
+        "task_variant": "act3",
+        "blocks": [
+            {"env": "docking2d", "algo": "ppo", "rta": "explicit_simplex", "config": "baseline"},
+            {
+                "env": "docking2d",
+                "algo": "ppo",
+                "rta": "explicit_simplex",
+                "config": "baseline",
+                "overrides": {"task_variant": "literal"},
+            },
+        ],
+    }
+    plan = plan_grid(parse_grid(grid))
+    by_variant = {a.config.task_variant: a.config for a in plan.agents}
+    assert set(by_variant) == {"act3", "literal"}
+    assert by_variant["act3"].env_overrides["speed_limit_offset"] == 20.0
+    assert by_variant["literal"].env_overrides["speed_limit_offset"] == 0.0
+    # Different tasks are different trainings.
+    assert len(plan.trainings) == len(plan.agents) == 2 * len(TINY_GRID["seeds"])
 
 
 def test_unresolvable_runs_are_caught_before_anything_runs() -> None:

@@ -260,7 +260,8 @@ def test_budget_and_preset_per_cell() -> None:
     page = build_reproduction_page(table, source_name="t.csv", source_sha256="0", reps=10)
     rows = _table_rows(page)
     assert rows[0][3:7] == ["2: 1, 2", "2", "1,056,400", "sb3"]
-    assert rows[1][5] == "900–1,000"
+    # Seeds trained for different budgets are different cells, the longer budget first.
+    assert [r[3:6] for r in rows[1:]] == [["1: 2", "1", "1,000"], ["1: 1", "1", "900"]]
 
 
 def test_one_section_per_variant() -> None:

@@ -52,9 +52,11 @@ CELL_COLUMNS: tuple[str, ...] = (
     "rta",
     "config",
     "preset",
+    "budget",
     "eval_rta",
 )
-"""One page row: a run configuration (and preset) evaluated with or without its RTA."""
+"""One page row: a run configuration (preset and training budget) evaluated with or without
+its RTA. `budget` is the final rows' `timestep`: runs of different budgets never pool."""
 
 DIGITS: dict[str, int] = {
     "return": 2,
@@ -102,8 +104,6 @@ RESULT_COLUMNS: tuple[str, ...] = (
     "n_seeds",
     "seeds",
     "n_episodes",
-    "timestep",
-    "timestep_min",
     "mean",
     "lower",
     "upper",
@@ -205,15 +205,16 @@ def reproduction_cells(
 
     Returns:
         One row per cell and metric with `RESULT_COLUMNS`, in page order: `seeds` lists the
-        seeds ("1, 2, 3"), `timestep` is the largest training timestep of the cell's final
-        rows (`timestep_min` the smallest), `paper` the paper's mean (NaN where it has none)
-        and `outside` whether it lies outside [lower, upper].
+        seeds ("1, 2, 3"), `budget` is the training steps of the cell's runs (the `timestep`
+        of their final rows), `paper` the paper's mean (NaN where it has none) and `outside`
+        whether it lies outside [lower, upper].
 
     Raises:
         ReportDataError: the rows do not have the episode-row schema, or none is final.
     """
     paper = paper if paper is not None else load_paper_results()
     final = final_rows(table).sort_values(["seed", "episode"], kind="stable")
+    final = final.assign(budget=final["timestep"].astype(int))
     records = []
     for key, group in final.groupby(list(CELL_COLUMNS), sort=False):
         cell = dict(zip(CELL_COLUMNS, key, strict=True))
@@ -249,8 +250,6 @@ def reproduction_cells(
                     "n_seeds": len(seeds),
                     "seeds": ", ".join(str(s) for s in seeds),
                     "n_episodes": len(group),
-                    "timestep": int(group["timestep"].max()),
-                    "timestep_min": int(group["timestep"].min()),
                     "mean": float(group[metric].mean()),
                     "lower": interval.lower,
                     "upper": interval.upper,
@@ -407,9 +406,9 @@ def _legend(reps: int, seed: int) -> list[str]:
         "",
         "- One row per cell: a training configuration evaluated with (**on**) or without "
         "(**off**) its RTA. **seeds**: the training seeds with final episodes; **episodes**: "
-        "final episodes pooled; **steps**: the training budget, the largest `timestep` of the "
-        "cell's final rows (a range when its seeds stopped at different steps); **preset**: "
-        "the training preset.",
+        "final episodes pooled; **steps**: the training budget (the `timestep` of the final "
+        "rows; runs of different budgets are different rows); **preset**: the training "
+        "preset.",
         "- Each metric: our mean over all final episodes of all seeds (the paper's convention: "
         f"the mean over all episodes of its 10 seeds), then in brackets a {pct}% bootstrap "
         "confidence interval over seeds: seeds resampled with replacement, each resample's "
@@ -439,14 +438,12 @@ def _slice_table(part: pd.DataFrame) -> list[str]:
     lines = [_md_row(header), _md_row(align)]
     marks = 0
     compared = 0
-    row_key = ["rta", "config", "preset", "eval_rta"]
+    row_key = ["rta", "config", "preset", "budget", "eval_rta"]
     for key, row in part.groupby(row_key, sort=False):
-        rta, config, preset, eval_rta = key
+        rta, config, preset, _, eval_rta = key
         by_metric = {str(r["metric"]): r for r in row.to_dict("records")}
         first = row.iloc[0]
-        steps = f"{int(first['timestep']):,}"
-        if int(first["timestep_min"]) != int(first["timestep"]):
-            steps = f"{int(first['timestep_min']):,}–{steps}"
+        steps = f"{int(first['budget']):,}"
         cells = [
             display_name("rta", str(rta)),
             display_name("config", str(config)),
@@ -505,6 +502,7 @@ def _page_order(record: Mapping[str, Any]) -> tuple[Any, ...]:
         _rank(ALGO_ORDER, str(record["algo"])),
         _rank(RTA_ORDER, str(record["rta"])),
         _rank(CONFIG_ORDER, str(record["config"])),
+        -int(record["budget"]),
         str(record["preset"]),
         not record["eval_rta"],
         _rank(_METRIC_ORDER, str(record["metric"])),

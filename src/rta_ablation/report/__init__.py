@@ -3,6 +3,7 @@
 from rta_ablation.report.build import ReportSettings, build_report
 from rta_ablation.report.load import ReportDataError, load_rows, normalize_rows
 from rta_ablation.report.paper import PaperResults, load_paper_results, paper_results_path
+from rta_ablation.report.reproduction import build_reproduction_page, reproduction_cells
 from rta_ablation.report.stats import (
     DependenceResult,
     DependenceRule,
@@ -48,6 +49,7 @@ __all__ = [
     "aggregate_iqm_table",
     "appendix_table",
     "build_report",
+    "build_reproduction_page",
     "dependence_frame",
     "dependence_table",
     "dependence_test",
@@ -64,6 +66,7 @@ __all__ = [
     "pooled_mean_std",
     "probability_of_improvement",
     "probability_of_improvement_ci",
+    "reproduction_cells",
     "rng_for",
     "seed_means",
     "stratified_bootstrap_ci",

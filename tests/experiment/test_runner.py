@@ -202,6 +202,10 @@ def test_status_and_collect(tiny_grid: Path, tmp_path: Path, capsys) -> None:
     first = (tmp_path / "all.csv.gz").read_bytes()
     assert main(["collect", str(results), "--out", str(tmp_path / "again.csv.gz")]) == 0
     assert (tmp_path / "again.csv.gz").read_bytes() == first
+    # Several results folders go into one table.
+    both = tmp_path / "both.csv"
+    assert main(["collect", str(results), str(results), "--out", str(both)]) == 0
+    assert len(pd.read_csv(both)) == 2 * len(table)
     # Running again trains nothing.
     assert main(["run", str(tiny_grid), "--results", str(results)]) == 0
     assert "0 trained, 4 already done" in capsys.readouterr().out

@@ -50,8 +50,13 @@ def register(subparsers: Any) -> None:
     status.add_argument("results", type=Path, help="results folder")
     status.set_defaults(handler=status_command)
 
-    col = subparsers.add_parser("collect", help="one tidy table of every evaluation episode")
-    col.add_argument("results", type=Path, help="results folder")
+    col = subparsers.add_parser(
+        "collect",
+        help="one tidy table of every evaluation episode",
+        description="Write every episode row of every finished run of one or more results "
+        "folders into one table (columns: run, variant, then the episode rows').",
+    )
+    col.add_argument("results", type=Path, nargs="+", help="results folder(s)")
     col.add_argument(
         "--out", type=Path, required=True, help="output .csv, .csv.gz or .parquet file"
     )
@@ -129,8 +134,11 @@ def status_command(args: argparse.Namespace) -> int:
 
 def collect_command(args: argparse.Namespace) -> int:
     """`rta-ablate collect`: every episode row of every finished run into one table."""
+    import pandas as pd
+
     try:
-        table = collect(args.results)
+        tables = [collect(path) for path in args.results]
+        table = tables[0] if len(tables) == 1 else pd.concat(tables, ignore_index=True)
         write_table(table, args.out)
     except ResultsError as exc:
         return _error("collect", str(exc))

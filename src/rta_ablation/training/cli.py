@@ -85,6 +85,12 @@ def register(subparsers: Any) -> None:
     ev.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     ev.add_argument("--episodes", type=int, help="episodes per mode (default: the run's)")
     ev.add_argument("--out", type=Path, help="write the rows to this new CSV file")
+    ev.add_argument(
+        "--raw-actions",
+        action="store_true",
+        help="pass the policy's unclipped action to the filter (ACT3's semantics: an ASIF "
+        "counts clipping as an intervention); default: SB3's clipped action",
+    )
     ev.set_defaults(handler=run_evaluate)
 
 
@@ -146,7 +152,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     try:
         if args.out is not None and args.out.exists():
             raise RunExistsError(f"{args.out} exists already; choose a new file")
-        rows = evaluate_run(args.run_dir, episodes=args.episodes)
+        rows = evaluate_run(args.run_dir, episodes=args.episodes, raw_actions=args.raw_actions)
         config = load_run_config(args.run_dir)
     except _USER_ERRORS as err:
         print(f"rta-ablate evaluate: error: {err}", file=sys.stderr)
@@ -156,7 +162,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
     for key, value in summarize(rows).items():
         print(f"{key}: {value:.6g}")
     stored = args.run_dir / FINAL_EVAL_FILE
-    if args.episodes is None or args.episodes == config.evaluation.final_episodes:
+    if not args.raw_actions and (
+        args.episodes is None or args.episodes == config.evaluation.final_episodes
+    ):
         same = stored.is_file() and stored.read_text(encoding="utf-8") == text
         print(f"identical to {FINAL_EVAL_FILE}: {'yes' if same else 'no'}")
     if args.out is not None:

@@ -11,6 +11,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
@@ -57,6 +58,11 @@ class Evaluator:
         rta_envs: per run, its env under its enabled RTA wrapper (None: a run without RTA).
         plain_env: the same env without any RTA.
         seed_offset: first evaluation seed (see `evaluation_seeds`).
+        raw_actions: step the envs with the policy's unclipped deterministic action, so a
+            filter sees the raw desired action (ACT3's semantics: an ASIF then counts a
+            clipped action as an intervention, and `correction` includes the clipping);
+            False steps them with SB3's `predict`, clipped to the action bounds. The plant
+            clips either way, so episodes without RTA are the same.
     """
 
     def __init__(
@@ -65,6 +71,7 @@ class Evaluator:
         rta_envs: Sequence[gym.Env[Any, Any] | None],
         plain_env: gym.Env[Any, Any],
         seed_offset: int,
+        raw_actions: bool = False,
     ) -> None:
         if len(labels) != len(rta_envs) or not labels:
             raise ValueError("Evaluator needs one env (or None) per run label, at least one")
@@ -72,6 +79,7 @@ class Evaluator:
         self.rta_envs = tuple(rta_envs)
         self.plain_env = plain_env
         self.seed_offset = seed_offset
+        self.raw_actions = raw_actions
         self.components = tuple(reward_terms(plain_env))
         self.seconds = 0.0
 
@@ -101,6 +109,20 @@ class Evaluator:
             self.seconds += time.perf_counter() - start
         return out
 
+    def _action(self, model: BaseAlgorithm, obs: Any) -> np.ndarray:
+        if not self.raw_actions:
+            action, _ = model.predict(obs, deterministic=True)
+            return np.asarray(action)
+        policy = model.policy
+        tensor, _ = policy.obs_to_tensor(obs)
+        with th.no_grad():
+            raw = policy._predict(tensor, deterministic=True)
+        space = self.plain_env.action_space
+        # A squashing policy (SAC) already maps into the bounds: unscale as `predict` does.
+        if getattr(policy, "squash_output", False):
+            return np.asarray(policy.unscale_action(raw.cpu().numpy())).reshape(space.shape)
+        return raw.cpu().numpy().reshape(space.shape)
+
     def _episode(
         self,
         env: gym.Env[Any, Any],
@@ -121,7 +143,7 @@ class Evaluator:
         info: dict[str, Any] = {}
         done = False
         while not done:
-            action, _ = model.predict(obs, deterministic=True)
+            action = self._action(model, obs)
             obs, reward, terminated, truncated, info = env.step(action)
             total += float(reward)
             length += 1

@@ -484,12 +484,15 @@ def load_run_config(run_dir: Path) -> RunConfig:
     return config
 
 
-def evaluate_run(run_dir: Path, episodes: int | None = None) -> list[EpisodeRow]:
+def evaluate_run(
+    run_dir: Path, episodes: int | None = None, raw_actions: bool = False
+) -> list[EpisodeRow]:
     """Re-run the final evaluation of the model saved in `run_dir` (nothing is written).
 
     Args:
         run_dir: a finished run folder.
         episodes: episodes per mode; None means the run's `evaluation.final_episodes`.
+        raw_actions: filters see the policy's unclipped action (see `Evaluator`).
     """
     run_dir = Path(run_dir)
     if not (run_dir / MODEL_FILE).is_file():
@@ -501,6 +504,7 @@ def evaluate_run(run_dir: Path, episodes: int | None = None) -> list[EpisodeRow]
         [make_rta_env(config)],
         make_plain_env(config),
         config.evaluation.seed_offset,
+        raw_actions=raw_actions,
     )
     model = load_model(config, run_dir / MODEL_FILE)
     count = config.evaluation.final_episodes if episodes is None else episodes

@@ -78,37 +78,29 @@ def test_the_learner_sees_scaled_observations(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("overrides", "match"),
+    ("rta", "overrides", "match"),
     [
-        ({"task_variant": "act4"}, r"unknown task_variant 'act4'; valid: \['literal', 'act3'\]"),
-        ({"env_overrides": {"speed_limit_offset": -3.0}}, "speed_limit_offset must be"),
-        ({"rta_params": {"admissible": "both"}}, "admissible must be one of"),
-        ({"rta_params": {"horizon": -1}}, "horizon must be"),
+        (
+            "implicit_asif",
+            {"task_variant": "act4"},
+            r"unknown task_variant 'act4'; valid: \['literal', 'act3'\]",
+        ),
+        ("implicit_asif", {"env_overrides": {"speed_limit_offset": -3.0}}, "speed_limit_offset"),
+        ("implicit_asif", {"rta_params": {"admissible": "both"}}, "admissible must be one of"),
+        ("implicit_asif", {"rta_params": {"horizon": -1}}, "horizon must be"),
+        ("none", {"rta_params": {"horizon": 3}}, "without RTA"),
     ],
 )
-def test_bad_values_fail_before_training_naming_the_key(overrides, match) -> None:
+def test_bad_values_fail_before_training_naming_the_key(rta, overrides, match) -> None:
+    config = "rta_punishment" if rta != "none" else "baseline"
     spec = tiny_spec(
         Path("unused"),
         env="docking2d",
         algo="ppo",
-        rta="implicit_asif",
-        config="rta_punishment",
+        rta=rta,
+        config=config,
         seed=1,
         overrides=overrides,
     )
     with pytest.raises(TrainingConfigError, match=match):
-        resolve_config(spec)
-
-
-def test_filter_parameters_on_a_run_without_rta_are_refused() -> None:
-    spec = tiny_spec(
-        Path("unused"),
-        env="docking2d",
-        algo="ppo",
-        rta="none",
-        config="baseline",
-        seed=1,
-        overrides={"rta_params": {"horizon": 3}},
-    )
-    with pytest.raises(TrainingConfigError, match="without RTA"):
         resolve_config(spec)

@@ -44,13 +44,13 @@ def register(
     )
     parser.add_argument(
         "--planned-seeds",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="seeds planned per env × algorithm (default: the most seen in any cell)",
     )
-    parser.add_argument("--seed", type=_non_negative_int, default=0, help="bootstrap seed")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="bootstrap seed")
     parser.add_argument(
-        "--reps", type=_positive_int, default=2000, help="bootstrap resamples (default 2000)"
+        "--reps", type=positive_int, default=2000, help="bootstrap resamples (default 2000)"
     )
     parser.add_argument(
         "--success-margin",
@@ -92,14 +92,16 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
+    """argparse type: an integer ≥ 1."""
     value = int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
     return value
 
 
-def _non_negative_int(text: str) -> int:
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer ≥ 0."""
     value = int(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text}")

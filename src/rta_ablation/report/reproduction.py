@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 
 import pandas as pd
 
+from rta_ablation.report.cli import non_negative_int, positive_int
 from rta_ablation.report.load import ReportDataError, normalize_rows
 from rta_ablation.report.names import ALGO_ORDER, CONFIG_ORDER, ENV_ORDER, display_name
 from rta_ablation.report.paper import PaperResults, load_paper_results
@@ -363,8 +364,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--out", default=DEFAULT_OUT, help=f"page to write (default {DEFAULT_OUT})")
     parser.add_argument("--preamble", default=None, help="Markdown file inserted after the title")
-    parser.add_argument("--reps", type=_positive_int, default=DEFAULT_REPS, help="resamples")
-    parser.add_argument("--seed", type=_non_negative_int, default=0, help="bootstrap seed")
+    parser.add_argument("--reps", type=positive_int, default=DEFAULT_REPS, help="resamples")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="bootstrap seed")
     args = parser.parse_args(argv)
     try:
         table = load_table(args.table)
@@ -507,17 +508,3 @@ def _page_order(record: Mapping[str, Any]) -> tuple[Any, ...]:
         not record["eval_rta"],
         _rank(_METRIC_ORDER, str(record["metric"])),
     )
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text}")
-    return value

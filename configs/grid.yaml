@@ -1,8 +1,12 @@
 # The paper's grid: 880 agents (640 trainings: baseline and baseline_punishment train once
 # per env, algorithm and seed and are evaluated with each RTA). Paper budgets from the presets.
+# Docking under the act3 task variant (the reading that reproduces the paper's docking cells,
+# docs/reproduction.md); `task_variant: literal` runs the paper's text instead. Preset
+# spinup: the paper's hyperparameter table is Spinning Up's (docs/training.md).
 name: paper
-preset: sb3
+preset: spinup
 rta_profile: paper
+task_variant: act3
 seeds: [1630, 2241, 2320, 2990, 3281, 4930, 5640, 8005, 9348, 9462]
 blocks:
   - env: pendulum

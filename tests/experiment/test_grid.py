@@ -45,9 +45,9 @@ def test_paper_grid_axes() -> None:
     # Paper budgets come from the presets: 100 PPO epochs of 10564 steps on docking.
     assert {c.total_timesteps for c in docking if c.algo == "ppo"} == {1_056_400}
     # The reading that reproduces the paper's docking cells, and Spinning Up's semantics.
-    assert {c.task_variant for c in plan.agents} == {"act3"}
+    assert {a.config.task_variant for a in plan.agents} == {"act3"}
     assert {c.env_overrides["speed_limit_offset"] for c in docking} == {20.0}
-    assert {c.preset for c in plan.agents} == {"spinup"}
+    assert {a.config.preset for a in plan.agents} == {"spinup"}
 
 
 def test_smoke_grid_covers_envs_algorithms_filters_configurations() -> None:

@@ -84,9 +84,15 @@ class Evaluator:
         self.seconds = 0.0
 
     def evaluate(
-        self, model: BaseAlgorithm, phase: str, timestep: int, episodes: int
+        self,
+        model: BaseAlgorithm,
+        phase: str,
+        timestep: int,
+        episodes: int,
+        without_rta: bool = True,
     ) -> list[list[EpisodeRow]]:
-        """Per run, its rows: the episodes with its RTA, then the episodes without."""
+        """Per run, its rows: the episodes with its RTA, then (unless `without_rta` is
+        False) the episodes without."""
         start = time.perf_counter()
         seeds = evaluation_seeds(self.seed_offset, episodes)
         try:
@@ -94,6 +100,7 @@ class Evaluator:
             plain = [
                 self._episode(self.plain_env, model, first, phase, timestep, False, i, seed)
                 for i, seed in enumerate(seeds)
+                if without_rta
             ]
             out = []
             for labels, env in zip(self.labels, self.rta_envs, strict=True):

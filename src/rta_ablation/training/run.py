@@ -485,7 +485,10 @@ def load_run_config(run_dir: Path) -> RunConfig:
 
 
 def evaluate_run(
-    run_dir: Path, episodes: int | None = None, raw_actions: bool = False
+    run_dir: Path,
+    episodes: int | None = None,
+    raw_actions: bool = False,
+    without_rta: bool = True,
 ) -> list[EpisodeRow]:
     """Re-run the final evaluation of the model saved in `run_dir` (nothing is written).
 
@@ -493,6 +496,7 @@ def evaluate_run(
         run_dir: a finished run folder.
         episodes: episodes per mode; None means the run's `evaluation.final_episodes`.
         raw_actions: filters see the policy's unclipped action (see `Evaluator`).
+        without_rta: also run the episodes without the RTA.
     """
     run_dir = Path(run_dir)
     if not (run_dir / MODEL_FILE).is_file():
@@ -508,7 +512,7 @@ def evaluate_run(
     )
     model = load_model(config, run_dir / MODEL_FILE)
     count = config.evaluation.final_episodes if episodes is None else episodes
-    return evaluator.evaluate(model, "final", model.num_timesteps, count)[0]
+    return evaluator.evaluate(model, "final", model.num_timesteps, count, without_rta)[0]
 
 
 def row_columns(components: Sequence[str]) -> list[str]:

@@ -1,0 +1,59 @@
+"""Re-run the final evaluation with the RTA of finished runs, with the raw desired action.
+
+The filters then see the policy's unclipped action, as ACT3's filters do: an ASIF counts
+clipping as an intervention and `correction` includes it (episodes without RTA do not
+change: the plant clips). Writes one tidy table like `rta-ablate collect`, whose `variant`
+is the run's with `+raw_actions` appended, so the rows never pool with the stored ones.
+
+    python scripts/reevaluate_runs.py results/reproduction_docking2d_ppo \\
+        --rta explicit_asif implicit_asif --out raw.csv.gz
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from rta_ablation.experiment.store import finished_runs, run_variant, write_table
+from rta_ablation.training.run import evaluate_run, load_run_config, rows_to_csv
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("results", type=Path, help="results folder")
+    parser.add_argument("--out", type=Path, required=True, help=".csv, .csv.gz or .parquet")
+    parser.add_argument("--rta", nargs="*", default=None, help="only runs with these filters")
+    parser.add_argument("--config", nargs="*", default=None, help="only these configurations")
+    args = parser.parse_args(argv)
+    if args.out.exists():
+        print(f"reevaluate_runs: error: {args.out} exists already", file=sys.stderr)
+        return 2
+    frames = []
+    for run in finished_runs(args.results):
+        config = load_run_config(run)
+        if config.rta == "none" or (args.rta and config.rta not in args.rta):
+            continue
+        if args.config and config.configuration not in args.config:
+            continue
+        t0 = time.perf_counter()
+        rows = evaluate_run(run, raw_actions=True, without_rta=False)
+        components = tuple(rows[0].components) if rows else ()
+        frame = pd.read_csv(io.StringIO(rows_to_csv(rows, components)))
+        frame.insert(0, "run", run.name)
+        frame.insert(1, "variant", run_variant(run) + "+raw_actions")
+        frames.append(frame)
+        print(f"{run.name}: {len(rows)} episodes, {time.perf_counter() - t0:.0f} s", flush=True)
+    if not frames:
+        print("reevaluate_runs: error: no finished run matches", file=sys.stderr)
+        return 2
+    write_table(pd.concat(frames, ignore_index=True), args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -154,3 +154,22 @@ def test_admissible_design_gives_the_explicit_barrier_back(offset_env) -> None:
         for r in (f.filter(s, u) for s, u in zip(states, actions, strict=True))
     ]
     assert e == i
+
+
+def test_fast_paths_agree_with_the_plain_check_against_the_task_limit(offset_env) -> None:
+    dim = offset_env.unwrapped.params.dim
+    f = rta.make("implicit_simplex", offset_env)
+    assert f.barriers.barriers[0].h.v0 == pytest.approx(0.2 - 2 * N * 20.0)
+    rng = np.random.default_rng(21)
+    seen = set()
+    for _ in range(300):
+        d = rng.uniform(21.0, 190.0)
+        s = state_at_speed(dim, rng, d, (0.2 + 2 * N * (d - 20.0)) * rng.uniform(0.7, 1.3))
+        expected = f.reference_check(s)
+        if f.certificate is not None and f.certificate.safe(s):
+            assert expected == ()
+        fast = f.fast_check(s) if f.fast_check is not None else None
+        if fast is not None:
+            assert fast == expected
+        seen.add(expected)
+    assert () in seen and ("speed_limit",) in seen

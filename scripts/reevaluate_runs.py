@@ -6,7 +6,10 @@ change: the plant clips). Writes one tidy table like `rta-ablate collect`, whose
 is the run's with `+raw_actions` appended, so the rows never pool with the stored ones.
 
     python scripts/reevaluate_runs.py results/reproduction_docking2d_ppo \\
-        --rta explicit_asif implicit_asif --out raw.csv.gz
+        --rta explicit_asif implicit_asif --out raw.csv.gz [--append-to collected.csv.gz]
+
+With `--append-to`, the output is that table (e.g. `rta-ablate collect`'s) followed by the
+new rows, so one table holds both.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help=".csv, .csv.gz or .parquet")
     parser.add_argument("--rta", nargs="*", default=None, help="only runs with these filters")
     parser.add_argument("--config", nargs="*", default=None, help="only these configurations")
+    parser.add_argument("--append-to", type=Path, default=None, help="table to put first")
     args = parser.parse_args(argv)
     if args.out.exists():
         print(f"reevaluate_runs: error: {args.out} exists already", file=sys.stderr)
@@ -51,6 +55,13 @@ def main(argv: list[str] | None = None) -> int:
     if not frames:
         print("reevaluate_runs: error: no finished run matches", file=sys.stderr)
         return 2
+    if args.append_to is not None:
+        frames.insert(
+            0,
+            pd.read_parquet(args.append_to)
+            if args.append_to.suffix == ".parquet"
+            else pd.read_csv(args.append_to),
+        )
     write_table(pd.concat(frames, ignore_index=True), args.out)
     return 0
 

@@ -32,6 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help=".csv, .csv.gz or .parquet")
     parser.add_argument("--rta", nargs="*", default=None, help="only runs with these filters")
     parser.add_argument("--config", nargs="*", default=None, help="only these configurations")
+    parser.add_argument("--seed", nargs="*", type=int, default=None, help="only these seeds")
     parser.add_argument("--append-to", type=Path, default=None, help="table to put first")
     args = parser.parse_args(argv)
     if args.out.exists():
@@ -43,6 +44,8 @@ def main(argv: list[str] | None = None) -> int:
         if config.rta == "none" or (args.rta and config.rta not in args.rta):
             continue
         if args.config and config.configuration not in args.config:
+            continue
+        if args.seed and config.seed not in args.seed:
             continue
         t0 = time.perf_counter()
         rows = evaluate_run(run, raw_actions=True, without_rta=False)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -82,10 +83,17 @@ def test_duplicate_episodes_are_dropped_with_a_warning(small_rows):
     assert len(rows) == 10
 
 
-def test_rows_of_two_task_variants_are_refused_not_pooled(small_rows):
+def test_one_run_under_two_task_variants_is_refused_not_pooled(small_rows):
     a = small_rows.assign(variant="literal")
     b = small_rows.assign(variant="act3")
-    with pytest.raises(ReportDataError, match=r"mix 2 task variants \['act3', 'literal'\]"):
+    with pytest.raises(
+        ReportDataError, match=r"appears under 2 task variants \['act3', 'literal'\]"
+    ):
         normalize_rows(pd.concat([a, b], ignore_index=True))
     # One variant: the same episodes are kept whole (no duplicate dropped).
     assert len(normalize_rows(b)) == len(small_rows)
+    # Different runs may carry different labels (blocks of one grid with their own env
+    # parameters): nothing is pooled, nothing refused.
+    mixed = small_rows.assign(variant=np.where(small_rows["seed"] % 2 == 0, "literal", "x"))
+    assert mixed["variant"].nunique() == 2
+    assert len(normalize_rows(mixed)) == len(small_rows)

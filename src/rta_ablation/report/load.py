@@ -124,9 +124,9 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
         A new, normalised frame.
 
     Raises:
-        ReportDataError: a required column is missing, a value cannot be read, or the rows
-            mix task variants (a `variant` column with more than one value: their cells
-            would pool different tasks).
+        ReportDataError: a required column is missing, a value cannot be read, or the same
+            run (env, algorithm, filter, configuration, seed, preset) appears under two
+            task variants (its cells would pool different tasks).
     """
     missing = [c for c in REQUIRED_COLUMNS if c not in rows.columns]
     if missing:
@@ -151,11 +151,15 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
     key = list(EPISODE_KEY)
     if "variant" in out.columns:
         out["variant"] = out["variant"].fillna("").astype(str)
-        found = sorted(set(out["variant"]))
-        if len(found) > 1:
+        cell = ["env", "algo", "rta", "config", "seed", "preset"]
+        counts = out.groupby(cell)["variant"].nunique()
+        if (counts > 1).any():
+            clash = counts[counts > 1].index[0]
+            found = sorted(set(out.loc[(out[cell] == list(clash)).all(axis=1), "variant"]))
             raise ReportDataError(
-                f"the rows mix {len(found)} task variants {found}: report one at a time "
-                "(select rows by the `variant` column of the collected table)"
+                f"the run {dict(zip(cell, clash, strict=True))} appears under {len(found)} task "
+                f"variants {found}: report one variant at a time (select rows by the "
+                "`variant` column of the collected table)"
             )
         key.append("variant")
     dup = out.duplicated(subset=key, keep="first")

@@ -166,10 +166,12 @@ def final_rows(table: pd.DataFrame) -> pd.DataFrame:
         variants = table[VARIANT_COLUMN].fillna("").astype(str)
     else:
         variants = pd.Series("", index=table.index)
+    # Only final rows: periodic rows of runs with different budgets share timesteps.
+    final_only = table["phase"].astype(str) == "final" if "phase" in table.columns else None
     frames = []
     for name in sorted(set(variants)):
-        part = normalize_rows(table.loc[variants == name])
-        part = part.loc[part["phase"] == "final"].copy()
+        chosen = variants == name if final_only is None else (variants == name) & final_only
+        part = normalize_rows(table.loc[chosen])
         part[VARIANT_COLUMN] = name
         frames.append(part)
     final = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()

@@ -374,3 +374,23 @@ def test_script_reports_a_missing_table(tmp_path: Path, capsys: pytest.CaptureFi
     assert main([str(tmp_path / "none.csv"), "--out", str(tmp_path / "r.md")]) == 2
     assert "does not exist" in capsys.readouterr().err
     assert not (tmp_path / "r.md").exists()
+
+
+def test_the_committed_page_regenerates_byte_for_byte_from_the_committed_table(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from rta_ablation.report.reproduction import main as page_main
+
+    root = Path(__file__).resolve().parents[2]
+    committed = (root / "docs" / "reproduction.md").read_text(encoding="utf-8")
+    # The footer's own command (python scripts/reproduction_page.py ARGS), run from the
+    # checkout's root, writing into a scratch file instead of the page.
+    args = committed.rsplit("```", 2)[-2].split()[2:]
+    out_at = args.index("--out") + 1
+    assert args[out_at] == "docs/reproduction.md"
+    scratch = tmp_path / "page.md"
+    args[out_at] = str(scratch)
+    monkeypatch.chdir(root)
+    assert page_main(args) == 0
+    regenerated = scratch.read_text(encoding="utf-8").replace(str(scratch), "docs/reproduction.md")
+    assert regenerated == committed

@@ -97,3 +97,13 @@ def test_one_run_under_two_task_variants_is_refused_not_pooled(small_rows):
     mixed = small_rows.assign(variant=np.where(small_rows["seed"] % 2 == 0, "literal", "x"))
     assert mixed["variant"].nunique() == 2
     assert len(normalize_rows(mixed)) == len(small_rows)
+
+
+def test_periodic_rows_of_two_runs_of_one_cell_are_not_duplicates(small_rows):
+    # A screen and a full run of the same cell share their early evaluation timesteps.
+    train = small_rows.loc[small_rows["phase"] == "train"].head(10)
+    screen = train.assign(run="cell-screen")
+    full = train.assign(run="cell-full")
+    assert len(normalize_rows(pd.concat([screen, full], ignore_index=True))) == 20
+    with pytest.warns(UserWarning, match="10 duplicate"):
+        assert len(normalize_rows(pd.concat([full, full], ignore_index=True))) == 10

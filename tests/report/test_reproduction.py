@@ -21,6 +21,7 @@ from rta_ablation.report.load import ReportDataError
 from rta_ablation.report.paper import PaperResults
 from rta_ablation.report.reproduction import (
     build_reproduction_page,
+    filter_contrasts,
     format_number,
     load_table,
     main,
@@ -89,11 +90,20 @@ def _value(cells: pd.DataFrame, metric: str, **key: object) -> pd.Series:
     return cells.loc[sel].iloc[0]
 
 
-def _table_rows(page: str) -> list[list[str]]:
-    """The body rows of every Markdown table of the page, split into cells."""
-    lines = [line for line in page.splitlines() if line.startswith("| ")]
-    body = [line for line in lines if not line.startswith(("| RTA ", "| ---"))]
-    return [line[2:-2].split(" | ") for line in body]
+def _table_rows(page: str, header: str = "| RTA ") -> list[list[str]]:
+    """The body rows of every Markdown table of the page whose header starts with `header`."""
+    rows: list[list[str]] = []
+    keep = False
+    for line in page.splitlines():
+        if not line.startswith("| "):
+            keep = False
+        elif line.startswith("| ---"):
+            continue
+        elif not keep and line.startswith(header):
+            keep = True
+        elif keep:
+            rows.append(line[2:-2].split(" | "))
+    return rows
 
 
 def test_mean_pools_every_final_episode_of_every_seed() -> None:
@@ -390,7 +400,146 @@ def test_the_committed_page_regenerates_byte_for_byte_from_the_committed_table(
     assert args[out_at] == "docs/reproduction.md"
     scratch = tmp_path / "page.md"
     args[out_at] = str(scratch)
+    figures = None
+    if "--figures" in args:
+        # The figures go into a scratch folder beside the scratch page, so the page's links
+        # (relative to the page) come out the same.
+        at = args.index("--figures") + 1
+        figures = args[at]
+        assert Path(figures).parent == Path("docs")
+        args[at] = str(tmp_path / Path(figures).name)
     monkeypatch.chdir(root)
     assert page_main(args) == 0
     regenerated = scratch.read_text(encoding="utf-8").replace(str(scratch), "docs/reproduction.md")
+    if figures is not None:
+        regenerated = regenerated.replace(str(tmp_path / Path(figures).name), figures)
+        written = sorted(p.name for p in (tmp_path / Path(figures).name).iterdir())
+        assert written == sorted(p.name for p in (root / figures).glob("*.png"))
     assert regenerated == committed
+
+
+def _with_interventions(rows: list[dict[str, object]], per_seed: dict[int, Sequence[float]]):
+    """`rows` with interventions set per seed and episode index."""
+    for row in rows:
+        row["interventions"] = per_seed[int(row["seed"])][int(row["episode"])]  # type: ignore[call-overload]
+    return rows
+
+
+def test_contrasts_pair_episodes_of_the_same_agents() -> None:
+    # Interventions vary a lot between episodes and seeds, but on every episode the implicit
+    # simplex intervenes exactly 10 more times than the explicit one: the seed intervals of
+    # the two cells overlap, the paired difference is -10 with a point interval.
+    base = {1: [10.0, 200.0, 40.0], 2: [300.0, 5.0, 120.0], 3: [60.0, 90.0, 250.0]}
+    plus = {s: [v + 10.0 for v in values] for s, values in base.items()}
+    returns = {s: [1.0, 2.0, 3.0] for s in base}
+    es = _with_interventions(_cell("explicit_simplex", "baseline", True, returns), base)
+    im = _with_interventions(_cell("implicit_simplex", "baseline", True, returns), plus)
+    # The implicit runs list their episodes in another order: pairing is by eval_seed.
+    for row in im:
+        row["episode"] = 2 - int(row["episode"])  # type: ignore[call-overload]
+    table = _table(es, im).sample(frac=1.0, random_state=3)
+    cells = reproduction_cells(table, paper=NO_PAPER, reps=200)
+    lo_es = _value(cells, "interventions", rta="explicit_simplex")
+    lo_im = _value(cells, "interventions", rta="implicit_simplex")
+    assert lo_im["lower"] < lo_es["upper"]  # the unpaired intervals overlap
+    contrasts = filter_contrasts(table, reps=200)
+    row = contrasts.loc[contrasts["metric"] == "interventions"].iloc[0]
+    assert (row["rta_a"], row["rta_b"]) == ("explicit_simplex", "implicit_simplex")
+    assert row["difference"] == pytest.approx(-10.0)
+    assert row["lower"] == pytest.approx(-10.0) and row["upper"] == pytest.approx(-10.0)
+    assert bool(row["separated"])
+    assert (int(row["n_seeds"]), int(row["n_pairs"])) == (3, 9)
+    same = contrasts.loc[contrasts["metric"] == "return"].iloc[0]
+    assert same["difference"] == 0.0 and not bool(same["separated"])
+
+
+def test_contrasts_interval_includes_zero_when_the_sign_flips_between_seeds() -> None:
+    returns = {s: [1.0, 2.0] for s in (1, 2, 3)}
+    es = _with_interventions(
+        _cell("explicit_simplex", "baseline", True, returns), {1: [5, 5], 2: [0, 0], 3: [9, 9]}
+    )
+    ea = _with_interventions(
+        _cell("explicit_asif", "baseline", True, returns), {1: [0, 0], 2: [5, 5], 3: [8, 8]}
+    )
+    row = filter_contrasts(_table(es, ea), reps=500).iloc[0]
+    assert row["metric"] == "interventions" and row["difference"] == pytest.approx(1 / 3)
+    assert row["lower"] < 0.0 < row["upper"] and not bool(row["separated"])
+
+
+def test_contrasts_leave_out_agents_trained_with_the_rta_and_other_budgets() -> None:
+    returns = {1: [1.0], 2: [2.0]}
+    table = _table(
+        _cell("explicit_simplex", "rta_punishment", True, returns),
+        _cell("implicit_simplex", "rta_punishment", True, returns),
+        _cell("explicit_simplex", "baseline", True, returns, timestep=500),
+        _cell("implicit_simplex", "baseline", True, returns),
+        _cell("explicit_asif", "baseline", False, returns),
+    )
+    assert filter_contrasts(table, reps=50).empty
+    page = build_reproduction_page(table, source_name="t.csv", source_sha256="0", reps=50)
+    assert "filters compared on the same agents" not in page
+
+
+def test_page_shows_the_contrasts_of_each_slice() -> None:
+    returns = {1: [1.0, 3.0], 2: [2.0, 0.0]}
+    table = _table(
+        _cell("explicit_simplex", "baseline", True, returns),
+        _cell("implicit_asif", "baseline", True, {1: [0.0, 1.0], 2: [1.0, -1.0]}),
+    )
+    page = build_reproduction_page(
+        table, source_name="t.csv", source_sha256="0", paper=NO_PAPER, reps=100
+    )
+    assert "## 2D Spacecraft Docking, PPO: filters compared on the same agents" in page
+    rows = _table_rows(page, header="| configuration ")
+    assert len(rows) == 1
+    row = rows[0]
+    filters = "Explicit Simplex − Implicit ASIF"
+    assert row[:6] == ["baseline", "1,000", "sb3", filters, "2: 1, 2", "4"]
+    assert row[6].startswith("0.0 ") and row[8].startswith("1.25 [") and row[8].endswith("‡")
+    assert len(_table_rows(page)) == 2
+
+
+def test_training_figures_draw_each_slices_longest_runs(tmp_path: Path) -> None:
+    from rta_ablation.report.reproduction import write_training_figures
+
+    def runs(budget: int, run: str) -> list[dict[str, object]]:
+        rows = []
+        for step in range(0, budget + 1, 250):
+            for mode in (True, False):
+                rows += _cell(
+                    "explicit_simplex",
+                    "baseline",
+                    mode,
+                    {1: [1.0, 2.0]},
+                    phase="train",
+                    timestep=step,
+                    run=run,
+                )
+        for mode in (True, False):
+            rows += _cell(
+                "explicit_simplex", "baseline", mode, {1: [1.0]}, timestep=budget, run=run
+            )
+        return rows
+
+    table = _table(runs(1000, "full"), runs(500, "screen"))
+    figures = write_training_figures(table, tmp_path / "figures")
+    assert [(f.rta, f.preset, f.budget, f.path.name) for f in figures] == [
+        ("explicit_simplex", "sb3", 1000, "_docking2d_ppo_explicit_simplex_sb3_1000.png")
+    ]
+    assert figures[0].path.read_bytes().startswith(b"\x89PNG")
+    page = build_reproduction_page(
+        table,
+        source_name="t.csv",
+        source_sha256="0",
+        paper=NO_PAPER,
+        reps=20,
+        out_name=str(tmp_path / "page.md"),
+        figures=figures,
+        figures_name="figures",
+    )
+    link = "(figures/_docking2d_ppo_explicit_simplex_sb3_1000.png)"
+    assert f"![Training curves, Explicit Simplex, sb3, 1,000 steps]{link}" in page
+    assert "--figures figures --reps 20\n```" in page
+    # A table without periodic rows has no figures.
+    final_only = table.loc[table["phase"] == "final"]
+    assert write_training_figures(final_only, tmp_path / "none") == []

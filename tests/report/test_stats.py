@@ -18,6 +18,7 @@ from rta_ablation.report import (
     iqm_statistic,
     iqm_table,
     mean_statistic,
+    nested_bootstrap_ci,
     poi_table,
     pooled_mean_std,
     probability_of_improvement,
@@ -300,3 +301,39 @@ def test_matches_rliable_library_bootstrap_when_it_runs():
     lower, upper = theirs["x"][:, 0]
     assert ours.lower == pytest.approx(lower, abs=0.1)
     assert ours.upper == pytest.approx(upper, abs=0.1)
+
+
+def test_nested_bootstrap_point_and_degenerate_cases():
+    rng = np.random.default_rng(0)
+    none = nested_bootstrap_ci([], rng=rng)
+    assert math.isnan(none.point) and math.isnan(none.lower)
+    one = nested_bootstrap_ci([np.array([1.0, 3.0])], rng=rng)
+    assert one.point == 2.0 and math.isnan(one.lower) and math.isnan(one.upper)
+    # Constant groups: only the seeds vary, so the interval is that of the seed bootstrap
+    # (over 2 seeds, the range of the two means).
+    flat = nested_bootstrap_ci([np.full(5, 1.0), np.full(50, 4.0)], rng=rng, reps=400)
+    assert (flat.point, flat.lower, flat.upper) == (2.5, 1.0, 4.0)
+
+
+def test_nested_bootstrap_counts_the_spread_within_groups():
+    # Two groups with equal means: a seed-level bootstrap of the means gives a point
+    # interval; the two-stage one also resamples the episodes and is wide.
+    rng = np.random.default_rng(1)
+    groups = [np.array([-5.0, 5.0] * 5), np.array([-5.0, 5.0] * 5)]
+    seed_only = stratified_bootstrap_ci(np.array([0.0, 0.0]), mean_statistic, rng=rng)
+    nested = nested_bootstrap_ci(groups, rng=rng, reps=2000)
+    assert seed_only.lower == seed_only.upper == 0.0
+    assert nested.lower < -1.0 and nested.upper > 1.0 and nested.point == 0.0
+
+
+def test_nested_bootstrap_covers_the_true_mean_about_95_percent_of_the_time():
+    # Seed effects N(0, 1), episodes N(seed effect, 2), 8 seeds of 20 episodes.
+    rng = np.random.default_rng(7)
+    hits = 0
+    trials = 200
+    for _ in range(trials):
+        effects = rng.normal(0.0, 1.0, size=8)
+        groups = [rng.normal(e, 2.0, size=20) for e in effects]
+        ci = nested_bootstrap_ci(groups, rng=rng, reps=400)
+        hits += int(ci.lower <= 0.0 <= ci.upper)
+    assert 0.85 <= hits / trials <= 1.0

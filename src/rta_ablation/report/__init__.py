@@ -3,7 +3,11 @@
 from rta_ablation.report.build import ReportSettings, build_report
 from rta_ablation.report.load import ReportDataError, load_rows, normalize_rows
 from rta_ablation.report.paper import PaperResults, load_paper_results, paper_results_path
-from rta_ablation.report.reproduction import build_reproduction_page, reproduction_cells
+from rta_ablation.report.reproduction import (
+    build_reproduction_page,
+    filter_contrasts,
+    reproduction_cells,
+)
 from rta_ablation.report.stats import (
     DependenceResult,
     DependenceRule,
@@ -17,6 +21,7 @@ from rta_ablation.report.stats import (
     iqm_statistic,
     iqm_table,
     mean_statistic,
+    nested_bootstrap_ci,
     paired_seed_drops,
     poi_table,
     pooled_mean_std,
@@ -53,12 +58,14 @@ __all__ = [
     "dependence_frame",
     "dependence_table",
     "dependence_test",
+    "filter_contrasts",
     "iqm",
     "iqm_statistic",
     "iqm_table",
     "load_paper_results",
     "load_rows",
     "mean_statistic",
+    "nested_bootstrap_ci",
     "normalize_rows",
     "paired_seed_drops",
     "paper_results_path",

@@ -205,6 +205,14 @@ def save_figure(fig: Figure, stem: str | Path, dpi: int = 150) -> tuple[Path, Pa
     return png, pdf
 
 
+def save_png(fig: Figure, path: str | Path, dpi: int = 90) -> Path:
+    """Write a figure as PNG only, without the software stamp (for committed pages)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi, metadata={"Software": None})
+    return path
+
+
 def _new_figure(nrows: int, ncols: int, size: tuple[float, float]) -> tuple[Figure, np.ndarray]:
     """A figure not tied to pyplot (no global state, no GUI backend needed)."""
     from matplotlib.figure import Figure

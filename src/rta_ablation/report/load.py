@@ -115,7 +115,8 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
 
     `eval_rta` becomes bool (accepting booleans, 0/1, "True"/"False" and the reference
     table's "on"/"off"); `success` becomes float 0/1; names become strings. Exact duplicate
-    episodes (the same run read twice) are dropped with a warning.
+    episodes (the same run read twice: same `run` id where the rows have one) are dropped
+    with a warning.
 
     Args:
         rows: rows with at least `REQUIRED_COLUMNS`.
@@ -162,6 +163,10 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
                 "`variant` column of the collected table)"
             )
         key.append("variant")
+    if "run" in out.columns:
+        # Two runs of one cell with different budgets (a screen and a full run) share their
+        # early periodic timesteps: only rows of the same run are duplicates.
+        key.append("run")
     dup = out.duplicated(subset=key, keep="first")
     if dup.any():
         warnings.warn(

@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import hashlib
 import math
+import os
 import shlex
 import sys
 from collections.abc import Mapping, Sequence
+from itertools import combinations
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -15,9 +17,20 @@ import pandas as pd
 
 from rta_ablation.report.cli import non_negative_int, positive_int
 from rta_ablation.report.load import ReportDataError, normalize_rows
-from rta_ablation.report.names import ALGO_ORDER, CONFIG_ORDER, ENV_ORDER, display_name
+from rta_ablation.report.names import (
+    ALGO_ORDER,
+    CONFIG_ORDER,
+    ENV_ORDER,
+    display_name,
+    trained_with_rta,
+)
 from rta_ablation.report.paper import PaperResults, load_paper_results
-from rta_ablation.report.stats import mean_statistic, rng_for, stratified_bootstrap_ci
+from rta_ablation.report.stats import (
+    mean_statistic,
+    nested_bootstrap_ci,
+    rng_for,
+    stratified_bootstrap_ci,
+)
 
 VARIANT_COLUMN = "variant"
 """Optional column naming a task setting (e.g. "literal", "act3"); one page section per value."""
@@ -45,6 +58,16 @@ CONFIDENCE = 0.95
 
 MARK = "†"
 """Marks a paper mean outside our interval."""
+
+SEPARATED_MARK = "‡"
+"""Marks a filter contrast whose interval excludes 0."""
+
+_CONTRAST_LABELS: dict[str, str] = {
+    "interventions": "Δ interventions",
+    "correction": "Δ correction",
+    "return": "Δ return",
+    "violations": "Δ violations (RTA on)",
+}
 
 CELL_COLUMNS: tuple[str, ...] = (
     VARIANT_COLUMN,
@@ -113,6 +136,27 @@ RESULT_COLUMNS: tuple[str, ...] = (
 )
 """Columns of `reproduction_cells`."""
 
+CONTRAST_METRICS: tuple[str, ...] = ("interventions", "correction", "return", "violations")
+"""Metrics compared between two filters on the same agents (all with the RTA on)."""
+
+CONTRAST_KEY: tuple[str, ...] = (VARIANT_COLUMN, "env", "algo", "config", "preset", "budget")
+"""Agents of one contrast group: one training per seed, evaluated with several filters."""
+
+CONTRAST_COLUMNS: tuple[str, ...] = (
+    *CONTRAST_KEY,
+    "rta_a",
+    "rta_b",
+    "metric",
+    "n_seeds",
+    "seeds",
+    "n_pairs",
+    "difference",
+    "lower",
+    "upper",
+    "separated",
+)
+"""Columns of `filter_contrasts`."""
+
 
 def load_table(path: str | Path) -> pd.DataFrame:
     """Read a tidy episode table as written by `rta-ablate collect` (optionally gzipped).
@@ -162,22 +206,32 @@ def final_rows(table: pd.DataFrame) -> pd.DataFrame:
     Raises:
         ReportDataError: the rows do not have the episode-row schema, or none is final.
     """
+    final = _phase_rows(table, "final")
+    if final.empty:
+        raise ReportDataError("the table holds no final-evaluation rows (phase == 'final')")
+    return final
+
+
+def _phase_rows(table: pd.DataFrame, phase: str) -> pd.DataFrame:
+    """Normalised rows of one phase ("final" or "train"), one variant at a time."""
+    normalize_rows(table.head(0))  # the schema check, even where no row is of this phase
     if VARIANT_COLUMN in table.columns:
         variants = table[VARIANT_COLUMN].fillna("").astype(str)
     else:
         variants = pd.Series("", index=table.index)
-    # Only final rows: periodic rows of runs with different budgets share timesteps.
-    final_only = table["phase"].astype(str) == "final" if "phase" in table.columns else None
+    # One phase only: periodic rows of runs with different budgets share timesteps.
+    in_phase = table["phase"].astype(str) == phase if "phase" in table.columns else None
+    if in_phase is None and phase != "final":
+        return pd.DataFrame()
     frames = []
     for name in sorted(set(variants)):
-        chosen = variants == name if final_only is None else (variants == name) & final_only
+        chosen = variants == name if in_phase is None else (variants == name) & in_phase
+        if not chosen.any():
+            continue
         part = normalize_rows(table.loc[chosen])
         part[VARIANT_COLUMN] = name
         frames.append(part)
-    final = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
-    if final.empty:
-        raise ReportDataError("the table holds no final-evaluation rows (phase == 'final')")
-    return final
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
 def reproduction_cells(
@@ -266,6 +320,169 @@ def reproduction_cells(
     return pd.DataFrame.from_records(records, columns=list(RESULT_COLUMNS))
 
 
+def filter_contrasts(
+    table: pd.DataFrame,
+    *,
+    reps: int = DEFAULT_REPS,
+    seed: int = 0,
+    confidence: float = CONFIDENCE,
+) -> pd.DataFrame:
+    """Paired differences between filters that evaluated the same agents.
+
+    A configuration that trains without the RTA (`baseline`, `baseline_punishment`) trains
+    one agent per seed whatever filter its runs name, and each run evaluates that agent with
+    its own filter on the same initial states (`eval_seed`). Comparing two filters on those
+    agents removes the spread between agents, which dominates the seed intervals of
+    `reproduction_cells`. For filters A and B, each seed contributes the differences A − B
+    of its final RTA-on episodes paired by `eval_seed` (by `episode` without that column);
+    the estimate is the mean over seeds of their mean difference, with a two-stage
+    bootstrap interval (`nested_bootstrap_ci`: seeds, then episode pairs within each seed;
+    stream `rng_for(seed, "contrast", metric, *key, A, B)`). `separated` is True when the
+    interval excludes 0. Configurations trained with the RTA have a different agent per
+    filter and are left out.
+
+    Args:
+        table: episode rows (any phase; extra columns are ignored).
+        reps: bootstrap resamples.
+        seed: bootstrap seed.
+        confidence: interval coverage.
+
+    Returns:
+        One row per group, filter pair (in page order, A before B) and metric with
+        `CONTRAST_COLUMNS`; no rows where no group has two filters.
+
+    Raises:
+        ReportDataError: the rows do not have the episode-row schema, or none is final.
+    """
+    final = final_rows(table)
+    final = final.assign(budget=final["timestep"].astype(int))
+    shared = ~final["config"].astype(str).map(trained_with_rta).astype(bool)
+    on = final.loc[final["eval_rta"].astype(bool) & (final["rta"] != "none") & shared]
+    pair_on = "eval_seed" if "eval_seed" in on.columns else "episode"
+    records = []
+    for key, group in on.groupby(list(CONTRAST_KEY), sort=False):
+        rtas = sorted({str(r) for r in group["rta"]}, key=lambda name: _rank(RTA_ORDER, name))
+        by_rta = {
+            rta: group.loc[group["rta"] == rta, ["seed", pair_on, *CONTRAST_METRICS]]
+            for rta in rtas
+        }
+        for rta_a, rta_b in combinations(rtas, 2):
+            pairs = by_rta[rta_a].merge(by_rta[rta_b], on=["seed", pair_on], suffixes=("_a", "_b"))
+            if pairs.empty:
+                continue
+            seeds = sorted(int(s) for s in pairs["seed"].unique())
+            for metric in CONTRAST_METRICS:
+                diff = pairs[f"{metric}_a"] - pairs[f"{metric}_b"]
+                per_seed = [diff[pairs["seed"] == s].dropna().to_numpy(float) for s in seeds]
+                interval = nested_bootstrap_ci(
+                    per_seed,
+                    rng=rng_for(seed, "contrast", metric, *key, rta_a, rta_b),
+                    reps=reps,
+                    confidence=confidence,
+                )
+                bounded = not (math.isnan(interval.lower) or math.isnan(interval.upper))
+                records.append(
+                    {
+                        **dict(zip(CONTRAST_KEY, key, strict=True)),
+                        "rta_a": rta_a,
+                        "rta_b": rta_b,
+                        "metric": metric,
+                        "n_seeds": len(seeds),
+                        "seeds": ", ".join(str(s) for s in seeds),
+                        "n_pairs": int(diff.notna().sum()),
+                        "difference": interval.point,
+                        "lower": interval.lower,
+                        "upper": interval.upper,
+                        "separated": bool(bounded and not interval.contains(0.0)),
+                    }
+                )
+    records.sort(key=_contrast_order)
+    return pd.DataFrame.from_records(records, columns=list(CONTRAST_COLUMNS))
+
+
+class CurveFigure(NamedTuple):
+    """One training-curve figure of the page.
+
+    Attributes:
+        variant, env, algo: the page slice it belongs to.
+        rta: the RTA approach of its runs.
+        preset: their training preset.
+        budget: their training steps.
+        path: where the PNG was written.
+    """
+
+    variant: str
+    env: str
+    algo: str
+    rta: str
+    preset: str
+    budget: int
+    path: Path
+
+
+def write_training_figures(table: pd.DataFrame, out_dir: str | Path) -> list[CurveFigure]:
+    """Training curves (the paper's 4-panel figure) of each slice's longest runs, as PNG.
+
+    For every (variant, env, algo) slice, the runs of the largest training budget are drawn,
+    one figure per RTA approach and preset: return and success of the periodic evaluations,
+    with and without the RTA, one curve per configuration (mean over seeds, 95% t band;
+    `stats.training_curves`). Runs of shorter budgets (screens) are left out: their
+    evaluation schedules differ.
+
+    Args:
+        table: episode rows with "train" and "final" phases (runs without periodic rows are
+            skipped).
+        out_dir: folder for the PNG files (created).
+
+    Returns:
+        The figures written, in page order.
+    """
+    from rta_ablation.report.figures import plot_training_curves, save_png
+    from rta_ablation.report.stats import training_curves
+
+    final = _phase_rows(table, "final")
+    train = _phase_rows(table, "train")
+    if final.empty or train.empty or "run" not in final.columns:
+        return []
+    budget = final.groupby([VARIANT_COLUMN, "run"])["timestep"].max().rename("budget")
+    train = train.join(budget, on=[VARIANT_COLUMN, "run"], how="inner")
+    out = Path(out_dir)
+    written = []
+    for (variant, env, algo), part in train.groupby([VARIANT_COLUMN, "env", "algo"]):
+        longest = part.loc[part["budget"] == part["budget"].max()]
+        for (rta, preset), runs in longest.groupby(["rta", "preset"]):
+            curves = training_curves(runs)
+            fig = plot_training_curves(curves, str(env), str(rta), str(algo))
+            top = int(runs["budget"].iloc[0])
+            fig.suptitle(
+                f"{display_name('algo', str(algo))}, {display_name('env', str(env))}, "
+                f"{display_name('rta', str(rta))}: {variant or 'runs'}, {preset}, "
+                f"{top:,} steps (mean over seeds, 95% CI)",
+                fontsize=10,
+            )
+            name = _slug(f"{variant}_{env}_{algo}_{rta}_{preset}_{top}") + ".png"
+            written.append(
+                CurveFigure(
+                    str(variant), str(env), str(algo), str(rta), str(preset), top, out / name
+                )
+            )
+            save_png(fig, out / name)
+    written.sort(
+        key=lambda f: (
+            f.variant,
+            _rank(ENV_ORDER, f.env),
+            _rank(ALGO_ORDER, f.algo),
+            _rank(RTA_ORDER, f.rta),
+            f.preset,
+        )
+    )
+    return written
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "-" for c in text)
+
+
 def build_reproduction_page(
     table: pd.DataFrame,
     *,
@@ -277,6 +494,8 @@ def build_reproduction_page(
     out_name: str = DEFAULT_OUT,
     preamble_name: str | None = None,
     paper: PaperResults | None = None,
+    figures: Sequence[CurveFigure] = (),
+    figures_name: str | None = None,
 ) -> str:
     """The Markdown reproduction page: one table per (variant, env, algo) slice of the rows.
 
@@ -293,6 +512,8 @@ def build_reproduction_page(
         out_name: the page's path in the footer's command.
         preamble_name: the preamble file in the footer's command (None: no `--preamble`).
         paper: the paper's values; the shipped reference table by default.
+        figures: training-curve figures to show under their slices (`write_training_figures`).
+        figures_name: the figures folder in the footer's command (`--figures`).
 
     Returns:
         The page, ending with one newline.
@@ -301,6 +522,7 @@ def build_reproduction_page(
         ReportDataError: the rows do not have the episode-row schema, or none is final.
     """
     cells = reproduction_cells(table, paper=paper, reps=reps, seed=seed)
+    contrasts = filter_contrasts(table, reps=reps, seed=seed)
     lines = ["# Reproduction: our final evaluations beside the paper's", ""]
     if preamble.strip():
         lines += [preamble.strip("\n").rstrip(), ""]
@@ -317,7 +539,25 @@ def build_reproduction_page(
             heading = f"{display_name('env', str(env))}, {display_name('algo', str(algo))}"
             lines += [f"{level} {heading}", ""]
             lines += _slice_table(part)
-    command = regenerate_command(source_name, out_name, preamble_name, reps, seed)
+            paired = contrasts.loc[
+                (contrasts[VARIANT_COLUMN] == variant)
+                & (contrasts["env"] == env)
+                & (contrasts["algo"] == algo)
+            ]
+            if not paired.empty:
+                lines += [f"{level}# {heading}: filters compared on the same agents", ""]
+                lines += _contrast_table(paired)
+            shown = [
+                f for f in figures if (f.variant, f.env, f.algo) == (variant, str(env), str(algo))
+            ]
+            for figure in shown:
+                link = Path(os.path.relpath(figure.path, Path(out_name).parent)).as_posix()
+                caption = (
+                    f"Training curves, {display_name('rta', figure.rta)}, {figure.preset}, "
+                    f"{figure.budget:,} steps"
+                )
+                lines += [f"![{caption}]({link})", ""]
+    command = regenerate_command(source_name, out_name, preamble_name, reps, seed, figures_name)
     lines += [
         "---",
         "",
@@ -336,11 +576,14 @@ def regenerate_command(
     preamble_name: str | None = None,
     reps: int = DEFAULT_REPS,
     seed: int = 0,
+    figures_name: str | None = None,
 ) -> str:
     """The command line that writes the page again (default options left out)."""
     parts = ["python", SCRIPT, source_name, "--out", out_name]
     if preamble_name is not None:
         parts += ["--preamble", preamble_name]
+    if figures_name is not None:
+        parts += ["--figures", figures_name]
     if reps != DEFAULT_REPS:
         parts += ["--reps", str(reps)]
     if seed != 0:
@@ -366,12 +609,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--out", default=DEFAULT_OUT, help=f"page to write (default {DEFAULT_OUT})")
     parser.add_argument("--preamble", default=None, help="Markdown file inserted after the title")
+    parser.add_argument(
+        "--figures",
+        default=None,
+        help="folder for training-curve PNGs of each slice's longest runs (shown on the page)",
+    )
     parser.add_argument("--reps", type=positive_int, default=DEFAULT_REPS, help="resamples")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="bootstrap seed")
     args = parser.parse_args(argv)
     try:
         table = load_table(args.table)
         preamble = Path(args.preamble).read_text(encoding="utf-8") if args.preamble else ""
+        figures = write_training_figures(table, args.figures) if args.figures else []
         page = build_reproduction_page(
             table,
             source_name=args.table,
@@ -381,6 +630,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             seed=args.seed,
             out_name=args.out,
             preamble_name=args.preamble,
+            figures=figures,
+            figures_name=args.figures,
         )
     except (ReportDataError, OSError) as exc:
         print(f"{SCRIPT}: {exc}", file=sys.stderr)
@@ -427,6 +678,11 @@ def _legend(reps: int, seed: int) -> list[str]:
         "can take only 3 distinct values (either seed twice, or one of each), so the interval "
         f"is the range of the two seed means. Read the {MARK} marks as indicative, not as "
         "tests.",
+        "- **Filters compared on the same agents**: a configuration trained without the RTA "
+        "has one agent per seed, evaluated with every filter on the same initial states. For "
+        "filters A and B, Δ is the mean over seeds of the mean paired difference A − B of "
+        f"their episodes; the {pct}% interval is a two-stage bootstrap (seeds, then episode "
+        f"pairs within each seed). **{SEPARATED_MARK}**: the interval excludes 0.",
         "",
     ]
 
@@ -473,6 +729,47 @@ def _slice_table(part: pd.DataFrame) -> list[str]:
     return lines
 
 
+def _contrast_table(part: pd.DataFrame) -> list[str]:
+    """Markdown table of the filter contrasts of one (variant, env, algo) slice."""
+    header = ["configuration", "steps", "preset", "filters (A − B)", "seeds", "pairs"]
+    header += [_CONTRAST_LABELS[m] for m in CONTRAST_METRICS]
+    align = ["---"] * 6 + ["---:"] * len(CONTRAST_METRICS)
+    lines = [_md_row(header), _md_row(align)]
+    separated = 0
+    row_key = ["config", "preset", "budget", "rta_a", "rta_b"]
+    for (config, preset, budget, rta_a, rta_b), row in part.groupby(row_key, sort=False):
+        by_metric = {str(r["metric"]): r for r in row.to_dict("records")}
+        first = row.iloc[0]
+        cells = [
+            display_name("config", str(config)),
+            f"{int(budget):,}",
+            str(preset) or "–",
+            f"{display_name('rta', str(rta_a))} − {display_name('rta', str(rta_b))}",
+            f"{int(first['n_seeds'])}: {first['seeds']}",
+            str(int(first["n_pairs"])),
+        ]
+        for metric in CONTRAST_METRICS:
+            record = by_metric[metric]
+            digits = DIGITS[metric]
+            text = format_number(float(record["difference"]), digits)
+            lower, upper = float(record["lower"]), float(record["upper"])
+            if not (math.isnan(lower) or math.isnan(upper)):
+                text += f" [{format_number(lower, digits)}, {format_number(upper, digits)}]"
+            if record["separated"]:
+                text += f" {SEPARATED_MARK}"
+            cells.append(text)
+        separated += int(any(by_metric[m]["separated"] for m in ("interventions", "correction")))
+        lines.append(_md_row(cells))
+    pairs = part.groupby(row_key, sort=False).ngroups
+    lines += [
+        "",
+        f"{SEPARATED_MARK}: the interval excludes 0. {separated} of {pairs} filter pairs differ "
+        "in interventions or correction.",
+        "",
+    ]
+    return lines
+
+
 def _metric_cells(record: Mapping[str, Any], digits: int) -> tuple[str, str]:
     """Our "mean [lower, upper]" and the paper's mean with its mark."""
     mean, lower, upper = (float(record[k]) for k in ("mean", "lower", "upper"))
@@ -509,4 +806,18 @@ def _page_order(record: Mapping[str, Any]) -> tuple[Any, ...]:
         str(record["preset"]),
         not record["eval_rta"],
         _rank(_METRIC_ORDER, str(record["metric"])),
+    )
+
+
+def _contrast_order(record: Mapping[str, Any]) -> tuple[Any, ...]:
+    return (
+        str(record[VARIANT_COLUMN]),
+        _rank(ENV_ORDER, str(record["env"])),
+        _rank(ALGO_ORDER, str(record["algo"])),
+        _rank(CONFIG_ORDER, str(record["config"])),
+        -int(record["budget"]),
+        str(record["preset"]),
+        _rank(RTA_ORDER, str(record["rta_a"])),
+        _rank(RTA_ORDER, str(record["rta_b"])),
+        _rank(CONTRAST_METRICS, str(record["metric"])),
     )

@@ -746,3 +746,46 @@ def _sort_frame(frame: pd.DataFrame, extra: Sequence[str] = ()) -> pd.DataFrame:
     keys.extend(c for c in extra if c in frame.columns)
     ranked = ranked.sort_values(keys, kind="stable")
     return ranked.drop(columns=[k for k in keys if k.startswith("_rank")]).reset_index(drop=True)
+
+
+def nested_bootstrap_ci(
+    groups: Sequence[np.ndarray],
+    *,
+    rng: np.random.Generator,
+    reps: int = 2000,
+    confidence: float = 0.95,
+) -> Interval:
+    """Percentile interval of the mean of group means by a two-stage bootstrap.
+
+    Each resample draws the groups (seeds) with replacement, then, inside every drawn group,
+    its values (episodes) with replacement; its statistic is the mean of the drawn groups'
+    means. Both sources of spread count: between agents and between episodes of one agent.
+
+    Args:
+        groups: one 1-D array of values per group (e.g. paired differences per seed); empty
+            groups are dropped.
+        rng: the random generator (see `rng_for`).
+        reps: bootstrap resamples.
+        confidence: interval coverage.
+
+    Returns:
+        The mean of the group means with its interval; NaN bounds with fewer than 2 groups,
+        NaN everywhere with none.
+    """
+    arrays = [np.asarray(g, dtype=float).ravel() for g in groups]
+    arrays = [a for a in arrays if a.size]
+    nan = float("nan")
+    if not arrays:
+        return Interval(point=nan, lower=nan, upper=nan, confidence=confidence)
+    point = float(np.mean([a.mean() for a in arrays]))
+    n = len(arrays)
+    if n < 2:
+        return Interval(point=point, lower=nan, upper=nan, confidence=confidence)
+    # inner[k, r, j]: group k's values resampled for draw j of resample r.
+    inner = np.stack(
+        [a[rng.integers(0, a.size, size=(reps, n, a.size))].mean(axis=2) for a in arrays]
+    )
+    chosen = rng.integers(0, n, size=(reps, n))
+    boot = inner[chosen, np.arange(reps)[:, None], np.arange(n)[None, :]].mean(axis=1)
+    lower, upper = _percentiles(boot, confidence)
+    return Interval(point=point, lower=lower, upper=upper, confidence=confidence)

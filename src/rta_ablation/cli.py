@@ -39,7 +39,57 @@ def main(argv: Sequence[str] | None = None) -> int:
         datefmt="%H:%M:%S",
     )
     handler = getattr(args, "handler", None) or args.func
-    return int(handler(args))
+    command = f"{parser.prog} {args.command}"
+    try:
+        return int(handler(args))
+    except KeyboardInterrupt as exc:
+        if args.verbose:
+            raise
+        detail = str(exc) or _INTERRUPTED.get(args.command, "nothing unfinished was kept")
+        print(f"{command}: interrupted: {detail}", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if args.verbose:
+            raise
+        if _is_user_error(exc):
+            print(f"{command}: error: {exc}", file=sys.stderr)
+            return 2
+        print(
+            f"{command}: unexpected {type(exc).__name__}: {exc} (run with -v for the traceback)",
+            file=sys.stderr,
+        )
+        return 1
+
+
+_INTERRUPTED: dict[str, str] = {
+    "train": "the unfinished run was not kept (run folders appear only when complete)",
+    "evaluate": "no rows were written",
+    "collect": "no table was written",
+}
+"""What Ctrl-C leaves behind, per command (`run` says it itself: how many runs it kept)."""
+
+
+def _is_user_error(exc: Exception) -> bool:
+    """Errors caused by the input (bad names, values, files): one line and exit 2."""
+    from rta_ablation.envs.interface import InvalidActionError, InvalidParameterError
+    from rta_ablation.experiment.grid import GridError
+    from rta_ablation.experiment.store import ResultsError
+    from rta_ablation.report.load import ReportDataError
+    from rta_ablation.rta.base import RTAConfigError
+    from rta_ablation.training.config import TrainingConfigError
+    from rta_ablation.training.run import RunExistsError
+
+    user = (
+        GridError,
+        InvalidActionError,
+        InvalidParameterError,
+        ReportDataError,
+        ResultsError,
+        RTAConfigError,
+        RunExistsError,
+        TrainingConfigError,
+    )
+    return isinstance(exc, user)
 
 
 if __name__ == "__main__":

@@ -46,7 +46,13 @@ def register(subparsers: Any) -> None:
     run.add_argument("--list", action="store_true", help="with --dry-run: one line per agent")
     run.set_defaults(handler=run_command)
 
-    status = subparsers.add_parser("status", help="progress of a results folder")
+    status = subparsers.add_parser(
+        "status",
+        help="progress of a results folder",
+        description="Count the finished agents of a results folder against its plan, and list "
+        "the trainings locked by a runner (running or stale), the failed ones with their error, "
+        "and partial folders left by interrupted attempts. Exit code 1 if any training failed.",
+    )
     status.add_argument("results", type=Path, help="results folder")
     status.set_defaults(handler=status_command)
 

@@ -16,7 +16,7 @@ import yaml
 from rta_ablation.envs.registration import ENV_IDS
 from rta_ablation.envs.variants import TASK_VARIANTS
 from rta_ablation.rta import available_filters
-from rta_ablation.training.config import RunConfig, TrainingConfigError, to_dict
+from rta_ablation.training.config import MAX_SEED, RunConfig, TrainingConfigError, to_dict
 from rta_ablation.training.configurations import CONFIGURATIONS
 from rta_ablation.training.run import RunSpec, resolve_config
 
@@ -158,9 +158,9 @@ def _names(path: str, value: Any, valid: Sequence[str]) -> tuple[str, ...]:
 def _seeds(path: str, value: Any) -> tuple[int, ...]:
     items = value if isinstance(value, list) else [value]
     if not items or not all(
-        isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in items
+        isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= MAX_SEED for s in items
     ):
-        raise _fail(path, f"must be a non-empty list of non-negative integers, got {value!r}")
+        raise _fail(path, f"must be a non-empty list of integers in [0, 2**32 - 1], got {value!r}")
     if len(set(items)) != len(items):
         raise _fail(path, f"repeated seeds in {items}")
     return tuple(items)
@@ -236,10 +236,20 @@ def load_grid(path: str | Path) -> GridSpec:
         GridError: the file is missing, is not valid YAML, or fails validation.
     """
     p = Path(path)
-    if not p.is_file():
+    if p.is_dir():
+        raise GridError(f"{p}: is a folder; expected a grid YAML file (see configs/)")
+    if not p.exists():
         raise GridError(f"{p}: no such grid file")
     try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise GridError(f"{p}: not a text file (not UTF-8); expected a grid YAML file") from None
+    except OSError as exc:
+        raise GridError(f"{p}: cannot be read: {exc.strerror or exc}") from None
+    if "\x00" in text:
+        raise GridError(f"{p}: a binary file; expected a grid YAML file") from None
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""

@@ -7,6 +7,7 @@ import logging
 import multiprocessing
 import os
 import shutil
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -197,7 +198,28 @@ def _drive(
 def _init_worker() -> None:
     import torch
 
+    # Ctrl-C reaches every process of the terminal's group: the runner alone handles it
+    # (it stops the workers), so workers print no tracebacks of their own.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     torch.set_num_threads(1)
+
+
+class GridInterrupted(KeyboardInterrupt):
+    """Ctrl-C during `run_grid`: the workers were stopped; finished runs are kept.
+
+    Unfinished trainings leave a stale lock and a partial folder; the next run of the same
+    grid takes the lock over, removes the partial folder and trains them again.
+    """
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel queued trainings and end the worker processes now (their runs restart later)."""
+    handles = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in handles:
+        proc.terminate()
+    for proc in handles:
+        proc.join(timeout=10)
 
 
 def run_grid(
@@ -233,15 +255,31 @@ def run_grid(
     progress.show(force=True)
     if backend == "local":
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
+        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
+        try:
             _drive(
                 todo, lambda t: pool.submit(execute_training, t, results), progress, workers, poll
             )
+        except KeyboardInterrupt:
+            _stop_workers(pool)
+            raise _interrupted(progress, plan) from None
+        pool.shutdown(wait=True)
     else:
-        _run_ray(todo, results, workers, address, progress, poll)
+        try:
+            _run_ray(todo, results, workers, address, progress, poll)
+        except KeyboardInterrupt:
+            raise _interrupted(progress, plan) from None
     progress.running = progress.waiting = 0
     progress.show(force=True)
     return GridOutcome(progress.done, progress.skipped, progress.failed, len(plan.trainings))
+
+
+def _interrupted(progress: Progress, plan: Plan) -> GridInterrupted:
+    finished = progress.done + progress.skipped
+    return GridInterrupted(
+        f"{finished} of {len(plan.trainings)} trainings finished and kept in "
+        f"{plan.results_dir}; the unfinished ones start again when the same command is re-run"
+    )
 
 
 def _run_ray(

@@ -13,6 +13,7 @@ import yaml
 from rta_ablation.envs.interface import InvalidParameterError
 from rta_ablation.envs.registration import ENV_IDS
 from rta_ablation.rta.base import RTAConfigError
+from rta_ablation.rta.designs import PROFILES
 from rta_ablation.training.algorithms import ALGORITHMS
 from rta_ablation.training.config import TrainingConfigError
 from rta_ablation.training.configurations import CONFIGURATIONS
@@ -65,7 +66,10 @@ def register(subparsers: Any) -> None:
         help="comma-separated safety components to punish ('' for none; default: the "
         "configuration's)",
     )
-    tr.add_argument("--rta-profile", help="filter design profile (default: paper)")
+    tr.add_argument(
+        "--rta-profile",
+        help=f"filter design profile: one of {', '.join(PROFILES)} (default: paper)",
+    )
     tr.add_argument("--threads", type=int, help="torch threads (default: 1)")
     tr.add_argument(
         "--set",

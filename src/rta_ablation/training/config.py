@@ -275,6 +275,13 @@ class RunConfig:
     rta_params: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        check_seed("run: seed", self.seed)
+        from rta_ablation.rta.designs import PROFILES
+
+        if self.rta_profile not in PROFILES:
+            raise TrainingConfigError(
+                f"run: rta_profile must be one of {list(PROFILES)}, got {self.rta_profile!r}"
+            )
         _positive_int("run", "total_timesteps", self.total_timesteps)
         _positive_int("run", "torch_threads", self.torch_threads)
         _check_algo_section(self.algo, self.ppo, self.sac, "run")
@@ -285,6 +292,27 @@ class RunConfig:
         return (
             f"{self.env}_{self.algo}_{self.rta}_{self.configuration}_{self.preset}_seed{self.seed}"
         )
+
+
+MAX_SEED = 2**32 - 1
+"""Largest training seed: NumPy, Gymnasium and PyTorch take seeds in [0, 2**32 − 1]."""
+
+
+def check_seed(where: str, seed: object) -> int:
+    """A training seed: an integer in [0, `MAX_SEED`].
+
+    Args:
+        where: what the seed belongs to, for the message (e.g. "run: seed", "--seed").
+        seed: the value to check.
+
+    Raises:
+        TrainingConfigError: not an integer, or out of range.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise TrainingConfigError(
+            f"{where} must be an integer in [0, 2**32 - 1 = {MAX_SEED}], got {seed!r}"
+        )
+    return seed
 
 
 def _check_algo_section(algo: str, ppo: object, sac: object, where: str) -> None:

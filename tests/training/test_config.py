@@ -1,4 +1,4 @@
-"""Config dataclasses, their YAML form, and the presets under configs/presets/."""
+"""Config dataclasses, their YAML form, and the presets shipped in the package."""
 
 from __future__ import annotations
 

@@ -204,7 +204,7 @@ class SACConfig:
 
 @dataclass(frozen=True)
 class Preset:
-    """The hyperparameters of one algorithm on one env (a YAML file under configs/presets/).
+    """The hyperparameters of one algorithm on one env (a YAML file under data/presets/).
 
     Attributes:
         name: the flavour, "sb3" or "spinup" (recorded in every run's config).

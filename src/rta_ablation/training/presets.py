@@ -1,23 +1,28 @@
-"""Find and load the hyperparameter presets (configs/presets/<algo>_<env>_<name>.yaml)."""
+"""Find and load the hyperparameter presets (<algo>_<env>_<name>.yaml, shipped in the package)."""
 
 from __future__ import annotations
 
 import os
+from importlib import resources
 from pathlib import Path
 
 from rta_ablation.training.config import Preset, TrainingConfigError, load_yaml
 
 PRESETS_ENV_VAR = "RTA_ABLATION_PRESETS"
-"""Environment variable naming a folder of presets that replaces configs/presets/."""
+"""Environment variable naming a folder of presets that replaces the shipped ones."""
+
+
+def shipped_presets_dir() -> Path:
+    """The presets installed with the package (`rta_ablation/data/presets/`)."""
+    return Path(str(resources.files("rta_ablation").joinpath("data").joinpath("presets")))
 
 
 def presets_dir() -> Path:
-    """The presets folder: $RTA_ABLATION_PRESETS, else the repository's configs/presets/."""
+    """The presets folder: $RTA_ABLATION_PRESETS, else the package's own presets."""
     override = os.environ.get(PRESETS_ENV_VAR)
     if override:
         return Path(override)
-    # src/rta_ablation/training/presets.py -> the repository root is three levels up.
-    return Path(__file__).resolve().parents[3] / "configs" / "presets"
+    return shipped_presets_dir()
 
 
 def preset_file(algo: str, env: str, name: str) -> Path:

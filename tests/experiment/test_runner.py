@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+import yaml
 
 from rta_ablation.experiment.grid import load_grid, plan_grid
 from rta_ablation.experiment.runner import execute_training, run_grid
@@ -209,3 +210,83 @@ def test_status_and_collect(tiny_grid: Path, tmp_path: Path, capsys) -> None:
     # Running again trains nothing.
     assert main(["run", str(tiny_grid), "--results", str(results)]) == 0
     assert "0 trained, 4 already done" in capsys.readouterr().out
+
+
+def test_progress_eta_from_the_workers_step_reports(tmp_path: Path) -> None:
+    import io
+
+    from rta_ablation.experiment.runner import Progress, progress_path
+    from rta_ablation.training.evaluation import read_progress, write_progress
+
+    plan = plan_grid(
+        load_grid(_write_grid(tmp_path, seeds=[1, 2, 3, 4], total=1000)), tmp_path / "r"
+    )
+    a, b, c, d = plan.trainings
+    (tmp_path / "r" / "locks").mkdir(parents=True)
+    # Two running trainings at 10 steps/s, half and a quarter done: 50 s and 75 s left. Two
+    # queued ones of 1000 steps at that rate: 200 s. 325 s of work on 2 workers: 2m42s.
+    write_progress(progress_path(tmp_path / "r", a.training_id), 500, 1000, 50.0)
+    write_progress(progress_path(tmp_path / "r", b.training_id), 250, 1000, 25.0)
+    assert read_progress(progress_path(tmp_path / "r", a.training_id)) == (500, 1000, 50.0)
+    stream = io.StringIO()
+    progress = Progress(total=4, workers=2, stream=stream, results=tmp_path / "r")
+    assert progress.eta() == "?"  # nothing reported, nothing finished
+    progress.refresh([a, b], [c, d])
+    progress.running = 2
+    assert progress.eta() == "2m42s"
+    progress.show(force=True)
+    assert "2 running (50%, 25%)" in stream.getvalue() and "ETA 2m42s" in stream.getvalue()
+    # An unreadable or missing report is skipped, not fatal.
+    progress_path(tmp_path / "r", b.training_id).write_text("{not json", encoding="utf-8")
+    assert read_progress(progress_path(tmp_path / "r", b.training_id)) is None
+    progress.refresh([a, b, c], [d])
+    assert list(progress.steps) == [a.training_id]
+    assert progress.eta() == "1m15s"  # (50 s + 100 s) / 2
+
+
+def _write_grid(tmp_path: Path, seeds: list[int], total: int) -> Path:
+    path = tmp_path / "g.yaml"
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "name": "g",
+                "seeds": seeds,
+                "overrides": {"total_timesteps": total},
+                "blocks": [
+                    {
+                        "env": "pendulum",
+                        "algo": "ppo",
+                        "rta": "implicit_simplex",
+                        "config": "baseline",
+                    }
+                ],
+            }
+        ),
+        encoding="utf-8",
+    )
+    return path
+
+
+def test_a_training_reports_its_steps_to_the_progress_file(tiny_grid: Path, tmp_path: Path) -> None:
+    from rta_ablation.experiment.runner import progress_path
+    from rta_ablation.training.run import train_shared
+
+    plan = plan_grid(load_grid(tiny_grid), tmp_path / "r")
+    training = plan.trainings[0]
+    report = tmp_path / "progress.json"
+    train_shared(
+        [a.config for a in training.agents],
+        [tmp_path / "runs" / a.folder for a in training.agents],
+        progress_file=report,
+    )
+    from rta_ablation.training.evaluation import read_progress
+
+    found = read_progress(report)
+    assert found is not None
+    steps, total, elapsed = found
+    assert total == training.agents[0].config.total_timesteps
+    assert 0 <= steps < total and elapsed >= 0.0
+    # In a grid the worker removes it when the training ends.
+    results = tmp_path / "grid"
+    execute_training(training, results)
+    assert not progress_path(results, training.training_id).exists()

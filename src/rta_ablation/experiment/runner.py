@@ -19,6 +19,7 @@ from typing import TextIO
 from rta_ablation.experiment.grid import Plan, Training, grid_to_yaml
 from rta_ablation.experiment.store import (
     GRID_FILE,
+    LOCKS_DIR,
     PLAN_FILE,
     TrainingLock,
     clear_failure,
@@ -59,7 +60,13 @@ def execute_training(training: Training, results: Path) -> str:
             for leftover in base.glob(f".{agent.folder}.partial-*"):
                 shutil.rmtree(leftover, ignore_errors=True)
         clear_failure(results, training.training_id)
-        train_shared([a.config for a in todo], [base / a.folder for a in todo])
+        progress = progress_path(results, training.training_id)
+        try:
+            train_shared(
+                [a.config for a in todo], [base / a.folder for a in todo], progress_file=progress
+            )
+        finally:
+            progress.unlink(missing_ok=True)
         return DONE
     except Exception as exc:
         what = ", ".join(a.folder for a in training.agents)
@@ -89,9 +96,26 @@ def _write_plan(plan: Plan) -> None:
         os.replace(tmp, results / name)
 
 
+def progress_path(results: Path, training_id: str) -> Path:
+    """The progress file a worker keeps for one training (next to its lock)."""
+    return results / LOCKS_DIR / f"{training_id}.progress"
+
+
+def training_steps(training: Training) -> int:
+    """The training budget of a grid training (its agents share it)."""
+    return int(training.agents[0].config.total_timesteps)
+
+
 @dataclass
 class Progress:
-    """Counts of the grid's trainings and an ETA, written to a stream."""
+    """Counts of the grid's trainings and an ETA, written to a stream.
+
+    The ETA comes from training steps when workers report them (`steps`): each running
+    training's remaining steps at its own rate, and the queued trainings' steps at the
+    running ones' mean rate, spread over the workers. Before any report it falls back to
+    the mean duration of the finished trainings. Final evaluations are not in the step
+    rates, so the ETA is a little short for runs with long final evaluations.
+    """
 
     total: int
     workers: int
@@ -102,6 +126,9 @@ class Progress:
     running: int = 0
     waiting: int = 0
     durations: list[float] = field(default_factory=list)
+    results: Path | None = None
+    steps: dict[str, tuple[int, int, float]] = field(default_factory=dict)
+    queued_steps: int = 0
     started: float = field(default_factory=time.monotonic)
     _last: float = -1e9
     _changed: float = field(default_factory=time.monotonic)
@@ -112,10 +139,38 @@ class Progress:
         left = self.total - self.done - self.skipped - self.failed
         if left <= 0:
             return "0s"
+        rates = [done / elapsed for done, _, elapsed in self.steps.values() if done and elapsed]
+        if rates:
+            running = sum(
+                (total - done) / (done / elapsed)
+                for done, total, elapsed in self.steps.values()
+                if done and elapsed
+            )
+            queued = self.queued_steps / (sum(rates) / len(rates))
+            return _duration((running + queued) / max(self.workers, 1))
         if not self.durations:
             return "?"
         seconds = sum(self.durations) / len(self.durations) * left / max(self.workers, 1)
         return _duration(max(seconds - (time.monotonic() - self._changed), 0.0))
+
+    def refresh(self, running: Iterable[Training], queued: Iterable[Training]) -> None:
+        """Read the running trainings' progress files (from `results`) and count the queue."""
+        from rta_ablation.training.evaluation import read_progress
+
+        self.queued_steps = sum(training_steps(t) for t in queued)
+        if self.results is None:
+            return
+        steps = {}
+        for training in running:
+            found = read_progress(progress_path(self.results, training.training_id))
+            if found is not None:
+                steps[training.training_id] = found
+        self.steps = steps
+
+    def percent_line(self) -> str:
+        """ " (41%, 37%)" for the running trainings that reported steps, else ""."""
+        shares = [f"{100 * done / total:.0f}%" for done, total, _ in self.steps.values() if total]
+        return f" ({', '.join(shares)})" if shares else ""
 
     def show(self, force: bool = False) -> None:
         """Print the status line when `force`d (a change), else at most once a minute."""
@@ -128,7 +183,8 @@ class Progress:
         finished = self.done + self.skipped
         self.stream.write(
             f"[{_duration(now - self.started)}] trainings {finished}/{self.total} done "
-            f"({self.skipped} already), {self.running} running, {self.waiting} locked "
+            f"({self.skipped} already), {self.running} running{self.percent_line()}, "
+            f"{self.waiting} locked "
             f"elsewhere, {self.failed} failed; ETA {self.eta()}\n"
         )
         self.stream.flush()
@@ -167,6 +223,7 @@ def _drive(
             training = queue.pop(0)
             flight[submit(training)] = (training, time.monotonic())
         progress.running, progress.waiting = len(flight), len(busy)
+        progress.refresh([t for t, _ in flight.values()], [*queue, *busy])
         progress.show()
         if not flight:
             time.sleep(poll)
@@ -250,7 +307,9 @@ def run_grid(
     _write_plan(plan)
     results = plan.results_dir
     todo = pending(plan)
-    progress = Progress(total=len(plan.trainings), workers=workers, stream=stream or sys.stderr)
+    progress = Progress(
+        total=len(plan.trainings), workers=workers, stream=stream or sys.stderr, results=results
+    )
     progress.skipped = len(plan.trainings) - len(todo)
     progress.show(force=True)
     if backend == "local":

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -212,6 +215,10 @@ class PeriodicEvaluation(BaseCallback):
         total_timesteps: the training budget (for the progress line).
         at_start: evaluate the untrained policy too.
         log_every_s: least wall time between two progress lines (s).
+        progress_file: if given, a small JSON file rewritten (atomically, at most every
+            `progress_every_s`) with the steps done, the budget and the wall time so far;
+            the grid runner reads it for its ETA.
+        progress_every_s: least wall time between two writes of `progress_file` (s).
     """
 
     def __init__(
@@ -222,8 +229,13 @@ class PeriodicEvaluation(BaseCallback):
         total_timesteps: int,
         at_start: bool = True,
         log_every_s: float = 30.0,
+        progress_file: Path | None = None,
+        progress_every_s: float = 10.0,
     ) -> None:
         super().__init__(verbose=0)
+        self.progress_file = progress_file
+        self.progress_every_s = progress_every_s
+        self._last_progress = -float("inf")
         self.evaluator = evaluator
         self.every = every
         self.episodes = episodes
@@ -241,7 +253,17 @@ class PeriodicEvaluation(BaseCallback):
         return True
 
     def _on_rollout_start(self) -> None:
+        self._write_progress()
         self._maybe_evaluate(final=False)
+
+    def _write_progress(self) -> None:
+        now = time.perf_counter()
+        if self.progress_file is None or now - self._last_progress < self.progress_every_s:
+            return
+        self._last_progress = now
+        write_progress(
+            self.progress_file, self.model.num_timesteps, self.total_timesteps, now - self._started
+        )
 
     def _on_training_end(self) -> None:
         self._maybe_evaluate(final=True)
@@ -281,3 +303,23 @@ class PeriodicEvaluation(BaseCallback):
             eta,
             metrics,
         )
+
+
+def write_progress(path: Path, steps: int, total: int, elapsed_s: float) -> None:
+    """Write a training's progress as JSON (`read_progress` reads it), atomically."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    data = {"steps": int(steps), "total": int(total), "elapsed_s": float(elapsed_s)}
+    try:
+        tmp.write_text(json.dumps(data), encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError:  # progress is a courtesy: never fail a training over it
+        tmp.unlink(missing_ok=True)
+
+
+def read_progress(path: Path) -> tuple[int, int, float] | None:
+    """(steps, total, elapsed seconds) from a progress file; None if absent or unreadable."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return int(data["steps"]), int(data["total"]), float(data["elapsed_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None

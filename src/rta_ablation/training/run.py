@@ -346,7 +346,10 @@ def _check_shareable(configs: Sequence[RunConfig]) -> None:
 
 
 def train_shared(
-    configs: Sequence[RunConfig], run_dirs: Sequence[Path], preset_file: str = ""
+    configs: Sequence[RunConfig],
+    run_dirs: Sequence[Path],
+    preset_file: str = "",
+    progress_file: Path | None = None,
 ) -> list[RunResult]:
     """Train once for runs that share their training and write one folder per run.
 
@@ -360,6 +363,8 @@ def train_shared(
         run_dirs: their new folders.
         preset_file: the preset YAML the hyperparameters came from (recorded); empty means
             the presets folder's file of `preset`.
+        progress_file: where to keep the training's progress (steps, budget, wall time) for
+            an observer such as the grid runner; None writes none.
 
     Raises:
         TrainingConfigError: bad names, or runs that cannot share a training.
@@ -393,7 +398,7 @@ def train_shared(
             tmps.append(tmp)
         names = ", ".join(d.name for d in run_dirs)
         logger.info("training %s (%d steps)", names, first.total_timesteps)
-        results = _train_into(configs, tmps, learner, evaluator, preset_file)
+        results = _train_into(configs, tmps, learner, evaluator, preset_file, progress_file)
         for tmp, run_dir in zip(tmps, run_dirs, strict=True):
             if run_dir.exists():
                 raise RunExistsError(f"run folder {run_dir} appeared during training; kept it")
@@ -418,6 +423,7 @@ def _train_into(
     learner: Learner,
     evaluator: Evaluator,
     preset_file: str,
+    progress_file: Path | None = None,
 ) -> list[RunResult]:
     """Train, evaluate and fill the temporary run folders."""
     first = configs[0]
@@ -432,6 +438,7 @@ def _train_into(
         episodes=first.evaluation.episodes,
         total_timesteps=first.total_timesteps,
         at_start=first.evaluation.at_start,
+        progress_file=progress_file,
     )
     model.learn(first.total_timesteps, callback=CallbackList([learner.rewriter, periodic]))
     train_s = time.perf_counter() - t0 - evaluator.seconds

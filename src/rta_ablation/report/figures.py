@@ -205,6 +205,36 @@ def save_figure(fig: Figure, stem: str | Path, dpi: int = 150) -> tuple[Path, Pa
     return png, pdf
 
 
+def overlay_seed_curves(fig: Figure, train: pd.DataFrame, hue: str = "config") -> None:
+    """Draw each seed's own curve, thin, on a figure of `plot_training_curves`.
+
+    The panels are matched by their order (with RTA first, then without; return, then
+    success), so `train` must hold the rows the figure was drawn from.
+
+    Args:
+        fig: the figure.
+        train: its periodic evaluation rows (one env, algorithm and RTA approach).
+        hue: the column the figure's curves are coloured by.
+    """
+    modes = [m for m in (True, False) if m in set(train["eval_rta"])]
+    axes = iter(fig.axes)
+    for mode in modes:
+        part = train[train["eval_rta"] == mode]
+        per_seed = part.groupby([hue, "seed", "timestep"])[list(METRIC_LABELS)].mean()
+        for metric in METRIC_LABELS:
+            ax = next(axes)
+            for (name, _seed), curve in per_seed.groupby(level=[0, 1]):
+                steps = curve.index.get_level_values("timestep").to_numpy(dtype=float)
+                ax.plot(
+                    steps,
+                    curve[metric].to_numpy(dtype=float),
+                    color=_color(hue, str(name)),
+                    lw=0.6,
+                    alpha=0.6,
+                    ls="--",
+                )
+
+
 def save_png(fig: Figure, path: str | Path, dpi: int = 90) -> Path:
     """Write a figure as PNG only, without the software stamp (for committed pages)."""
     path = Path(path)

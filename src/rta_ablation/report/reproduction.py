@@ -426,8 +426,8 @@ def write_training_figures(table: pd.DataFrame, out_dir: str | Path) -> list[Cur
     For every (variant, env, algo) slice, the runs of the largest training budget are drawn,
     one figure per RTA approach and preset: return and success of the periodic evaluations,
     with and without the RTA, one curve per configuration (mean over seeds, 95% t band;
-    `stats.training_curves`). Runs of shorter budgets (screens) are left out: their
-    evaluation schedules differ.
+    `stats.training_curves`) and a thin dashed curve per seed. Runs of shorter budgets
+    (screens) are left out: their evaluation schedules differ.
 
     Args:
         table: episode rows with "train" and "final" phases (runs without periodic rows are
@@ -437,7 +437,7 @@ def write_training_figures(table: pd.DataFrame, out_dir: str | Path) -> list[Cur
     Returns:
         The figures written, in page order.
     """
-    from rta_ablation.report.figures import plot_training_curves, save_png
+    from rta_ablation.report.figures import overlay_seed_curves, plot_training_curves, save_png
     from rta_ablation.report.stats import training_curves
 
     final = _phase_rows(table, "final")
@@ -453,11 +453,12 @@ def write_training_figures(table: pd.DataFrame, out_dir: str | Path) -> list[Cur
         for (rta, preset), runs in longest.groupby(["rta", "preset"]):
             curves = training_curves(runs)
             fig = plot_training_curves(curves, str(env), str(rta), str(algo))
+            overlay_seed_curves(fig, runs)
             top = int(runs["budget"].iloc[0])
             fig.suptitle(
                 f"{display_name('algo', str(algo))}, {display_name('env', str(env))}, "
                 f"{display_name('rta', str(rta))}: {variant or 'runs'}, {preset}, "
-                f"{top:,} steps (mean over seeds, 95% CI)",
+                f"{top:,} steps (mean over seeds with 95% CI; dashed: each seed)",
                 fontsize=10,
             )
             name = _slug(f"{variant}_{env}_{algo}_{rta}_{preset}_{top}") + ".png"

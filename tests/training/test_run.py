@@ -332,3 +332,67 @@ def test_distribution_checks_off_changes_nothing(tmp_path: Path, monkeypatch, al
         rows.append((result.train_rows, result.final_rows, params))
     assert rows[0][0] == rows[1][0] and rows[0][1] == rows[1][1]
     np.testing.assert_array_equal(rows[0][2], rows[1][2])
+
+
+@pytest.mark.parametrize("preset", ["sb3", "spinup"])
+def test_lean_rollout_forward_changes_nothing(tmp_path: Path, monkeypatch, preset) -> None:
+    # Three rollouts of 64 steps with two hidden layers of each activation the presets use:
+    # rows, every parameter and the rollout buffer's last contents are bitwise the same.
+    from rta_ablation.training import algorithms
+
+    overrides = ppo_overrides(
+        total_timesteps=192,
+        **{"ppo.net_arch_pi": [16, 16], "ppo.net_arch_vf": [16, 16], "evaluation.every": 64},
+        env_overrides={"max_steps": 30},
+    )
+    outcomes = []
+    for lean in (True, False):
+        monkeypatch.setattr(algorithms, "LEAN_FORWARD", lean)
+        result = train(
+            _spec(
+                tmp_path / str(lean),
+                rta="explicit_simplex",
+                preset=preset,
+                overrides={**overrides, "task_variant": "act3"},
+            )
+        )
+        model = load_model(result.config, result.run_dir / "model.zip")
+        params = np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
+        outcomes.append((result.train_rows, result.final_rows, params))
+    assert outcomes[0][0] == outcomes[1][0] and outcomes[0][1] == outcomes[1][1]
+    np.testing.assert_array_equal(outcomes[0][2], outcomes[1][2])
+
+
+def test_lean_forward_matches_sb3_call_by_call() -> None:
+    import torch as th
+
+    from rta_ablation.training.run import build_learner
+    from rta_ablation.training.sb3_hooks import install_lean_forward
+
+    for preset, activation in (("sb3", "tanh"), ("spinup", "relu")):
+        config, _ = resolve_config(
+            RunSpec(
+                env="docking2d",
+                algo="ppo",
+                rta="explicit_simplex",
+                config="rta_punishment",
+                seed=3,
+                preset=preset,
+                overrides={"ppo.activation": activation},
+            )
+        )
+        policy = build_learner(config).model.policy
+        sb3_forward = type(policy).forward.__get__(policy)
+        assert install_lean_forward(policy)
+        obs = th.as_tensor(np.random.default_rng(0).normal(size=(5, 4)).astype(np.float32))
+        for deterministic in (False, True):
+            th.manual_seed(11)
+            with th.no_grad():
+                expected = sb3_forward(obs, deterministic=deterministic)
+                after = th.randn(1)
+            th.manual_seed(11)
+            with th.no_grad():
+                got = policy(obs, deterministic=deterministic)
+                assert th.equal(th.randn(1), after)  # the same random draws were consumed
+            for e, g in zip(expected, got, strict=True):
+                assert e.shape == g.shape and th.equal(e, g)

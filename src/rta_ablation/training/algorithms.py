@@ -12,7 +12,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
 from rta_ablation.training.config import PPOConfig, RunConfig, SACConfig, TrainingConfigError
-from rta_ablation.training.sb3_hooks import SpinupPPO, StartStepsSAC
+from rta_ablation.training.sb3_hooks import SpinupPPO, StartStepsSAC, install_lean_forward
 
 ALGORITHMS = ("ppo", "sac")
 """Algorithm names a run accepts."""
@@ -92,6 +92,11 @@ They only check values (never change them) and cost about a quarter of a small p
 forward pass, which is most of a rollout step; a test checks identical runs either way."""
 
 
+LEAN_FORWARD = True
+"""Collect PPO rollouts with `sb3_hooks.install_lean_forward`: the same operations as SB3's
+policy forward pass without its module-call overhead; bitwise the same rollouts (tested)."""
+
+
 def _set_distribution_checks() -> None:
     th.distributions.Distribution.set_default_validate_args(VALIDATE_DISTRIBUTIONS)
 
@@ -106,7 +111,10 @@ def build_model(config: RunConfig, env: VecEnv) -> BaseAlgorithm:
     else:
         assert config.sac is not None
         kwargs = _sac_kwargs(config.sac)
-    return cls("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0, **kwargs)
+    model = cls("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0, **kwargs)
+    if config.algo == "ppo" and LEAN_FORWARD:
+        install_lean_forward(model.policy)
+    return model
 
 
 def load_model(config: RunConfig, path: Path) -> BaseAlgorithm:

@@ -23,8 +23,10 @@ tests/training/ check by inspecting the buffers:
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import PPO, SAC
@@ -289,3 +291,91 @@ class StartStepsSAC(SAC):
         self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
     ) -> tuple[np.ndarray, np.ndarray]:
         return super()._sample_action(self.start_steps, action_noise, n_envs)
+
+
+_LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
+
+
+def lean_forward_eligible(policy: Any) -> bool:
+    """Whether `install_lean_forward` can replace this policy's rollout forward pass.
+
+    Only SB3's plain MLP actor-critic qualifies: a flatten feature extractor shared by actor
+    and critic, `Linear`/`Tanh`/`ReLU` layers, a diagonal Gaussian without gSDE.
+    """
+    from stable_baselines3.common.distributions import DiagGaussianDistribution
+    from stable_baselines3.common.preprocessing import is_image_space
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    if type(policy) is not ActorCriticPolicy:
+        return False
+    layers = [*policy.mlp_extractor.policy_net, *policy.mlp_extractor.value_net]
+    return (
+        isinstance(policy.features_extractor, FlattenExtractor)
+        and policy.share_features_extractor
+        and isinstance(policy.action_dist, DiagGaussianDistribution)
+        and not policy.use_sde
+        and isinstance(policy.action_net, th.nn.Linear)
+        and isinstance(policy.value_net, th.nn.Linear)
+        and all(isinstance(m, (th.nn.Linear, th.nn.Tanh, th.nn.ReLU)) for m in layers)
+        and isinstance(policy.observation_space, gym.spaces.Box)
+        and not is_image_space(policy.observation_space)
+    )
+
+
+def install_lean_forward(policy: Any) -> bool:
+    """Replace the policy's `forward` (used only to collect rollouts) by a lean one.
+
+    The lean pass runs the same tensor operations in the same order as SB3's
+    `ActorCriticPolicy.forward` with a `DiagGaussianDistribution` (`F.linear` for each
+    `Linear`, the same activation, `Normal.rsample`'s ε·σ + μ from one `normal_()` draw,
+    `Normal.log_prob` summed over the action dimensions), so its actions, values, log
+    probabilities and random stream are bitwise the same; it only skips the module-call and
+    distribution-object overhead. Returns False (and changes nothing) for other policies.
+    """
+    if not lean_forward_eligible(policy):
+        return False
+
+    def plan(net: th.nn.Sequential) -> tuple[tuple[str, Any], ...]:
+        steps: list[tuple[str, Any]] = []
+        for module in net:
+            if isinstance(module, th.nn.Linear):
+                steps.append(("linear", module))
+            else:
+                steps.append(("tanh" if isinstance(module, th.nn.Tanh) else "relu", None))
+        return tuple(steps)
+
+    actor = plan(policy.mlp_extractor.policy_net)
+    critic = plan(policy.mlp_extractor.value_net)
+    action_net, value_net = policy.action_net, policy.value_net
+    shape = policy.action_space.shape
+
+    def run(steps: tuple[tuple[str, Any], ...], x: th.Tensor) -> th.Tensor:
+        for kind, module in steps:
+            if kind == "linear":
+                x = th.nn.functional.linear(x, module.weight, module.bias)
+            elif kind == "tanh":
+                x = th.tanh(x)
+            else:
+                x = th.relu(x)
+        return x
+
+    def forward(
+        obs: th.Tensor, deterministic: bool = False
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        features = obs.float().flatten(1)
+        latent_pi = run(actor, features)
+        latent_vf = run(critic, features)
+        values = th.nn.functional.linear(latent_vf, value_net.weight, value_net.bias)
+        mean = th.nn.functional.linear(latent_pi, action_net.weight, action_net.bias)
+        std = th.ones_like(mean) * policy.log_std.exp()
+        if deterministic:
+            actions = mean
+        else:
+            eps = th.empty(mean.shape, dtype=mean.dtype, device=mean.device).normal_()
+            actions = mean + eps * std
+        log_prob = -((actions - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI
+        log_prob = log_prob.sum(dim=1) if log_prob.dim() > 1 else log_prob.sum()
+        return actions.reshape((-1, *shape)), values, log_prob
+
+    policy.forward = forward
+    return True

@@ -9,12 +9,41 @@ from collections.abc import Sequence
 
 from rta_ablation import __version__
 
+COMMANDS: dict[str, tuple[str, str]] = {
+    "train": (
+        "rta_ablation.training.cli",
+        "train one (env, algo, RTA, configuration, seed, preset) run",
+    ),
+    "evaluate": ("rta_ablation.training.cli", "re-run the final evaluation of a saved run"),
+    "run": (
+        "rta_ablation.experiment.cli",
+        "run a grid of trainings from a YAML file (resumable, parallel)",
+    ),
+    "status": ("rta_ablation.experiment.cli", "progress of a results folder"),
+    "collect": ("rta_ablation.experiment.cli", "one tidy table of every evaluation episode"),
+    "report": (
+        "rta_ablation.report.cli",
+        "tables, statistics and figures from stored evaluation rows",
+    ),
+}
+"""Sub-command → (module whose `register` adds it, one-line help). The modules load torch,
+SB3 or pandas, so `main` imports only the one a command line names."""
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every sub-command."""
-    from rta_ablation.experiment.cli import register as register_grid
-    from rta_ablation.report.cli import register as register_report
-    from rta_ablation.training.cli import register as register_training
+
+def command_help(name: str) -> str:
+    """The one-line help of a sub-command (as `rta-ablate --help` lists it)."""
+    return COMMANDS[name][1]
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser: every sub-command's full parser, or only `command`'s.
+
+    Args:
+        command: build only the module of this sub-command; "" builds no module (only the
+            list of sub-commands, for `--help`, `--version` and unknown names); None builds
+            them all.
+    """
+    import importlib
 
     parser = argparse.ArgumentParser(
         prog="rta-ablate",
@@ -23,15 +52,34 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    register_training(sub)
-    register_grid(sub)
-    register_report(sub)
+    modules = list(dict.fromkeys(module for module, _ in COMMANDS.values()))
+    if command is not None:
+        modules = [COMMANDS[command][0]] if command in COMMANDS else []
+    registered: set[str] = set()
+    for module in modules:
+        before = set(sub.choices)
+        importlib.import_module(module).register(sub)
+        registered |= set(sub.choices) - before
+    for name, (_, text) in COMMANDS.items():
+        if name not in registered:
+            sub.add_parser(name, help=text, add_help=False)
+    # Sub-commands in the table's order, wherever their module put them.
+    sub._choices_actions.sort(key=lambda action: list(COMMANDS).index(action.dest))
     return parser
+
+
+def _named_command(argv: Sequence[str]) -> str:
+    """The sub-command a command line names ("" if none: help, version or a bad name)."""
+    for arg in argv:
+        if not arg.startswith("-"):
+            return arg if arg in COMMANDS else ""
+    return ""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `rta-ablate` console script."""
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_named_command(argv))
     args = parser.parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,

@@ -8,7 +8,6 @@ from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
-import scipy.linalg
 
 from rta_ablation.envs.interface import (
     INTERVENTION_TERM,
@@ -193,6 +192,8 @@ def discretize(
         block = np.zeros((ns + nu, ns + nu))
         block[:ns, :ns] = a_c
         block[:ns, ns:] = b_c
+        import scipy.linalg  # only the exact discretisation needs it (slow to import)
+
         phi = scipy.linalg.expm(block * dt)
         return phi[:ns, :ns], phi[:ns, ns:]
     raise InvalidParameterError(f"discretization must be one of {DISCRETIZATIONS}, got {method!r}")

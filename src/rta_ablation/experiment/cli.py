@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from rta_ablation.cli import command_help
 from rta_ablation.experiment.grid import GridError, describe, load_grid, plan_grid
 from rta_ablation.experiment.runner import BACKENDS, pending, run_grid
 from rta_ablation.experiment.store import (
@@ -26,7 +27,7 @@ def register(subparsers: Any) -> None:
     """Add `run`, `status` and `collect` to an argparse subparsers object."""
     run = subparsers.add_parser(
         "run",
-        help="run a grid of trainings from a YAML file (resumable, parallel)",
+        help=command_help("run"),
         description="Train and evaluate every agent of a grid file. Finished runs are "
         "skipped, so re-running the same command resumes an interrupted grid.",
     )
@@ -48,7 +49,7 @@ def register(subparsers: Any) -> None:
 
     status = subparsers.add_parser(
         "status",
-        help="progress of a results folder",
+        help=command_help("status"),
         description="Count the finished agents of a results folder against its plan, and list "
         "the trainings locked by a runner (running or stale), the failed ones with their error, "
         "and partial folders left by interrupted attempts. Exit code 1 if any training failed.",
@@ -58,7 +59,7 @@ def register(subparsers: Any) -> None:
 
     col = subparsers.add_parser(
         "collect",
-        help="one tidy table of every evaluation episode",
+        help=command_help("collect"),
         description="Write every episode row of every finished run of one or more results "
         "folders into one table (columns: run, variant, then the episode rows').",
     )

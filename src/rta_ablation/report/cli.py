@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from rta_ablation.cli import command_help
 from rta_ablation.report.build import build_report
 from rta_ablation.report.load import ReportDataError
 from rta_ablation.report.stats import DependenceRule
@@ -25,7 +26,7 @@ def register(
     """
     parser = subparsers.add_parser(
         "report",
-        help="tables, statistics and figures from stored evaluation rows",
+        help=command_help("report"),
         description=(
             "Regenerate the paper's appendix tables, the dependence table, rliable statistics "
             "and the training-curve figures from stored evaluation rows."

@@ -10,6 +10,7 @@ from typing import Any
 
 import yaml
 
+from rta_ablation.cli import command_help
 from rta_ablation.envs.interface import InvalidParameterError
 from rta_ablation.envs.registration import ENV_IDS
 from rta_ablation.rta.base import RTAConfigError
@@ -36,7 +37,7 @@ def register(subparsers: Any) -> None:
     """Add the `train` and `evaluate` subcommands to an argparse subparsers object."""
     tr = subparsers.add_parser(
         "train",
-        help="train one (env, algo, RTA, configuration, seed, preset) run",
+        help=command_help("train"),
         description="Train one run and write its folder (config, provenance, evaluation "
         "rows, model, TensorBoard log) atomically under --out.",
     )
@@ -82,7 +83,7 @@ def register(subparsers: Any) -> None:
 
     ev = subparsers.add_parser(
         "evaluate",
-        help="re-run the final evaluation of a saved run",
+        help=command_help("evaluate"),
         description="Re-run the final evaluation of RUN_DIR's model with and without its "
         "RTA, print a summary and compare with the stored final_eval.csv.",
     )

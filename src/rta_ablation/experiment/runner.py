@@ -139,13 +139,10 @@ class Progress:
         left = self.total - self.done - self.skipped - self.failed
         if left <= 0:
             return "0s"
-        rates = [done / elapsed for done, _, elapsed in self.steps.values() if done and elapsed]
-        if rates:
-            running = sum(
-                (total - done) / (done / elapsed)
-                for done, total, elapsed in self.steps.values()
-                if done and elapsed
-            )
+        reports = [(d, t, e) for d, t, e in self.steps.values() if d and e]
+        if reports:
+            rates = [done / elapsed for done, _, elapsed in reports]
+            running = sum((t - d) / r for (d, t, _), r in zip(reports, rates, strict=True))
             queued = self.queued_steps / (sum(rates) / len(rates))
             return _duration((running + queued) / max(self.workers, 1))
         if not self.durations:

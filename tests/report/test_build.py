@@ -12,6 +12,8 @@ import pytest
 
 from rta_ablation.report import ReportDataError, build_report
 from rta_ablation.report import cli as report_cli
+from rta_ablation.report.build import BELOW_BUDGET, training_budgets
+from rta_ablation.report.paper import PAPER_BUDGETS
 
 REPS = 200
 LINK = re.compile(r"\]\(([^)]+)\)")
@@ -45,7 +47,7 @@ def test_report_marks_partial_cells_and_shows_paper_values(small_report):
     assert "RTA punishment, RTA on: 3/4 seeds (missing 14)" in index
     table = (out / "tables" / "appendix_ppo_docking2d_explicit_simplex.md").read_text()
     assert "| on † |" in table and "3/4 seeds (missing 14)" in table
-    assert "|  | paper | -25.5058 ± 7.0824 |" in table
+    assert "|  | paper | -25.5 ± 7.1 |" in table
 
 
 def test_pngs_open_with_their_size(small_report):
@@ -123,3 +125,34 @@ def test_cli_reports_unusable_input(tmp_path, capsys):
 def test_cli_rejects_bad_numbers(tmp_path):
     with pytest.raises(SystemExit):
         _parser().parse_args(["report", "x", "--out", "y", "--planned-seeds", "0"])
+
+
+def test_a_report_below_the_papers_budget_says_so(small_report):
+    index = small_report.read_text()
+    budget = "PPO 2D Spacecraft Docking 3,000 steps (paper 1,056,400)"
+    assert index.startswith(f"# RTA ablation report\n\n> **{BELOW_BUDGET}**")
+    assert f"- training budget: {budget}" in index
+    table = small_report.parent / "tables" / "appendix_ppo_docking2d_explicit_simplex.md"
+    assert f"{BELOW_BUDGET} Trained: {budget}." in table.read_text()
+
+
+def test_no_banner_without_paper_values_or_at_the_papers_budget(tmp_path, tiny_rows):
+    plain = build_report(tiny_rows, tmp_path / "plain", figures=False, reps=REPS).read_text()
+    assert BELOW_BUDGET not in plain and "- training budget: PPO 2D" in plain
+    full = tiny_rows.assign(timestep=PAPER_BUDGETS[("ppo", "docking2d")])
+    index = build_report(full, tmp_path / "full", figures=False, reps=REPS, compare_paper=True)
+    assert BELOW_BUDGET not in "".join(p.read_text() for p in index.parent.rglob("*.md"))
+
+
+def test_training_budgets_give_the_range_of_a_slice(tiny_rows):
+    rows = tiny_rows[tiny_rows["phase"] == "final"]
+    rows = rows.assign(timestep=rows["seed"].map({1: 4_000, 2: 2_000_000}))
+    (budget,) = training_budgets(rows)
+    assert (budget.env, budget.algo, budget.least, budget.most) == (
+        "docking2d",
+        "ppo",
+        4_000,
+        2_000_000,
+    )
+    assert budget.below_paper
+    assert budget.describe() == "PPO 2D Spacecraft Docking 4,000–2,000,000 steps (paper 1,056,400)"

@@ -6,10 +6,12 @@ import subprocess
 import sys
 
 import matplotlib.image
+import pandas as pd
 import pytest
 
 from rta_ablation.report import SeedPlan, iqm_table, training_curves
 from rta_ablation.report.figures import (
+    SUCCESS_LIMITS,
     plot_config_comparison,
     plot_iqm_intervals,
     plot_rta_comparison,
@@ -65,3 +67,30 @@ def test_comparison_figures(small_rows, curves):
     ticks = [t.get_text() for t in fig.axes[0].get_yticklabels()]
     assert "Explicit Simplex / baseline (3/4 seeds)" in ticks
     assert "Explicit Simplex / RTA punishment" in ticks
+
+
+def test_success_axes_span_zero_to_one_when_every_value_is_zero(small_rows, curves):
+    zero = curves.copy()
+    zero.loc[zero["metric"] == "success", ["mean", "lower", "upper"]] = 0.0
+    fig = plot_training_curves(zero, "docking2d", "explicit_simplex", "ppo")
+    success_panels = [ax for ax in fig.axes if ax.get_ylabel() == "success"]
+    assert len(success_panels) == 2
+    assert all(ax.get_ylim() == SUCCESS_LIMITS for ax in success_panels)
+    final = small_rows[small_rows["phase"] == "final"].assign(success=0.0)
+    iqm = plot_iqm_intervals(iqm_table(final, reps=50), "docking2d", "ppo")
+    assert iqm.axes[1].get_xlim() == SUCCESS_LIMITS
+
+
+def test_coinciding_curves_stay_visible(curves):
+    same = curves[curves["config"] == "baseline"]
+    twin = same.assign(config="rta_punishment")
+    fig = plot_training_curves(
+        pd.concat([same, twin], ignore_index=True), "docking2d", "explicit_simplex", "ppo"
+    )
+    for ax in fig.axes:
+        first, second = ax.get_lines()
+        assert (first.get_xydata() == second.get_xydata()).all()
+        # the later curve is thinner, of another style and drawn above the first
+        assert second.get_linewidth() < first.get_linewidth()
+        assert second.get_linestyle() != first.get_linestyle()
+        assert second.get_zorder() > first.get_zorder()

@@ -40,7 +40,7 @@ from rta_ablation.report import (
     to_latex,
     to_markdown,
 )
-from rta_ablation.report.tables import Cell, Row, Table
+from rta_ablation.report.tables import Cell, Row, Table, number_cell
 
 GOLDEN = Path(__file__).parent / "golden"
 GROUP = ("docking2d", "explicit_simplex", "ppo")
@@ -89,11 +89,34 @@ def test_golden(tiny_rows, name):
 def test_hand_computed_cells_appear_in_the_markdown(tiny_rows):
     text = _render(tiny_rows)["appendix_ppo_docking2d_explicit_simplex.md"]
     assert (
-        "| baseline | on | 3.0000 ± 1.8708 | 250.0000 ± 111.8034 | 0.7500 ± 0.4330 "
-        "| 5.0000 ± 2.2361 | 1.0000 ± 0.3536 |"
+        "| baseline | on | 3.00 ± 1.87 | 250 ± 112 | 0.75 ± 0.43 | 5.00 ± 2.24 | 1.00 ± 0.35 |"
     ) in text
-    assert "|  | off † | -4.0000 ± 6.0000 | 310.0000 ± 290.0000 |" in text
+    assert "|  | off † | -4.00 ± 6.00 | 310 ± 290 |" in text
     assert "RTA punishment, RTA off: 1/2 seeds (missing 2)" in text
+
+
+@pytest.mark.parametrize(
+    ("metric", "mean", "spread", "text"),
+    [
+        ("return", 987.97, 0.52, "988 ± 1"),
+        ("return", -19.58, 12.34, "-19.6 ± 12.3"),
+        ("return", 200.0, 0.0, "200 ± 0"),
+        ("return", 0.0, 0.0, "0 ± 0"),
+        ("return", 0.0, 0.25, "0.000 ± 0.250"),
+        ("length", 1000.0, 0.0, "1000 ± 0"),
+        ("success", 0.0, 0.0, "0.00 ± 0.00"),
+        ("success", 0.7, 0.458, "0.70 ± 0.46"),
+    ],
+)
+def test_numbers_have_three_significant_digits_and_rates_two_decimals(metric, mean, spread, text):
+    cell = number_cell(metric, None, mean, std=spread)
+    assert to_markdown(Table("t", "tab:t", ("x",), "c", (Row(cells=(cell,)),))).count(text) == 1
+
+
+def test_fixed_digits_override_the_metric_style():
+    cell = number_cell("return", 4, 987.97, interval=(986.5, 989.25))
+    table = Table("t", "tab:t", ("x",), "c", (Row(cells=(cell,)),))
+    assert "987.9700 [986.5000, 989.2500]" in to_markdown(table)
 
 
 def test_a_cell_without_any_result_is_shown_as_missing(tiny_rows):

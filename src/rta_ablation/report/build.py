@@ -13,7 +13,7 @@ import pandas as pd
 from rta_ablation.report import stats, tables
 from rta_ablation.report.load import ReportDataError, load_rows, normalize_rows
 from rta_ablation.report.names import display_name, ordered
-from rta_ablation.report.paper import PaperResults, load_paper_results
+from rta_ablation.report.paper import PAPER_BUDGETS, PaperResults, load_paper_results
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -47,6 +47,52 @@ class ReportSettings:
     rule: stats.DependenceRule = field(default_factory=stats.DependenceRule)
     figures: bool = True
     preset: str | None = None
+
+
+BELOW_BUDGET = "Not comparable with the paper: below its budget."
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Training steps of an (env, algo) slice's runs beside the paper's.
+
+    Attributes:
+        env, algo: the slice.
+        least, most: fewest and most training steps of its runs (final rows' `timestep`).
+        paper: the paper's training steps (None: the paper has no such slice).
+    """
+
+    env: str
+    algo: str
+    least: int
+    most: int
+    paper: int | None
+
+    @property
+    def below_paper(self) -> bool:
+        """Some run trained for fewer steps than the paper's agents."""
+        return self.paper is not None and self.least < self.paper
+
+    def describe(self) -> str:
+        """E.g. "PPO 2D Spacecraft Docking 1,024 steps (paper 1,056,400)"."""
+        steps = f"{self.least:,}" if self.least == self.most else f"{self.least:,}–{self.most:,}"
+        text = f"{display_name('algo', self.algo)} {display_name('env', self.env)} {steps} steps"
+        return text + (f" (paper {self.paper:,})" if self.paper is not None else "")
+
+
+def training_budgets(final: pd.DataFrame) -> list[Budget]:
+    """Each (env, algo) slice's training budget from its final rows, in the paper's order."""
+    if final.empty:
+        return []
+    run = ["env", "algo", "rta", "config", "seed"]
+    steps = final.groupby(run)["timestep"].max().reset_index()
+    budgets = []
+    for env in ordered("env", steps["env"]):
+        for algo in ordered("algo", steps.loc[steps["env"] == env, "algo"]):
+            part = steps.loc[(steps["env"] == env) & (steps["algo"] == algo), "timestep"]
+            least, most = int(part.min()), int(part.max())
+            budgets.append(Budget(env, algo, least, most, PAPER_BUDGETS.get((algo, env))))
+    return budgets
 
 
 @dataclass(frozen=True)
@@ -146,6 +192,15 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
         frame.to_csv(out / name, index=False)
 
     groups = _groups(rows)
+    budgets = training_budgets(final)
+
+    def caveat(algo: str, env: str | None = None) -> tuple[str, ...]:
+        """The below-budget note of a table with paper values on `algo` (and `env`)."""
+        short = [b for b in budgets if b.below_paper and b.algo == algo and env in (None, b.env)]
+        if paper is None or not short:
+            return ()
+        return (f"{BELOW_BUDGET} Trained: {'; '.join(b.describe() for b in short)}.",)
+
     sections: dict[str, list[_Entry]] = {
         "Dependence on the RTA": [],
         "Appendix tables": [],
@@ -154,7 +209,7 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
     }
     latex_inputs: list[str] = []
 
-    table1 = _table1(summary, dependence, plan, settings, paper)
+    table1 = _table1(summary, dependence, plan, settings, paper, caveat(TABLE1_ALGO))
     if table1 is not None:
         _write_table(out, "dependence_table1", table1)
         latex_inputs.append("dependence_table1.tex")
@@ -176,6 +231,7 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
             label=f"tab:{stem}",
             show_algo_rta=False,
             paper=paper,
+            notes=caveat(algo, env),
         )
         _write_table(out, stem, table)
         latex_inputs.append(f"{stem}.tex")
@@ -202,6 +258,7 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
             plan=plan,
             configs=_expected_configs(rows, env, rta),
             paper=paper,
+            notes=caveat(algo, env),
         )
         _write_table(out, stem, table)
         latex_inputs.append(f"{stem}.tex")
@@ -233,7 +290,7 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
         del sections["Figures"]
 
     index = out / "index.md"
-    index.write_text(_index_text(rows, summary, dependence, plan, settings, sections))
+    index.write_text(_index_text(rows, summary, dependence, plan, settings, sections, budgets))
     logger.info("report written to %s", index)
     return index
 
@@ -266,6 +323,7 @@ def _table1(
     plan: stats.SeedPlan,
     settings: ReportSettings,
     paper: PaperResults | None,
+    notes: Sequence[str],
 ) -> tables.Table | None:
     selected = [
         r
@@ -287,6 +345,7 @@ def _table1(
         label="tab:rta_dependence",
         show_algo_rta=False,
         paper=paper,
+        notes=notes,
     )
 
 
@@ -388,13 +447,22 @@ def _index_text(
     plan: stats.SeedPlan,
     settings: ReportSettings,
     sections: dict[str, list[_Entry]],
+    budgets: Sequence[Budget],
 ) -> str:
     from rta_ablation import __version__
 
     n_runs = len(rows[["env", "algo", "rta", "config", "seed"]].drop_duplicates())
-    lines = [
-        "# RTA ablation report",
-        "",
+    lines = ["# RTA ablation report", ""]
+    short = [b for b in budgets if b.below_paper]
+    if short and settings.compare_paper:
+        lines += [
+            f"> **{BELOW_BUDGET}** These agents trained for fewer steps than the paper's "
+            f"({'; '.join(b.describe() for b in short)}); the paper's values beside them "
+            "show where a full-budget run should land, not what these runs should match.",
+            "",
+        ]
+    lines += [
+        f"- training budget: {'; '.join(b.describe() for b in budgets) or '-'}",
         f"- rows: {len(rows)} evaluation episodes of {n_runs} runs "
         f"(preset: {', '.join(sorted(set(rows['preset']))) or '-'})",
         f"- bootstrap: seed {settings.seed}, {settings.reps} resamples, 95% intervals",

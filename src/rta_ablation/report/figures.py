@@ -19,6 +19,11 @@ if TYPE_CHECKING:
 METRIC_LABELS: dict[str, str] = {"return": "average return", "success": "average success"}
 PANEL_WIDTH_IN = 5.0
 PANEL_HEIGHT_IN = 3.2
+SUCCESS_LIMITS = (-0.05, 1.05)
+"""Success axes always span [0, 1] (with a margin), so an all-zero curve reads as zero."""
+LINE_STYLES: tuple[tuple[str, float], ...] = (("-", 2.6), ("--", 2.0), ("-.", 1.5), (":", 1.2))
+"""(style, width) of a panel's 1st, 2nd, … curve: later curves are thinner and drawn on top,
+so curves that coincide stay visible."""
 
 
 def plot_training_curves(
@@ -175,6 +180,8 @@ def plot_iqm_intervals(
             if labels[y][0] != labels[y - 1][0]:
                 ax.axhline(y - 0.5, color="0.6", lw=0.6)
         ax.xaxis.set_major_locator(MaxNLocator(5))
+        if metric == "success":
+            ax.set_xlim(*SUCCESS_LIMITS)
         ax.set_xlabel(f"IQM final {metric} (95% CI)")
         ax.grid(axis="x", alpha=0.3)
     for ax in axes[0][1:]:
@@ -269,11 +276,19 @@ def _curve_grid(
         for c, (data, metric, row_title) in enumerate(row):
             ax: Axes = axes[r][c]
             sel = data[data["metric"] == metric]
-            for name in ordered(hue, sel[hue]):
+            for i, name in enumerate(ordered(hue, sel[hue])):
                 curve = sel[sel[hue] == name].sort_values("timestep")
                 color = _color(hue, name)
                 x = curve["timestep"].to_numpy(dtype=float)
-                (line,) = ax.plot(x, curve["mean"].to_numpy(dtype=float), color=color, lw=1.5)
+                style, width = LINE_STYLES[i % len(LINE_STYLES)]
+                (line,) = ax.plot(
+                    x,
+                    curve["mean"].to_numpy(dtype=float),
+                    color=color,
+                    lw=width,
+                    ls=style,
+                    zorder=2 + i,
+                )
                 ax.fill_between(
                     x,
                     curve["lower"].to_numpy(dtype=float),
@@ -288,7 +303,7 @@ def _curve_grid(
             ax.set_ylabel(metric)
             ax.grid(alpha=0.3)
             if metric == "success":
-                ax.set_ylim(-0.05, 1.05)
+                ax.set_ylim(*SUCCESS_LIMITS)
     if not panels:
         axes[0][0].text(0.5, 0.5, "no training evaluations", ha="center", va="center")
     if handles:

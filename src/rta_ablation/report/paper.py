@@ -17,6 +17,17 @@ PAPER_SEEDS: tuple[int, ...] = (1630, 2241, 2320, 2990, 3281, 4930, 5640, 8005, 
 PAPER_EPISODES: int = 100
 """Final-evaluation episodes per seed and evaluation mode in the paper."""
 
+PAPER_BUDGETS: dict[tuple[str, str], int] = {
+    ("ppo", "pendulum"): 100 * 4000,
+    ("ppo", "docking2d"): 100 * 10564,
+    ("ppo", "docking3d"): 100 * 10564,
+    ("sac", "pendulum"): 40 * 400,
+    ("sac", "docking2d"): 1000 * 1000,
+    ("sac", "docking3d"): 1000 * 1000,
+}
+"""Training steps per (algo, env) in the paper: epochs × epoch length of its hyperparameter
+tables (the shipped presets' `total_timesteps`)."""
+
 TABLE_METRICS: tuple[str, ...] = (
     "return",
     "length",

@@ -35,7 +35,9 @@ class Cell:
         mean: the number; NaN or None shows as a dash when `text` is empty.
         std: shown as "mean ± std" when given.
         interval: shown as "mean [lower, upper]" when given.
-        digits: decimals.
+        digits: decimals (when `significant` is None).
+        significant: significant digits of the cell's largest number; its std and interval
+            bounds take the same decimals.
         marker: a footnote marker appended to the cell.
         bold: emphasise the cell.
     """
@@ -45,8 +47,33 @@ class Cell:
     std: float | None = None
     interval: tuple[float, float] | None = None
     digits: int = 4
+    significant: int | None = None
     marker: str = ""
     bold: bool = False
+
+
+RATE_METRICS = frozenset({"success", "poi"})
+"""Metrics in [0, 1] (and their differences): shown with `RATE_DECIMALS` decimals."""
+RATE_DECIMALS = 2
+SIGNIFICANT = 3
+"""Returns, lengths, counts and corrections: this many significant digits."""
+
+
+def number_cell(
+    metric: str,
+    digits: int | None,
+    mean: float,
+    *,
+    std: float | None = None,
+    interval: tuple[float, float] | None = None,
+) -> Cell:
+    """A number cell of `metric`: fixed `digits` decimals when given, else `RATE_DECIMALS`
+    decimals for rates and `SIGNIFICANT` significant digits for everything else."""
+    if digits is not None:
+        return Cell(mean=mean, std=std, interval=interval, digits=digits)
+    if metric in RATE_METRICS:
+        return Cell(mean=mean, std=std, interval=interval, digits=RATE_DECIMALS)
+    return Cell(mean=mean, std=std, interval=interval, significant=SIGNIFICANT)
 
 
 @dataclass(frozen=True)
@@ -92,7 +119,8 @@ def appendix_table(
     plan: SeedPlan,
     configs: Sequence[str] | None = None,
     paper: PaperResults | None = None,
-    digits: int = 4,
+    digits: int | None = None,
+    notes: Sequence[str] = (),
 ) -> Table:
     """The paper's appendix table of one env × RTA approach × algorithm.
 
@@ -106,7 +134,9 @@ def appendix_table(
         plan: planned seeds (for the "n/N seeds" footnotes).
         configs: configurations expected in the table; by default those in `summary`.
         paper: when given, a "paper" row follows each sub-row the paper reports.
-        digits: decimals.
+        digits: fixed decimals for every number; None: 2 decimals for success, 3
+            significant digits for the rest (`number_cell`).
+        notes: extra footnotes, shown first.
     """
     part = summary[(summary["env"] == env) & (summary["rta"] == rta) & (summary["algo"] == algo)]
     configs = list(configs) if configs is not None else ordered("config", part["config"])
@@ -130,11 +160,11 @@ def appendix_table(
                 paper_row = _paper_row(paper, algo, env, rta, config, eval_rta, digits)
                 if paper_row is not None:
                     rows.append(paper_row)
-    notes = [POOLED_NOTE, INTERVENTIONS_NOTE]
+    table_notes = [*notes, POOLED_NOTE, INTERVENTIONS_NOTE]
     if paper is not None:
-        notes.append(PAPER_NOTE)
+        table_notes.append(PAPER_NOTE)
     if partial:
-        notes.insert(0, _partial_note(partial))
+        table_notes.insert(0, _partial_note(partial))
     title = _group_title(env, rta, algo)
     return Table(
         title=title,
@@ -150,7 +180,7 @@ def appendix_table(
         ),
         align="llccccc",
         rows=tuple(rows),
-        notes=tuple(notes),
+        notes=tuple(table_notes),
     )
 
 
@@ -165,7 +195,8 @@ def dependence_table(
     label: str,
     show_algo_rta: bool = True,
     paper: PaperResults | None = None,
-    digits: int = 2,
+    digits: int | None = None,
+    notes: Sequence[str] = (),
 ) -> Table:
     """The dependence table (the paper's Table 1, extended with the explicit test).
 
@@ -183,7 +214,9 @@ def dependence_table(
         label: LaTeX label.
         show_algo_rta: include the RTA-approach and algorithm columns.
         paper: when given, a "paper" row follows each row the paper reports.
-        digits: decimals.
+        digits: fixed decimals for every number; None: 2 decimals for success, 3
+            significant digits for returns (`number_cell`).
+        notes: extra footnotes, shown first.
     """
     rows: list[Row] = []
     partial: list[str] = []
@@ -214,8 +247,8 @@ def dependence_table(
             suc = _value(record, "success", digits)
             if eval_rta:
                 tail = (
-                    _interval_cell(res.success_drop.point, res.success_drop, digits),
-                    _interval_cell(res.return_drop.point, res.return_drop, digits),
+                    _interval_cell("success", res.success_drop.point, res.success_drop, digits),
+                    _interval_cell("return", res.return_drop.point, res.return_drop, digits),
                     Cell(text=res.verdict, bold=res.dependent),
                 )
             else:
@@ -228,8 +261,8 @@ def dependence_table(
                     cells = (
                         *blanks,
                         Cell(text="paper"),
-                        _paper_cell(pr.get("return"), digits),
-                        _paper_cell(pr.get("success"), digits),
+                        _paper_cell("return", pr.get("return"), digits),
+                        _paper_cell("success", pr.get("success"), digits),
                         Cell(text=""),
                         Cell(text=""),
                         Cell(text=""),
@@ -239,7 +272,8 @@ def dependence_table(
     if show_algo_rta:
         header += ["RTA approach", "Algorithm"]
     header += ["Configuration", "RTA", "Return", "Success", "Δ success", "Δ return", "Verdict"]
-    notes = [
+    table_notes = [
+        *notes,
         f"Rule — {rule.describe()}.",
         f"Δ: mean over seeds of (with RTA − without RTA) per-seed means, with its "
         f"{round(100 * rule.confidence)}% percentile-bootstrap interval over seeds "
@@ -249,21 +283,21 @@ def dependence_table(
         POOLED_NOTE,
     ]
     if paper is not None:
-        notes.append(PAPER_NOTE)
+        table_notes.append(PAPER_NOTE)
     if partial:
-        notes.insert(0, _partial_note(partial))
+        table_notes.insert(0, _partial_note(partial))
     return Table(
         title=title,
         label=label,
         header=tuple(header),
         align="l" * (len(header) - 5) + "ccccl",
         rows=tuple(rows),
-        notes=tuple(notes),
+        notes=tuple(table_notes),
     )
 
 
 def iqm_stats_table(
-    iqm: pd.DataFrame, env: str, rta: str, algo: str, *, reps: int, digits: int = 4
+    iqm: pd.DataFrame, env: str, rta: str, algo: str, *, reps: int, digits: int | None = None
 ) -> Table:
     """IQM over seeds of final return and success per configuration and evaluation mode.
 
@@ -271,7 +305,7 @@ def iqm_stats_table(
         iqm: output of `stats.iqm_table` with metrics "return" and "success".
         env, rta, algo: the experiment group.
         reps: bootstrap resamples used (stated in the notes).
-        digits: decimals.
+        digits: fixed decimals; None: per metric (`number_cell`).
     """
     part = iqm[(iqm["env"] == env) & (iqm["rta"] == rta) & (iqm["algo"] == algo)]
     rows: list[Row] = []
@@ -302,7 +336,7 @@ def iqm_stats_table(
 
 
 def poi_stats_table(
-    poi: pd.DataFrame, env: str, rta: str, algo: str, *, reps: int, digits: int = 2
+    poi: pd.DataFrame, env: str, rta: str, algo: str, *, reps: int, digits: int | None = None
 ) -> Table:
     """Probability that configuration X beats Y (seeds as runs), return and success.
 
@@ -310,7 +344,7 @@ def poi_stats_table(
         poi: output of `stats.poi_table` with metrics "return" and "success".
         env, rta, algo: the experiment group.
         reps: bootstrap resamples used (stated in the notes).
-        digits: decimals.
+        digits: fixed decimals; None: per metric (`number_cell`).
     """
     part = poi[(poi["env"] == env) & (poi["rta"] == rta) & (poi["algo"] == algo)]
     rows: list[Row] = []
@@ -345,13 +379,15 @@ def poi_stats_table(
     )
 
 
-def aggregate_stats_table(aggregate: pd.DataFrame, *, reps: int, digits: int = 4) -> Table:
+def aggregate_stats_table(
+    aggregate: pd.DataFrame, *, reps: int, digits: int | None = None
+) -> Table:
     """IQM of a metric across tasks (env × RTA approach) per algorithm and configuration.
 
     Args:
         aggregate: output of `stats.aggregate_iqm_table`.
         reps: bootstrap resamples used (stated in the notes).
-        digits: decimals.
+        digits: fixed decimals; None: per metric (`number_cell`).
     """
     rows: list[Row] = []
     for algo in ordered("algo", aggregate["algo"]):
@@ -367,10 +403,11 @@ def aggregate_stats_table(aggregate: pd.DataFrame, *, reps: int, digits: int = 4
                             Cell(text=_mode_label(bool(eval_rta))),
                             Cell(text=str(int(r["n_tasks"]))),
                             Cell(text=str(int(r["n_seeds"]))),
-                            Cell(
-                                mean=float(r["iqm"]),
+                            number_cell(
+                                str(r["metric"]),
+                                digits,
+                                float(r["iqm"]),
                                 interval=(float(r["lower"]), float(r["upper"])),
-                                digits=digits,
                             ),
                         )
                     )
@@ -443,15 +480,18 @@ def _group_title(env: str, rta: str, algo: str) -> str:
     return f"{display_name('algo', algo)} {display_name('env', env)} {display_name('rta', rta)}"
 
 
-def _bootstrap_cells(sel: pd.DataFrame, column: str, digits: int) -> list[Cell]:
-    """Return and success cells: `column` with its [lower, upper] interval, blank if absent."""
+def _bootstrap_cells(sel: pd.DataFrame, column: str, digits: int | None) -> list[Cell]:
+    """Return and success cells: `column` with its [lower, upper] interval, blank if absent.
+
+    A probability of improvement (`column == "poi"`) is a rate whatever the metric."""
     cells = []
     for metric in ("return", "success"):
         m = sel[sel["metric"] == metric]
         if len(m):
             r = m.iloc[0]
             interval = (float(r["lower"]), float(r["upper"]))
-            cells.append(Cell(mean=float(r[column]), interval=interval, digits=digits))
+            style = column if column == "poi" else metric
+            cells.append(number_cell(style, digits, float(r[column]), interval=interval))
         else:
             cells.append(Cell())
     return cells
@@ -483,15 +523,16 @@ def _partial_note(items: Sequence[str]) -> str:
     )
 
 
-def _value(record: pd.Series | None, metric: str, digits: int) -> Cell:
+def _value(record: pd.Series | None, metric: str, digits: int | None) -> Cell:
     if record is None:
-        return Cell(mean=math.nan, digits=digits)
-    return Cell(
-        mean=float(record[f"{metric}_mean"]), std=float(record[f"{metric}_std"]), digits=digits
-    )
+        return number_cell(metric, digits, math.nan)
+    mean, std = float(record[f"{metric}_mean"]), float(record[f"{metric}_std"])
+    return number_cell(metric, digits, mean, std=std)
 
 
-def _appendix_values(record: pd.Series | None, eval_rta: bool, digits: int) -> tuple[Cell, ...]:
+def _appendix_values(
+    record: pd.Series | None, eval_rta: bool, digits: int | None
+) -> tuple[Cell, ...]:
     counts = "interventions" if eval_rta else "violations"
     correction = _value(record, "correction", digits) if eval_rta else Cell(text="–")
     return (
@@ -514,14 +555,20 @@ def _paper_values(
     return found or None
 
 
-def _paper_cell(value: tuple[float, float] | None, digits: int) -> Cell:
+def _paper_cell(metric: str, value: tuple[float, float] | None, digits: int | None) -> Cell:
     if value is None:
-        return Cell(mean=math.nan, digits=digits)
-    return Cell(mean=value[0], std=value[1], digits=digits)
+        return number_cell(metric, digits, math.nan)
+    return number_cell(metric, digits, value[0], std=value[1])
 
 
 def _paper_row(
-    paper: PaperResults, algo: str, env: str, rta: str, config: str, eval_rta: bool, digits: int
+    paper: PaperResults,
+    algo: str,
+    env: str,
+    rta: str,
+    config: str,
+    eval_rta: bool,
+    digits: int | None,
 ) -> Row | None:
     found = _paper_values(paper, algo, env, rta, config, eval_rta)
     if found is None:
@@ -531,15 +578,26 @@ def _paper_row(
         cells=(
             Cell(text=""),
             Cell(text="paper"),
-            *(_paper_cell(found.get(m), digits) for m in metrics),
+            *(_paper_cell(m, found.get(m), digits) for m in metrics),
         )
     )
 
 
-def _interval_cell(point: float, interval: object, digits: int) -> Cell:
+def _interval_cell(metric: str, point: float, interval: object, digits: int | None) -> Cell:
     lower = float(getattr(interval, "lower", math.nan))
     upper = float(getattr(interval, "upper", math.nan))
-    return Cell(mean=point, interval=(lower, upper), digits=digits)
+    return number_cell(metric, digits, point, interval=(lower, upper))
+
+
+def _decimals(cell: Cell) -> int:
+    """The cell's decimals: fixed, or enough for `significant` digits of its largest number."""
+    if cell.significant is None:
+        return cell.digits
+    numbers = [cell.mean, cell.std, *(cell.interval or ())]
+    largest = max((abs(v) for v in numbers if v is not None and math.isfinite(v)), default=0.0)
+    if largest == 0.0:
+        return 0
+    return max(0, cell.significant - 1 - math.floor(math.log10(largest)))
 
 
 def _fmt(value: float, digits: int) -> str:
@@ -585,16 +643,17 @@ def _latex_cell(cell: Cell) -> str:
 def _number_text(cell: Cell, *, latex: bool) -> str:
     assert cell.mean is not None
     dash = "--" if latex else "–"
+    decimals = _decimals(cell)
 
     def num(value: float) -> str:
         if math.isnan(value):
             return dash
-        text = _fmt(value, cell.digits)
+        text = _fmt(value, decimals)
         return f"${text}$" if latex else text
 
     if cell.std is not None:
         if latex and not math.isnan(cell.std):
-            return f"${_fmt(cell.mean, cell.digits)} \\pm {_fmt(cell.std, cell.digits)}$"
+            return f"${_fmt(cell.mean, decimals)} \\pm {_fmt(cell.std, decimals)}$"
         pm = "$\\pm$" if latex else "±"
         return f"{num(cell.mean)} {pm} {num(cell.std)}"
     if cell.interval is not None:

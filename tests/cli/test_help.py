@@ -9,7 +9,17 @@ import pytest
 
 from rta_ablation import cli
 
-HEAVY = ("torch", "stable_baselines3", "pandas", "scipy", "matplotlib", "rliable", "osqp")
+HEAVY = (
+    "torch",
+    "stable_baselines3",
+    "pandas",
+    "scipy",
+    "matplotlib",
+    "rliable",
+    "osqp",
+    "numpy",
+    "gymnasium",
+)
 
 _PROBE = """
 import sys

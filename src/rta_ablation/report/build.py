@@ -456,8 +456,8 @@ def _index_text(
     short = [b for b in budgets if b.below_paper]
     if short and settings.compare_paper:
         lines += [
-            f"> **{BELOW_BUDGET}** These agents trained for fewer steps than the paper's "
-            f"({'; '.join(b.describe() for b in short)}); the paper's values beside them "
+            f"> **{BELOW_BUDGET}** These agents trained for fewer steps than the paper's: "
+            f"{'; '.join(b.describe() for b in short)}. The paper's values beside them "
             "show where a full-budget run should land, not what these runs should match.",
             "",
         ]

@@ -12,6 +12,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
 from rta_ablation.training.config import PPOConfig, RunConfig, SACConfig, TrainingConfigError
+from rta_ablation.training.lean_sac import LeanSAC, LeanStartStepsSAC
 from rta_ablation.training.sb3_hooks import SpinupPPO, StartStepsSAC, install_lean_forward
 
 ALGORITHMS = ("ppo", "sac")
@@ -35,6 +36,8 @@ def model_class(config: RunConfig) -> type[BaseAlgorithm]:
         assert config.ppo is not None
         return SpinupPPO if config.ppo.style == "spinup" else PPO
     assert config.sac is not None
+    if LEAN_SAC_UPDATE:
+        return LeanSAC if config.sac.start_steps is None else LeanStartStepsSAC
     return SAC if config.sac.start_steps is None else StartStepsSAC
 
 
@@ -95,6 +98,12 @@ forward pass, which is most of a rollout step; a test checks identical runs eith
 LEAN_FORWARD = True
 """Collect PPO rollouts with `sb3_hooks.install_lean_forward`: the same operations as SB3's
 policy forward pass without its module-call overhead; bitwise the same rollouts (tested)."""
+
+
+LEAN_SAC_UPDATE = True
+"""Train SAC with `lean_sac.LeanSAC`'s gradient update: SB3's arithmetic and random draws
+without its per-step overhead; the same parameters after the same steps (tested). False
+selects SB3's `SAC.train()`."""
 
 
 def _set_distribution_checks() -> None:

@@ -61,6 +61,16 @@ def _assert_same_training(sb3: Any, lean: Any) -> None:
     assert sb3._n_updates == lean._n_updates > 0
     for key in ("train/actor_loss", "train/critic_loss", "train/ent_coef"):
         assert sb3.logger.name_to_value.get(key) == lean.logger.name_to_value.get(key)
+    # Evaluation (deterministic) and rollout (sampled) actions, and the random draws taken.
+    shape = sb3.observation_space.shape
+    obs = np.random.default_rng(1).normal(size=(5, *shape)).astype(np.float32)
+    for deterministic in (True, False):
+        actions = []
+        for model in (sb3, lean):
+            th.manual_seed(3)
+            actions.append((model.predict(obs, deterministic=deterministic)[0], th.randn(1)))
+        np.testing.assert_array_equal(actions[0][0], actions[1][0])
+        assert th.equal(actions[0][1], actions[1][1])
 
 
 _TINY = {

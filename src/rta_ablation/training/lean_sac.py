@@ -23,6 +23,10 @@ the lean update leaves out is operations and Python, never arithmetic:
 - exact no-ops: the multiplication of σ by a tensor of ones, `.float()` of float32 data;
 - `set_training_mode`: the eligible networks have no train/eval-dependent layer.
 
+The rollouts get the same treatment (`install_lean_rollout`): the actor's forward pass that
+`predict` calls per environment step runs without module calls, and the policy's mode
+switch, which SB3 calls twice per step, returns at once when the mode is unchanged.
+
 Models the lean update does not cover (`lean_update_eligible`: gSDE, image or dict
 observations, other feature extractors or layers, another replay buffer class,
 memory-optimised buffers, VecNormalize, optimizers other than plain Adam) train with SB3's
@@ -180,14 +184,6 @@ def _flatten(params: Sequence[th.Tensor], offsets: Sequence[int], size: int) -> 
     return flat
 
 
-def _owns(flat: th.Tensor, tensors: Sequence[th.Tensor], offsets: Sequence[int]) -> bool:
-    """Whether each tensor still lies at its offset in `flat`."""
-    base, size = flat.data_ptr(), flat.element_size()
-    return all(
-        t.data_ptr() == base + size * offset for t, offset in zip(tensors, offsets, strict=True)
-    )
-
-
 class FlatAdam:
     """One Adam optimizer whose parameters, gradients and moments are views of flat buffers.
 
@@ -226,17 +222,14 @@ class FlatAdam:
             state[p] = {"step": self.steps[i], **moments}
         self.steps.fill_(self.step_count)
         self._state = state
+        self._grads = tuple(p.grad for p in self.params)
 
     def current(self) -> bool:
-        """Whether the optimizer, parameters and gradients still use these buffers (loading
-        an optimizer state or dropping the gradients replaces them)."""
-        grads = [p.grad for p in self.params]
-        return (
-            self.optimizer.state is self._state
-            and all(g is not None for g in grads)
-            and _owns(self.param, self.params, self.offsets)
-            and _owns(self.grad, grads, self.offsets)  # type: ignore[arg-type]
-            and _owns(self.exp_avg, [self._state[p]["exp_avg"] for p in self.params], self.offsets)
+        """Whether the optimizer and the gradients still use these buffers (loading an
+        optimizer state or dropping the gradients replaces them; parameters are only ever
+        updated in place)."""
+        return self.optimizer.state is self._state and all(
+            p.grad is g for p, g in zip(self.params, self._grads, strict=True)
         )
 
     def zero_grad(self) -> None:
@@ -286,12 +279,13 @@ class _Networks(NamedTuple):
             self.policy_id == id(policy)
             and self.actor_adam.current()
             and self.critic_adam.current()
-            and _owns(self.target_flat, self.target_params, self.critic_adam.offsets)
         )
 
 
 def _networks(policy: SACPolicy) -> _Networks:
     actor, critic, target = policy.actor, policy.critic, policy.critic_target
+    # The flat buffers first: detached aliases must be taken of the parameters' final data.
+    actor_adam = FlatAdam(actor.optimizer)
     critic_adam = FlatAdam(critic.optimizer)
     # SB3's polyak_update zips critic.parameters() with critic_target.parameters(): the
     # target's buffer has the critics' layout, and the average runs on the two buffers.
@@ -305,11 +299,45 @@ def _networks(policy: SACPolicy) -> _Networks:
         critics=tuple(_layers(q) for q in critic.q_networks),
         frozen_critics=tuple(_layers(q, detach=True) for q in critic.q_networks),
         targets=tuple(_layers(q, detach=True) for q in target.q_networks),
-        actor_adam=FlatAdam(actor.optimizer),
+        actor_adam=actor_adam,
         critic_adam=critic_adam,
         target_params=target_params,
         target_flat=target_flat,
     )
+
+
+def install_lean_rollout(policy: SACPolicy) -> None:
+    """Give an eligible policy a lean actor forward pass and mode switch for rollouts.
+
+    The actor's `forward` (which `predict` calls once per environment step) runs the same
+    operations as SB3's (the squashed-Gaussian sample from one `normal_()` draw, or tanh of
+    the mean when deterministic), so actions and the random stream are bitwise SB3's.
+    `set_training_mode`, which SB3 calls twice per environment step and which visits every
+    module, returns at once when the policy is in that mode already: the eligible networks
+    compute the same in either mode.
+    """
+    actor = policy.actor
+    latent_pi = _layers(actor.latent_pi)
+    mu = _layers(actor.mu)
+    log_std_net = _layers(cast(nn.Module, actor.log_std))
+
+    def forward(obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        latent = _mlp(latent_pi, obs.float().flatten(1))
+        mean = _mlp(mu, latent)
+        if deterministic:
+            return th.tanh(mean)
+        log_std = th.clamp(_mlp(log_std_net, latent), LOG_STD_MIN, LOG_STD_MAX)
+        eps = th.empty(mean.shape, dtype=mean.dtype, device=mean.device).normal_()
+        return th.tanh(mean + eps * log_std.exp())
+
+    sb3_set_training_mode = policy.set_training_mode
+
+    def set_training_mode(mode: bool) -> None:
+        if policy.training != mode:
+            sb3_set_training_mode(mode)
+
+    actor.forward = forward  # type: ignore[method-assign,assignment]
+    policy.set_training_mode = set_training_mode  # type: ignore[method-assign]
 
 
 class Batches(NamedTuple):
@@ -373,7 +401,14 @@ class LeanSAC(SAC):
     """
 
     _lean_networks: _Networks | None = None
-    _lean_eligible: bool | None = None
+    _lean_eligible: bool = False
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self._lean_networks = None
+        self._lean_eligible = lean_update_eligible(self)
+        if self._lean_eligible:
+            install_lean_rollout(self.policy)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_lean_networks", "_lean_eligible"]
@@ -384,13 +419,12 @@ class LeanSAC(SAC):
             return nets
         # Rebuilding keeps every value; it needs the optimizers to be eligible still (after
         # a loaded optimizer state, for instance).
-        if self._lean_eligible is None or nets is not None:
-            self._lean_eligible = lean_update_eligible(self)
+        self._lean_eligible = lean_update_eligible(self)
         self._lean_networks = _networks(self.policy) if self._lean_eligible else None
         return self._lean_networks
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        nets = self._lean_prepare() if self._lean_eligible is not False else None
+        nets = self._lean_prepare() if self._lean_eligible else None
         if nets is None:
             super().train(gradient_steps, batch_size)
             return
@@ -409,7 +443,6 @@ class LeanSAC(SAC):
             obs = batches.observations[step]
             next_obs = batches.next_observations[step]
             actions_pi, log_prob = _action_log_prob(nets, obs, epsilon)
-            log_prob = log_prob.reshape(-1, 1)
 
             if self.ent_coef_optimizer is not None:
                 assert self.log_ent_coef is not None and isinstance(self.target_entropy, float)
@@ -430,7 +463,7 @@ class LeanSAC(SAC):
                 next_input = th.cat([next_obs, next_actions], dim=1)
                 # The minimum's value (no gradient is taken here) without stacking.
                 next_q = reduce(th.minimum, [_mlp(q, next_input) for q in nets.targets])
-                next_q = next_q - ent_coef * next_log_prob.reshape(-1, 1)
+                next_q = next_q - ent_coef * next_log_prob
                 target_q = batches.rewards[step] + batches.discounts[step] * next_q
 
             critic_input = th.cat([obs, batches.actions[step]], dim=1)
@@ -476,7 +509,8 @@ class LeanStartStepsSAC(StartStepsSAC, LeanSAC):
 def _action_log_prob(
     nets: _Networks, obs: th.Tensor, epsilon: float
 ) -> tuple[th.Tensor, th.Tensor]:
-    """SB3's `Actor.action_log_prob`: a reparametrised tanh-Gaussian sample and its log π."""
+    """SB3's `Actor.action_log_prob`: a reparametrised tanh-Gaussian sample and its log π
+    (as a column)."""
     latent = _mlp(nets.latent_pi, obs)
     mean = _mlp(nets.mu, latent)
     log_std = th.clamp(_mlp(nets.log_std, latent), LOG_STD_MIN, LOG_STD_MAX)
@@ -487,7 +521,10 @@ def _action_log_prob(
     gaussian = mean + eps * std
     actions = th.tanh(gaussian)
     log_prob = -((gaussian - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI
-    log_prob = log_prob.sum(dim=1) - th.sum(th.log(1 - actions**2 + epsilon), dim=1)
+    # Sums kept as columns: the values and gradients of SB3's sums then `reshape(-1, 1)`.
+    log_prob = log_prob.sum(dim=1, keepdim=True) - th.sum(
+        th.log(1 - actions**2 + epsilon), dim=1, keepdim=True
+    )
     return actions, log_prob
 
 

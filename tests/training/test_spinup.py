@@ -94,7 +94,8 @@ def test_sac_start_steps_are_separate_from_learning_starts(
         tiny_spec(tmp_path, env="pendulum", algo="sac", preset="spinup", overrides=overrides)
     )
     model = build_learner(config).model
-    assert type(model) is (StartStepsSAC if start_steps is not None else SAC)
+    assert isinstance(model, SAC)
+    assert isinstance(model, StartStepsSAC) == (start_steps is not None)
     space = model.action_space
     calls = []
     original = space.sample

@@ -1,6 +1,7 @@
-"""Every use of stable-baselines3 internals: transition rewriting and Spinning Up variants.
+"""stable-baselines3 internals for transition rewriting and the Spinning Up variants.
 
-SB3 is pinned to 2.9.*; the layer relies on these facts of that version, which the tests in
+(The lean SAC gradient update, `lean_sac`, is the only other user of SB3's internals.) SB3 is
+pinned to 2.9.*; the layer relies on these facts of that version, which the tests in
 tests/training/ check by inspecting the buffers:
 
 - `OnPolicyAlgorithm.collect_rollouts` calls `env.step`, then `callback.on_step()` with the

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -12,7 +14,9 @@ from rta_ablation.envs import (
     TERMINATION_REASONS,
     Constraint,
     Dynamics,
+    MissingInterfaceError,
     SafeControlEnv,
+    as_safe_env,
 )
 
 ENVS = sorted(ENV_IDS.values())
@@ -37,6 +41,28 @@ def test_envs_provide_the_protocols(env_id: str) -> None:
 
 def test_a_plain_gymnasium_env_is_not_a_safe_control_env() -> None:
     assert not isinstance(gym.make("CartPole-v1").unwrapped, SafeControlEnv)
+
+
+def test_an_env_without_the_interface_is_told_every_member_it_lacks() -> None:
+    with pytest.raises(
+        MissingInterfaceError,
+        match=r"^CartPoleEnv does not expose the RTA interface: it lacks dynamics, "
+        r"constraints, reward_terms \(see docs/interface.md\)$",
+    ):
+        as_safe_env(gym.make("CartPole-v1"))
+
+    class HalfDone:
+        state = np.zeros(1)
+        dynamics = SimpleNamespace(state_dim=1, action_dim=1, dt=0.1)
+        constraints = ()
+
+    with pytest.raises(
+        MissingInterfaceError,
+        match=r"it lacks reward_terms, dynamics.action_low, dynamics.action_high, dynamics.step ",
+    ):
+        as_safe_env(HalfDone())
+    env = gym.make(ENV_IDS["pendulum"])
+    assert as_safe_env(env) is env.unwrapped
 
 
 @pytest.mark.parametrize("env_id", ENVS)

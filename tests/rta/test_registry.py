@@ -86,3 +86,17 @@ def test_user_filters_join_the_registry() -> None:
     assert isinstance(rta.make("passthrough_test", "docking2d"), Passthrough)
     with pytest.raises(rta.RTAConfigError, match="already registered"):
         rta.register("explicit_asif", Passthrough)
+
+
+def test_a_filter_factory_is_named_by_reference_and_its_product_checked() -> None:
+    from tests import user_code_example as user
+
+    env = user.make_env()
+    built = rta.make(f"{user.__name__}:braking_simplex", env, limit=0.5)
+    assert isinstance(built, rta.RTAFilter) and built.limit == 0.5
+    rta.check_filter(f"{user.__name__}:braking_simplex")
+    rta.register("not_a_filter_test", lambda env, profile: object(), overwrite=True)
+    with pytest.raises(rta.RTAConfigError, match="built a object, which lacks name, filter, reset"):
+        rta.make("not_a_filter_test", env)
+    with pytest.raises(rta.RTAConfigError, match=r"or a filter factory package.module:attr"):
+        rta.check_filter("half_thrust")

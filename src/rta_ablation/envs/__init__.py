@@ -17,14 +17,22 @@ from rta_ablation.envs.interface import (
     Dynamics,
     InvalidActionError,
     InvalidParameterError,
+    MissingInterfaceError,
     RewardTerm,
     SafeControlEnv,
     SpeedLimit,
     VelocityCap,
+    as_safe_env,
     constraint_values,
 )
 from rta_ablation.envs.pendulum import PendulumDynamics, PendulumEnv, PendulumParams, wrap_angle
-from rta_ablation.envs.registration import ENV_IDS, make_env, register_envs
+from rta_ablation.envs.registration import (
+    ENV_IDS,
+    UnknownEnvError,
+    env_name,
+    make_env,
+    register_envs,
+)
 from rta_ablation.envs.variants import TASK_VARIANTS, variant_overrides
 from rta_ablation.envs.wrappers import ScaleObservation, docking_scale
 
@@ -43,6 +51,7 @@ __all__ = [
     "InvalidActionError",
     "InvalidParameterError",
     "LinearDynamics",
+    "MissingInterfaceError",
     "PendulumDynamics",
     "PendulumEnv",
     "PendulumParams",
@@ -50,11 +59,14 @@ __all__ = [
     "SafeControlEnv",
     "ScaleObservation",
     "SpeedLimit",
+    "UnknownEnvError",
     "VelocityCap",
+    "as_safe_env",
     "constraint_values",
     "cwh_continuous",
     "discretize",
     "docking_scale",
+    "env_name",
     "make_env",
     "register_envs",
     "variant_overrides",

@@ -25,6 +25,10 @@ class InvalidActionError(ValueError):
     """An action or state has the wrong shape or contains NaN/inf."""
 
 
+class MissingInterfaceError(TypeError):
+    """An env lacks members of the RTA interface (`SafeControlEnv`) an RTA or a run needs."""
+
+
 P = TypeVar("P")
 
 
@@ -111,6 +115,39 @@ class SafeControlEnv(Protocol):
     def reward_terms(self) -> Mapping[str, RewardTerm]:
         """Every reward component the env reports in `info["reward_components"]`."""
         ...
+
+
+def protocol_members(protocol: type) -> tuple[str, ...]:
+    """The members a Protocol class declares: its annotated attributes, then its methods and
+    properties, in the order they are written."""
+    annotated = tuple(getattr(protocol, "__annotations__", {}))
+    defined = tuple(n for n in vars(protocol) if not n.startswith("_") and n not in annotated)
+    return annotated + defined
+
+
+def missing_members(obj: object, protocol: type) -> list[str]:
+    """The members of `protocol` that `obj` does not have."""
+    return [name for name in protocol_members(protocol) if not hasattr(obj, name)]
+
+
+def as_safe_env(env: object) -> SafeControlEnv:
+    """The env under any wrappers (`env.unwrapped`), checked to expose the RTA interface.
+
+    Raises:
+        MissingInterfaceError: naming every missing member of `SafeControlEnv`, and of the
+            `Dynamics` its `dynamics` must be.
+    """
+    base: Any = getattr(env, "unwrapped", env)
+    missing = missing_members(base, SafeControlEnv)
+    if "dynamics" not in missing:
+        missing += [f"dynamics.{m}" for m in missing_members(base.dynamics, Dynamics)]
+    if missing:
+        raise MissingInterfaceError(
+            f"{type(base).__name__} does not expose the RTA interface: it lacks "
+            f"{', '.join(missing)} (see docs/interface.md)"
+        )
+    assert isinstance(base, SafeControlEnv)
+    return base
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from rta_ablation.rta.designs import (
     docking_profile,
     register_design,
 )
-from rta_ablation.rta.registry import available_filters, make, register
+from rta_ablation.rta.registry import available_filters, check_filter, make, register
 from rta_ablation.rta.simplex import BoxSet, ExplicitSimplex, ImplicitSimplex, LinearClosedLoop
 from rta_ablation.rta.wrapper import RTAWrapper
 
@@ -53,6 +53,7 @@ __all__ = [
     "StopLQR",
     "available_filters",
     "box_halfspace_projection",
+    "check_filter",
     "docking_profile",
     "make",
     "register",

@@ -7,10 +7,11 @@ from typing import Any
 
 import gymnasium as gym
 
-from rta_ablation.envs.interface import SafeControlEnv
+from rta_ablation.envs.interface import as_safe_env, missing_members
 from rta_ablation.envs.registration import make_env
 from rta_ablation.rta.base import RTAConfigError, RTAFilter
 from rta_ablation.rta.designs import FILTER_NAMES, PROFILES, design_for
+from rta_ablation.user_code import IMPORTS_HINT, REFERENCE_FORM, is_reference, load_reference
 
 FilterFactory = Callable[..., RTAFilter]
 """`factory(env, profile, **params) -> RTAFilter` for a user-registered filter."""
@@ -30,37 +31,56 @@ def register(name: str, factory: FilterFactory, *, overwrite: bool = False) -> N
     _USER_FILTERS[name] = factory
 
 
-def _as_safe_env(env: gym.Env[Any, Any] | str) -> SafeControlEnv:
-    base = (make_env(env) if isinstance(env, str) else env).unwrapped
-    if not isinstance(base, SafeControlEnv):
-        raise TypeError(
-            f"{type(base).__name__} does not expose the RTA interface (state, dynamics, "
-            "constraints, reward_terms); see docs/interface.md"
-        )
-    return base
+def check_filter(name: str) -> None:
+    """Raise unless `name` is a built-in or registered filter, or a loadable reference.
+
+    Raises:
+        RTAConfigError: an unknown name, listing the valid ones.
+        UserCodeError: a reference `package.module:attr` that cannot be loaded.
+    """
+    if name not in FILTER_NAMES:
+        _user_factory(name)
+
+
+def _user_factory(name: str) -> FilterFactory:
+    if name in _USER_FILTERS:
+        return _USER_FILTERS[name]
+    if is_reference(name):
+        return load_reference(name)
+    raise RTAConfigError(
+        f"unknown RTA filter {name!r}; valid filters: {list(available_filters())} or a filter "
+        f"factory {REFERENCE_FORM} ({IMPORTS_HINT})"
+    )
 
 
 def make(
     name: str, env: gym.Env[Any, Any] | str, profile: str = "paper", **params: Any
 ) -> RTAFilter:
-    """Build the filter `name` for `env` (an env instance, a short name or a Gymnasium id).
+    """Build the filter `name` for `env` (an env instance, or any name `make_env` takes).
 
     Args:
-        name: one of `available_filters()`.
+        name: one of `available_filters()`, or a reference `package.module:attr` to a
+            factory `factory(env, profile, **params) -> RTAFilter` (a class or function).
         env: the env whose dynamics and constraints the filter uses.
         profile: "paper" (default) or "act3" (see docs/rta.md).
         **params: filter parameters (e.g. `on_infeasible="passthrough"`, `horizon=5`).
 
     Raises:
-        RTAConfigError: unknown name, profile or parameter, naming the valid choices.
+        RTAConfigError: unknown name, profile or parameter, naming the valid choices; a
+            factory that does not build an `RTAFilter`.
+        MissingInterfaceError: an env without the RTA interface, naming what it lacks.
+        UserCodeError: a reference that cannot be loaded.
     """
     if profile not in PROFILES:
         raise RTAConfigError(f"unknown RTA profile {profile!r}; valid profiles: {list(PROFILES)}")
-    base = _as_safe_env(env)
-    if name in _USER_FILTERS:
-        return _USER_FILTERS[name](base, profile, **params)
-    if name not in FILTER_NAMES:
+    base = as_safe_env(make_env(env) if isinstance(env, str) else env)
+    if name in FILTER_NAMES:
+        return design_for(base)(name, base, profile, params)
+    built = _user_factory(name)(base, profile, **params)
+    missing = missing_members(built, RTAFilter)
+    if missing:
         raise RTAConfigError(
-            f"unknown RTA filter {name!r}; valid filters: {list(available_filters())}"
+            f"filter {name!r} built a {type(built).__name__}, which lacks {', '.join(missing)} "
+            "of the RTAFilter protocol (see docs/interface.md)"
         )
-    return design_for(base)(name, base, profile, params)
+    return built

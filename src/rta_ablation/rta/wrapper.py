@@ -8,7 +8,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from rta_ablation.envs.interface import INTERVENTION_TERM, InvalidActionError, SafeControlEnv
+from rta_ablation.envs.interface import (
+    INTERVENTION_TERM,
+    InvalidActionError,
+    SafeControlEnv,
+    as_safe_env,
+)
 from rta_ablation.rta.base import RTAFilter, RTAResult
 
 
@@ -34,12 +39,7 @@ class RTAWrapper(gym.Wrapper[Any, Any, Any, Any]):
 
     def __init__(self, env: gym.Env[Any, Any], rta: RTAFilter, enabled: bool = True) -> None:
         super().__init__(env)
-        base = env.unwrapped
-        if not isinstance(base, SafeControlEnv):
-            raise TypeError(
-                f"{type(base).__name__} does not expose the RTA interface (state, dynamics, "
-                "constraints, reward_terms); see docs/interface.md"
-            )
+        base = as_safe_env(env)
         self.rta = rta
         self.enabled = enabled
         self._base: SafeControlEnv = base

@@ -35,6 +35,19 @@ def command_help(name: str) -> str:
     return COMMANDS[name][1]
 
 
+def add_import_option(parser: argparse.ArgumentParser) -> None:
+    """Add `--import MODULE` (repeatable, into `imports`) to a sub-command's parser."""
+    parser.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import this module first, e.g. one that registers your envs or filters "
+        "(repeatable; found on sys.path or in the current folder)",
+    )
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The argument parser: every sub-command's full parser, or only `command`'s.
 
@@ -119,23 +132,32 @@ _INTERRUPTED: dict[str, str] = {
 
 def _is_user_error(exc: Exception) -> bool:
     """Errors caused by the input (bad names, values, files): one line and exit 2."""
-    from rta_ablation.envs.interface import InvalidActionError, InvalidParameterError
+    from rta_ablation.envs.interface import (
+        InvalidActionError,
+        InvalidParameterError,
+        MissingInterfaceError,
+    )
+    from rta_ablation.envs.registration import UnknownEnvError
     from rta_ablation.experiment.grid import GridError
     from rta_ablation.experiment.store import ResultsError
     from rta_ablation.report.load import ReportDataError
     from rta_ablation.rta.base import RTAConfigError
     from rta_ablation.training.config import TrainingConfigError
     from rta_ablation.training.run import RunExistsError
+    from rta_ablation.user_code import UserCodeError
 
     user = (
         GridError,
         InvalidActionError,
         InvalidParameterError,
+        MissingInterfaceError,
         ReportDataError,
         ResultsError,
         RTAConfigError,
         RunExistsError,
         TrainingConfigError,
+        UnknownEnvError,
+        UserCodeError,
     )
     return isinstance(exc, user)
 

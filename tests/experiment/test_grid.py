@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -12,7 +10,7 @@ import yaml
 from rta_ablation.cli import main
 from rta_ablation.experiment.grid import GridError, load_grid, parse_grid, plan_grid
 
-from .conftest import TINY_GRID
+from .conftest import TINY_GRID, rta_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -70,6 +68,23 @@ def test_ids_are_stable_and_shared_trainings_grouped() -> None:
     assert all(
         {a.config.rta for a in t.agents} == {"explicit_simplex", "implicit_asif"} for t in shared
     )
+
+
+def test_run_ids_of_the_study_envs_are_those_of_finished_results_folders() -> None:
+    """Folder names are how a resumed grid finds its finished runs: these are the tiny
+    grid's before runs recorded their imports, and listing modules changes none of them."""
+    expected = [
+        ("pendulum_ppo_implicit_simplex_rta_punishment_sb3_seed1-9a3080fea464", "9a3080fea464"),
+        ("pendulum_ppo_implicit_simplex_rta_punishment_sb3_seed2-376827330a07", "376827330a07"),
+        ("docking2d_ppo_explicit_simplex_baseline_sb3_seed1-8700e03a233a", "0572c0a5d7aa"),
+        ("docking2d_ppo_explicit_simplex_baseline_sb3_seed2-f81e5b5c1295", "334545fbc944"),
+        ("docking2d_ppo_implicit_asif_baseline_sb3_seed1-a8570976944d", "0572c0a5d7aa"),
+        ("docking2d_ppo_implicit_asif_baseline_sb3_seed2-4cdaa60a829d", "334545fbc944"),
+    ]
+    for grid in (TINY_GRID, {**TINY_GRID, "imports": ["tests.user_code_example"]}):
+        plan = plan_grid(parse_grid(grid))
+        assert [(a.folder, a.training_id) for a in plan.agents] == expected
+    assert plan.agents[0].config.imports == ("tests.user_code_example",)
 
 
 @pytest.mark.parametrize(
@@ -155,16 +170,6 @@ def test_unresolvable_runs_are_caught_before_anything_runs() -> None:
         plan_grid(parse_grid(grid))
 
 
-def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "rta_ablation.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-
-
 def test_malformed_unknown_and_missing_files_exit_2_with_one_line(tmp_path: Path) -> None:
     bad_yaml = tmp_path / "bad.yaml"
     bad_yaml.write_text("name: x\nseeds: [1\n", encoding="utf-8")
@@ -191,7 +196,7 @@ def test_malformed_unknown_and_missing_files_exit_2_with_one_line(tmp_path: Path
         (unknown, "unknown value 'implicit_simplx'"),
         (tmp_path / "missing.yaml", "no such grid file"),
     ):
-        proc = _cli("run", str(path), "--results", str(results), cwd=tmp_path)
+        proc = rta_cli("run", str(path), "--results", str(results), cwd=tmp_path)
         assert proc.returncode == 2, proc.stderr
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and text in lines[0], proc.stderr

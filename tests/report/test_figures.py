@@ -40,6 +40,15 @@ def test_training_curve_figure_has_four_panels_and_opens(tmp_path, small_rows, c
     assert pdf.read_bytes().startswith(b"%PDF")
 
 
+def test_a_stem_with_dots_keeps_them(tmp_path, curves):
+    # A user's env `package.module:attr` gives a stem such as this one.
+    fig = plot_training_curves(curves, "docking2d", "explicit_simplex", "ppo")
+    png, pdf = save_figure(fig, tmp_path / "curves_ppo_my_pkg.envs-make_env", dpi=20)
+    stem = "curves_ppo_my_pkg.envs-make_env"
+    assert (png.name, pdf.name) == (f"{stem}.png", f"{stem}.pdf")
+    assert png.is_file() and pdf.is_file()
+
+
 def test_partial_curves_say_how_many_seeds(small_rows):
     rows = small_rows[~((small_rows["config"] == "rta_punishment") & (small_rows["seed"] == 14))]
     plan = SeedPlan.from_rows(rows)

@@ -15,7 +15,9 @@ from rta_ablation.training import (
     SACConfig,
     TrainingConfigError,
     apply_overrides,
+    available_presets,
     dump_yaml,
+    load_preset,
     load_yaml,
     presets_dir,
 )
@@ -30,7 +32,25 @@ def test_every_algo_env_flavour_has_a_preset() -> None:
     expected = {
         f"{a}_{e}_{f}.yaml" for a in ("ppo", "sac") for e in ENVS for f in ("sb3", "spinup")
     }
-    assert names == expected
+    # Users' envs, which have none of their own, take SB3's defaults.
+    assert names == expected | {"ppo_any_sb3.yaml", "sac_any_sb3.yaml"}
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_the_any_presets_are_sb3s_defaults_and_serve_users_envs(algo: str) -> None:
+    preset = _preset(algo, "any", "sb3")
+    assert (preset.evaluation, preset.ppo, preset.sac) == (
+        EvalConfig(),
+        PPOConfig() if algo == "ppo" else None,
+        SACConfig() if algo == "sac" else None,
+    )
+    user_env = "my_package.envs:make_env"
+    assert load_preset("sb3", algo, user_env) == (preset, presets_dir() / f"{algo}_any_sb3.yaml")
+    assert available_presets(algo, user_env) == ("sb3",)
+    with pytest.raises(TrainingConfigError, match=r"unknown preset 'spinup' .* \['sb3'\]"):
+        load_preset("spinup", algo, user_env)
+    # The study's own envs keep their own presets only.
+    assert available_presets(algo, "pendulum") == ("sb3", "spinup")
 
 
 @pytest.mark.parametrize("path", PRESET_FILES, ids=lambda p: p.stem)

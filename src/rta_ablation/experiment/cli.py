@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
 from typing import Any
 
-from rta_ablation.cli import command_help
+from rta_ablation.cli import add_import_option, command_help
 from rta_ablation.experiment.grid import GridError, describe, load_grid, plan_grid
 from rta_ablation.experiment.runner import BACKENDS, pending, run_grid
 from rta_ablation.experiment.store import (
@@ -21,6 +22,7 @@ from rta_ablation.experiment.store import (
     partial_folders,
     write_table,
 )
+from rta_ablation.user_code import UserCodeError, import_modules
 
 
 def register(subparsers: Any) -> None:
@@ -45,6 +47,7 @@ def register(subparsers: Any) -> None:
         "--dry-run", action="store_true", help="print the planned agents and trainings, run nothing"
     )
     run.add_argument("--list", action="store_true", help="with --dry-run: one line per agent")
+    add_import_option(run)
     run.set_defaults(handler=run_command)
 
     status = subparsers.add_parser(
@@ -80,8 +83,11 @@ def run_command(args: argparse.Namespace) -> int:
     try:
         if args.workers < 1:
             raise GridError(f"--workers must be >= 1, got {args.workers}")
-        plan = plan_grid(load_grid(args.grid), args.results)
-    except GridError as exc:
+        import_modules(args.imports)
+        spec = load_grid(args.grid)
+        imports = tuple(dict.fromkeys([*spec.imports, *args.imports]))
+        plan = plan_grid(dataclasses.replace(spec, imports=imports), args.results)
+    except (GridError, UserCodeError) as exc:
         return _error("run", str(exc))
     if args.dry_run:
         print(describe(plan))

@@ -6,19 +6,26 @@ import dataclasses
 import hashlib
 import itertools
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from rta_ablation.envs.registration import ENV_IDS
+from rta_ablation.envs.registration import ENV_CHOICES, ENV_IDS, UnknownEnvError, env_name
 from rta_ablation.envs.variants import TASK_VARIANTS
-from rta_ablation.rta import available_filters
-from rta_ablation.training.config import MAX_SEED, RunConfig, TrainingConfigError, to_dict
+from rta_ablation.rta import RTAConfigError, available_filters, check_filter
+from rta_ablation.training.config import (
+    MAX_SEED,
+    OMITTED_WHEN_EMPTY,
+    RunConfig,
+    TrainingConfigError,
+    to_dict,
+)
 from rta_ablation.training.configurations import CONFIGURATIONS
 from rta_ablation.training.run import RunSpec, resolve_config
+from rta_ablation.user_code import REFERENCE_FORM, UserCodeError, import_modules
 
 ALGOS = ("ppo", "sac")
 NO_RTA = "none"
@@ -33,9 +40,11 @@ class GridBlock:
     """One product of axes; a grid is the union of its blocks.
 
     Attributes:
-        env: env short names.
+        env: env short names, registered Gymnasium ids or references `package.module:attr`
+            to env factories.
         algo: algorithms.
-        rta: RTA filter names (`none` for runs without any RTA).
+        rta: RTA filter names or references to filter factories (`none` for runs without
+            any RTA).
         config: training configurations.
         seeds: training seeds; None means the grid's.
         overrides: dotted-key changes for the runs of this block (after the grid's).
@@ -64,6 +73,8 @@ class GridSpec:
         overrides: dotted-key changes for every run (e.g. `total_timesteps`,
             `evaluation.every`); none means the preset's paper budgets.
         results_dir: where results go; None means `results/<name>`.
+        imports: modules imported before the rest of the file is checked (they can register
+            envs and filters); every run records them.
     """
 
     name: str
@@ -74,6 +85,7 @@ class GridSpec:
     task_variant: str = "literal"
     overrides: Mapping[str, Any] = field(default_factory=dict)
     results_dir: str | None = None
+    imports: tuple[str, ...] = field(default=(), metadata={OMITTED_WHEN_EMPTY: True})
 
 
 @dataclass(frozen=True)
@@ -140,19 +152,56 @@ def _keys(
             raise _fail(path or "grid", f"missing required key {key!r}")
 
 
-def _names(path: str, value: Any, valid: Sequence[str]) -> tuple[str, ...]:
+def _names(
+    path: str,
+    value: Any,
+    valid: Sequence[str],
+    resolve: Callable[[str], str] | None = None,
+    choices: str = "",
+) -> tuple[str, ...]:
+    """The names of one axis: each one of `valid`, or a string that `resolve` accepts (it
+    returns the name to record, or raises UnknownEnvError / RTAConfigError / UserCodeError);
+    `choices` describes the valid values (default: `valid`)."""
     items = value if isinstance(value, list) else [value]
     if not items:
         raise _fail(path, "must name at least one value")
+    names = []
     for i, item in enumerate(items):
-        if item not in valid:
-            raise _fail(
-                f"{path}[{i}]" if isinstance(value, list) else path,
-                f"unknown value {item!r}; valid: {list(valid)}",
-            )
-    if len(set(items)) != len(items):
+        where = f"{path}[{i}]" if isinstance(value, list) else path
+        unknown = f"unknown value {item!r}; valid: {choices or list(valid)}"
+        if item in valid:
+            names.append(item)
+        elif resolve is None or not isinstance(item, str):
+            raise _fail(where, unknown)
+        else:
+            try:
+                names.append(resolve(item))
+            except (UnknownEnvError, RTAConfigError):
+                raise _fail(where, unknown) from None
+            except UserCodeError as exc:
+                raise _fail(where, str(exc)) from None
+    if len(set(names)) != len(names):
         raise _fail(path, f"repeated values in {items}")
-    return tuple(items)
+    return tuple(names)
+
+
+def _imports(value: Any) -> tuple[str, ...]:
+    """The grid's modules, each imported (so the names they register are valid below)."""
+    if value is None:
+        return ()
+    if not isinstance(value, list):
+        raise _fail("imports", f"must be a list of module names, got {value!r}")
+    for i, name in enumerate(value):
+        try:
+            import_modules([name])
+        except UserCodeError as exc:
+            raise _fail(f"imports[{i}]", str(exc)) from None
+    return tuple(value)
+
+
+def _filter_name(name: str) -> str:
+    check_filter(name)
+    return name
 
 
 def _seeds(path: str, value: Any) -> tuple[int, ...]:
@@ -175,11 +224,13 @@ def _overrides(path: str, value: Any) -> dict[str, Any]:
 
 
 def parse_grid(data: Any) -> GridSpec:
-    """Validate the plain data of a grid file (names only; see `plan_grid` for the rest)."""
+    """Validate the plain data of a grid file (names only; see `plan_grid` for the rest),
+    once its `imports` are imported."""
     if not isinstance(data, Mapping):
         raise GridError("grid: the file must hold a mapping at its top level")
     grid_fields = [f.name for f in dataclasses.fields(GridSpec)]
     _keys("", data, grid_fields, ("name", "seeds", "blocks"))
+    imports = _imports(data.get("imports"))
     if not isinstance(data["name"], str) or not data["name"].strip():
         raise _fail("name", "must be a non-empty string")
     if not isinstance(data["blocks"], list) or not data["blocks"]:
@@ -194,9 +245,15 @@ def parse_grid(data: Any) -> GridSpec:
         _keys(path, raw, block_fields, ("env", "algo", "rta", "config"))
         blocks.append(
             GridBlock(
-                env=_names(f"{path}.env", raw["env"], list(ENV_IDS)),
+                env=_names(f"{path}.env", raw["env"], list(ENV_IDS), env_name, ENV_CHOICES),
                 algo=_names(f"{path}.algo", raw["algo"], ALGOS),
-                rta=_names(f"{path}.rta", raw["rta"], rta_names),
+                rta=_names(
+                    f"{path}.rta",
+                    raw["rta"],
+                    rta_names,
+                    _filter_name,
+                    f"{list(rta_names)} or a filter factory {REFERENCE_FORM}",
+                ),
                 config=_names(f"{path}.config", raw["config"], list(CONFIGURATIONS)),
                 seeds=_seeds(f"{path}.seeds", raw["seeds"]) if "seeds" in raw else None,
                 overrides=_overrides(f"{path}.overrides", raw.get("overrides")),
@@ -226,6 +283,7 @@ def parse_grid(data: Any) -> GridSpec:
         task_variant=data.get("task_variant", "literal"),
         overrides=_overrides("overrides", data.get("overrides")),
         results_dir=results_dir,
+        imports=imports,
     )
 
 
@@ -260,9 +318,17 @@ def load_grid(path: str | Path) -> GridSpec:
         raise GridError(f"{p}: {exc}") from None
 
 
+def _identity(config: RunConfig) -> dict[str, Any]:
+    """What a run id hashes: the resolved config without `imports`, which say where the
+    run's code is found, not what the run is (listing a module keeps every id)."""
+    data = to_dict(config)
+    data.pop("imports", None)
+    return dict(data)
+
+
 def _training_view(config: RunConfig) -> dict[str, Any]:
     """What a training depends on: the RTA only if the configuration trains with it."""
-    data = to_dict(config)
+    data = _identity(config)
     if not CONFIGURATIONS[config.configuration].rta_in_training:
         data["rta"] = "*"
         data["rta_profile"] = "*"
@@ -298,6 +364,7 @@ def plan_grid(spec: GridSpec, results_dir: str | Path | None = None) -> Plan:
                 seed=seed,
                 preset=spec.preset,
                 overrides=overrides,
+                imports=spec.imports,
             )
             try:
                 config, _ = resolve_config(run)
@@ -306,7 +373,7 @@ def plan_grid(spec: GridSpec, results_dir: str | Path | None = None) -> Plan:
                     f"blocks[{i}] (env={env}, algo={algo}, rta={rta_name}, "
                     f"config={config_name}, seed={seed}): {exc}"
                 ) from None
-            run_id = stable_hash(to_dict(config))
+            run_id = stable_hash(_identity(config))
             if run_id in agents:
                 continue  # the same agent named by two blocks is planned once
             agents[run_id] = Agent(

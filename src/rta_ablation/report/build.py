@@ -14,6 +14,7 @@ from rta_ablation.report import stats, tables
 from rta_ablation.report.load import ReportDataError, load_rows, normalize_rows
 from rta_ablation.report.names import display_name, ordered
 from rta_ablation.report.paper import PaperResults, load_paper_results
+from rta_ablation.user_code import file_label
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -165,7 +166,7 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
         selected = [r for r in dependence if (r.env, r.rta, r.algo) == (env, rta, algo)]
         if not selected:
             continue
-        stem = f"dependence_{algo}_{env}_{rta}"
+        stem = _stem("dependence", algo, env, rta)
         table = tables.dependence_table(
             summary,
             selected,
@@ -193,7 +194,7 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
         sections["Dependence on the RTA"].extend(dependence_entries)
 
     for env, rta, algo in groups:
-        stem = f"appendix_{algo}_{env}_{rta}"
+        stem = _stem("appendix", algo, env, rta)
         table = tables.appendix_table(
             summary,
             env,
@@ -211,7 +212,7 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
             tables.to_markdown(tables.iqm_stats_table(iqm, env, rta, algo, reps=reps)),
             tables.to_markdown(tables.poi_stats_table(poi, env, rta, algo, reps=reps)),
         ]
-        stats_stem = f"stats_{algo}_{env}_{rta}"
+        stats_stem = _stem("stats", algo, env, rta)
         (out / "stats" / f"{stats_stem}.md").write_text("\n".join(stats_md))
         sections["Statistics"].append(
             _Entry(
@@ -254,6 +255,11 @@ def _expected_configs(rows: pd.DataFrame, env: str, rta: str) -> list[str]:
     """Configurations planned for an env: those seen with any RTA approach and algorithm."""
     same_kind = (rows["rta"] == "none") if rta == "none" else (rows["rta"] != "none")
     return ordered("config", rows.loc[(rows["env"] == env) & same_kind, "config"])
+
+
+def _stem(*names: str) -> str:
+    """A file name stem from names, which may be users' references or Gymnasium ids."""
+    return "_".join(file_label(name) for name in names)
 
 
 def _group_title(env: str, rta: str, algo: str) -> str:
@@ -344,7 +350,7 @@ def _write_figures(
                 continue
             save(
                 f"Training curves: {_group_title(env, rta, algo)}",
-                f"curves_{algo}_{env}_{rta}",
+                _stem("curves", algo, env, rta),
                 figures.plot_training_curves(curves, env, rta, algo, plan=plan),
             )
         without = curves[~curves["eval_rta"].astype(bool)]
@@ -354,7 +360,7 @@ def _write_figures(
                 save(
                     f"Configurations side by side: {display_name('algo', algo)}, "
                     f"{display_name('rta', rta)}, evaluated without RTA",
-                    f"compare_configs_{algo}_{rta}",
+                    _stem("compare_configs", algo, rta),
                     figures.plot_config_comparison(curves, algo, rta, eval_rta=False, plan=plan),
                 )
             with_rta = by_algo[by_algo["rta"] != "none"]
@@ -365,7 +371,7 @@ def _write_figures(
                 save(
                     f"RTA approaches side by side: {display_name('algo', algo)}, "
                     f"{display_name('config', config)}, evaluated without RTA",
-                    f"compare_rtas_{algo}_{config}",
+                    _stem("compare_rtas", algo, config),
                     figures.plot_rta_comparison(curves, algo, config, eval_rta=False, plan=plan),
                 )
     if not iqm.empty:
@@ -375,7 +381,7 @@ def _write_figures(
                 save(
                     f"Final IQM per RTA approach and configuration: "
                     f"{display_name('algo', algo)} {display_name('env', env)}, without RTA",
-                    f"iqm_{algo}_{env}",
+                    _stem("iqm", algo, env),
                     figures.plot_iqm_intervals(iqm, env, algo, eval_rta=False, plan=plan),
                 )
     return entries

@@ -199,7 +199,8 @@ def save_figure(fig: Figure, stem: str | Path, dpi: int = 150) -> tuple[Path, Pa
     """
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
-    png, pdf = stem.with_suffix(".png"), stem.with_suffix(".pdf")
+    # Not with_suffix: a stem may hold dots (a user's `package.module:attr`).
+    png, pdf = stem.with_name(f"{stem.name}.png"), stem.with_name(f"{stem.name}.pdf")
     fig.savefig(png, dpi=dpi, metadata={"Software": None})
     fig.savefig(pdf, metadata={"CreationDate": None, "Producer": None, "Creator": None})
     return png, pdf

@@ -31,6 +31,7 @@ from rta_ablation.report.stats import (
     rng_for,
     stratified_bootstrap_ci,
 )
+from rta_ablation.user_code import file_label
 
 VARIANT_COLUMN = "variant"
 """Optional column naming a task setting (e.g. "literal", "act3"); one page section per value."""
@@ -461,7 +462,7 @@ def write_training_figures(table: pd.DataFrame, out_dir: str | Path) -> list[Cur
                 f"{top:,} steps (mean over seeds with 95% CI; dashed: each seed)",
                 fontsize=10,
             )
-            name = _slug(f"{variant}_{env}_{algo}_{rta}_{preset}_{top}") + ".png"
+            name = file_label(f"{variant}_{env}_{algo}_{rta}_{preset}_{top}") + ".png"
             written.append(
                 CurveFigure(
                     str(variant), str(env), str(algo), str(rta), str(preset), top, out / name
@@ -478,10 +479,6 @@ def write_training_figures(table: pd.DataFrame, out_dir: str | Path) -> list[Cur
         )
     )
     return written
-
-
-def _slug(text: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "-" for c in text)
 
 
 def build_reproduction_page(

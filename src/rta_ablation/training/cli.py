@@ -10,7 +10,7 @@ from typing import Any
 
 import yaml
 
-from rta_ablation.cli import command_help
+from rta_ablation.cli import add_import_option, command_help
 from rta_ablation.envs.interface import InvalidParameterError
 from rta_ablation.envs.registration import ENV_IDS
 from rta_ablation.rta.base import RTAConfigError
@@ -29,8 +29,15 @@ from rta_ablation.training.run import (
     rows_to_csv,
     train,
 )
+from rta_ablation.user_code import REFERENCE_FORM, UserCodeError, import_modules
 
-_USER_ERRORS = (TrainingConfigError, RTAConfigError, InvalidParameterError, RunExistsError)
+_USER_ERRORS = (
+    TrainingConfigError,
+    RTAConfigError,
+    InvalidParameterError,
+    RunExistsError,
+    UserCodeError,
+)
 
 
 def register(subparsers: Any) -> None:
@@ -41,10 +48,18 @@ def register(subparsers: Any) -> None:
         description="Train one run and write its folder (config, provenance, evaluation "
         "rows, model, TensorBoard log) atomically under --out.",
     )
-    tr.add_argument("--env", required=True, help=f"one of {', '.join(ENV_IDS)}")
+    tr.add_argument(
+        "--env",
+        required=True,
+        help=f"one of {', '.join(ENV_IDS)}, a registered Gymnasium id or an env factory "
+        f"{REFERENCE_FORM}",
+    )
     tr.add_argument("--algo", required=True, help=f"one of {', '.join(ALGORITHMS)}")
     tr.add_argument(
-        "--rta", default="none", help=f"one of {', '.join(rta_choices())} (default: none)"
+        "--rta",
+        default="none",
+        help=f"one of {', '.join(rta_choices())}, a filter registered by an --import or a "
+        f"filter factory {REFERENCE_FORM} (default: none)",
     )
     tr.add_argument("--config", required=True, help=f"one of {', '.join(CONFIGURATIONS)}")
     tr.add_argument("--seed", required=True, type=int, help="training seed")
@@ -79,13 +94,15 @@ def register(subparsers: Any) -> None:
         metavar="KEY=VALUE",
         help="override a config key, e.g. --set ppo.n_steps=512 (repeatable; YAML values)",
     )
+    add_import_option(tr)
     tr.set_defaults(handler=run_train)
 
     ev = subparsers.add_parser(
         "evaluate",
         help=command_help("evaluate"),
         description="Re-run the final evaluation of RUN_DIR's model with and without its "
-        "RTA, print a summary and compare with the stored final_eval.csv.",
+        "RTA, print a summary and compare with the stored final_eval.csv. The modules the "
+        "run's config lists under imports are imported first.",
     )
     ev.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     ev.add_argument("--episodes", type=int, help="episodes per mode (default: the run's)")
@@ -96,6 +113,7 @@ def register(subparsers: Any) -> None:
         help="pass the policy's unclipped action to the filter (ACT3's semantics: an ASIF "
         "counts clipping as an intervention); default: SB3's clipped action",
     )
+    add_import_option(ev)
     ev.set_defaults(handler=run_evaluate)
 
 
@@ -142,6 +160,7 @@ def run_train(args: argparse.Namespace) -> int:
             out_dir=args.out,
             name=args.name,
             overrides=_overrides(args),
+            imports=args.imports,
         )
         result = train(spec)
     except _USER_ERRORS as err:
@@ -157,6 +176,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     try:
         if args.out is not None and args.out.exists():
             raise RunExistsError(f"{args.out} exists already; choose a new file")
+        import_modules(args.imports)
         rows = evaluate_run(args.run_dir, episodes=args.episodes, raw_actions=args.raw_actions)
         config = load_run_config(args.run_dir)
     except _USER_ERRORS as err:

@@ -11,9 +11,16 @@ from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
+from rta_ablation.user_code import file_label
+
 
 class TrainingConfigError(ValueError):
     """A run was asked for with an unknown name, key or an invalid value."""
+
+
+OMITTED_WHEN_EMPTY = "omitted_when_empty"
+"""Field metadata key: `to_dict` leaves the field out while it is empty, so adding such a
+field changes neither the saved configs nor the hashed ids of the runs that do not use it."""
 
 
 def _positive_int(owner: str, name: str, value: object) -> None:
@@ -255,6 +262,10 @@ class RunConfig:
             normalised observations); see docs/reproduction.md.
         rta_params: filter parameters passed to `rta_ablation.rta.make` (e.g.
             `{admissible: design}`); see docs/rta.md.
+        imports: modules imported before any name of the run is resolved (they can register
+            envs and filters), again by every process that rebuilds the run (`evaluate`,
+            grid workers, the report). Where the run's code is found, not what the run is:
+            a grid's run ids leave it out. Not written while empty.
     """
 
     env: str
@@ -273,6 +284,7 @@ class RunConfig:
     env_overrides: dict[str, Any] = field(default_factory=dict)
     task_variant: str = "literal"
     rta_params: dict[str, Any] = field(default_factory=dict)
+    imports: tuple[str, ...] = field(default=(), metadata={OMITTED_WHEN_EMPTY: True})
 
     def __post_init__(self) -> None:
         check_seed("run: seed", self.seed)
@@ -289,7 +301,7 @@ class RunConfig:
     @property
     def run_name(self) -> str:
         """Default folder name of the run."""
-        return (
+        return file_label(
             f"{self.env}_{self.algo}_{self.rta}_{self.configuration}_{self.preset}_seed{self.seed}"
         )
 
@@ -326,9 +338,16 @@ def _check_algo_section(algo: str, ppo: object, sac: object, where: str) -> None
 
 
 def to_dict(obj: Any) -> Any:
-    """Plain-data form of a config dataclass (tuples become lists), ready for YAML."""
+    """Plain-data form of a config dataclass (tuples become lists), ready for YAML.
+
+    Fields marked `OMITTED_WHEN_EMPTY` are left out while empty.
+    """
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {
+            f.name: to_dict(getattr(obj, f.name))
+            for f in dataclasses.fields(obj)
+            if getattr(obj, f.name) or not f.metadata.get(OMITTED_WHEN_EMPTY)
+        }
     if isinstance(obj, (tuple, list)):
         return [to_dict(v) for v in obj]
     if isinstance(obj, Mapping):

@@ -6,20 +6,28 @@ from typing import Any
 
 import gymnasium as gym
 
-from rta_ablation.envs.interface import RewardTerm, SafeControlEnv
-from rta_ablation.envs.registration import ENV_IDS, make_env
-from rta_ablation.rta import RTAWrapper, available_filters, make
+from rta_ablation.envs.interface import RewardTerm, as_safe_env
+from rta_ablation.envs.registration import UnknownEnvError, env_name, make_env
+from rta_ablation.rta import RTAConfigError, RTAWrapper, available_filters, check_filter, make
 from rta_ablation.training.config import RunConfig, TrainingConfigError
 from rta_ablation.training.configurations import get_configuration
+from rta_ablation.user_code import IMPORTS_HINT, REFERENCE_FORM
 
 NO_RTA = "none"
 """The `rta` value of a run without any filter."""
 
 
-def check_env_name(name: str) -> None:
-    """Raise TrainingConfigError unless `name` is a known env short name."""
-    if name not in ENV_IDS:
-        raise TrainingConfigError(f"unknown env {name!r}; valid envs: {list(ENV_IDS)}")
+def check_env_name(name: str) -> str:
+    """The name a run records for the env `name` (see `rta_ablation.envs.env_name`).
+
+    Raises:
+        TrainingConfigError: an unknown env, naming the valid forms.
+        UserCodeError: a reference that cannot be loaded.
+    """
+    try:
+        return env_name(name)
+    except UnknownEnvError as exc:
+        raise TrainingConfigError(f"{exc} ({IMPORTS_HINT})") from None
 
 
 def rta_choices() -> tuple[str, ...]:
@@ -28,10 +36,16 @@ def rta_choices() -> tuple[str, ...]:
 
 
 def check_rta(config: RunConfig) -> None:
-    """Raise TrainingConfigError for an unknown filter or a configuration missing its RTA."""
-    choices = rta_choices()
-    if config.rta not in choices:
-        raise TrainingConfigError(f"unknown RTA {config.rta!r}; valid RTAs: {list(choices)}")
+    """Raise TrainingConfigError for an unknown filter or a configuration missing its RTA
+    (UserCodeError for a reference that cannot be loaded)."""
+    if config.rta != NO_RTA:
+        try:
+            check_filter(config.rta)
+        except RTAConfigError:
+            raise TrainingConfigError(
+                f"unknown RTA {config.rta!r}; valid RTAs: {list(rta_choices())} or a filter "
+                f"factory {REFERENCE_FORM} ({IMPORTS_HINT})"
+            ) from None
     configuration = get_configuration(config.configuration)
     if configuration.rta_in_training and config.rta == NO_RTA:
         raise TrainingConfigError(
@@ -63,8 +77,5 @@ def make_train_env(config: RunConfig) -> gym.Env[Any, Any]:
 
 
 def reward_terms(env: gym.Env[Any, Any]) -> dict[str, RewardTerm]:
-    """The reward terms of the env under any wrappers."""
-    base = env.unwrapped
-    if not isinstance(base, SafeControlEnv):
-        raise TypeError(f"{type(base).__name__} does not expose the RTA interface")
-    return dict(base.reward_terms)
+    """The reward terms of the env under any wrappers (MissingInterfaceError without them)."""
+    return dict(as_safe_env(env).reward_terms)

@@ -6,10 +6,15 @@ import os
 from importlib import resources
 from pathlib import Path
 
+from rta_ablation.envs.registration import ENV_IDS
 from rta_ablation.training.config import Preset, TrainingConfigError, load_yaml
 
 PRESETS_ENV_VAR = "RTA_ABLATION_PRESETS"
 """Environment variable naming a folder of presets that replaces the shipped ones."""
+
+ANY_ENV = "any"
+"""The `env` of the presets for envs that have none of their own (users' envs): files
+`<algo>_any_<name>.yaml`, shipped for `sb3` (stable-baselines3's defaults)."""
 
 
 def shipped_presets_dir() -> Path:
@@ -25,16 +30,26 @@ def presets_dir() -> Path:
     return shipped_presets_dir()
 
 
+def _has_own_presets(algo: str, env: str) -> bool:
+    return env in ENV_IDS or bool(_found_presets(algo, env))
+
+
 def preset_file(algo: str, env: str, name: str) -> Path:
-    """Where the preset `name` of `algo` on `env` lives."""
-    return presets_dir() / f"{algo}_{env}_{name}.yaml"
+    """Where the preset `name` of `algo` on `env` lives (an env with no presets of its own,
+    such as a user's, takes the `any` presets)."""
+    owner = env if _has_own_presets(algo, env) else ANY_ENV
+    return presets_dir() / f"{algo}_{owner}_{name}.yaml"
 
 
 def available_presets(algo: str, env: str) -> tuple[str, ...]:
     """Preset names found for `algo` on `env`."""
+    return _found_presets(algo, env if _has_own_presets(algo, env) else ANY_ENV)
+
+
+def _found_presets(algo: str, env: str) -> tuple[str, ...]:
     folder = presets_dir()
     prefix = f"{algo}_{env}_"
-    if not folder.is_dir():
+    if not folder.is_dir() or "/" in env:
         return ()
     return tuple(sorted(p.stem[len(prefix) :] for p in folder.glob(f"{prefix}*.yaml")))
 
@@ -60,7 +75,7 @@ def load_preset(name: str, algo: str, env: str) -> tuple[Preset, Path]:
             f"(looked in {presets_dir()}; set ${PRESETS_ENV_VAR} or pass a YAML path)"
         )
     preset: Preset = load_yaml(Preset, path)
-    if preset.algo != algo or preset.env != env:
+    if preset.algo != algo or preset.env not in (env, ANY_ENV):
         raise TrainingConfigError(
             f"preset {path} is for {preset.algo} on {preset.env}, not {algo} on {env}"
         )

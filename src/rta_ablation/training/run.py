@@ -29,7 +29,7 @@ from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 
-from rta_ablation.envs.interface import InvalidParameterError
+from rta_ablation.envs.interface import InvalidParameterError, MissingInterfaceError, as_safe_env
 from rta_ablation.envs.registration import make_env
 from rta_ablation.envs.variants import variant_overrides
 from rta_ablation.experiment.rows import (
@@ -68,6 +68,7 @@ from rta_ablation.training.factory import (
 from rta_ablation.training.presets import load_preset
 from rta_ablation.training.presets import preset_file as preset_path
 from rta_ablation.training.sb3_hooks import SharedInfoDummyVecEnv, TransitionRewriter
+from rta_ablation.user_code import import_modules
 
 logger = logging.getLogger(__name__)
 
@@ -75,7 +76,7 @@ CONFIG_FILE = "config.yaml"
 MODEL_FILE = "model.zip"
 TENSORBOARD_DIR = "tensorboard"
 
-_IDENTITY_KEYS = ("env", "algo", "rta", "configuration", "seed", "preset")
+_IDENTITY_KEYS = ("env", "algo", "rta", "configuration", "seed", "preset", "imports")
 _VERSIONED_PACKAGES = (
     "rta-ablation",
     "stable-baselines3",
@@ -96,9 +97,11 @@ class RunSpec:
     """What to train: one (env, algo, RTA, configuration, seed, preset).
 
     Attributes:
-        env: env short name.
+        env: env short name, registered Gymnasium id, or reference `package.module:attr` to
+            an env class or factory (called with the run's `env_overrides`).
         algo: "ppo" or "sac".
-        rta: filter name, or "none".
+        rta: filter name (built-in or registered), reference `package.module:attr` to a
+            filter factory `factory(env, profile, **params)`, or "none".
         config: configuration name.
         seed: training seed.
         preset: preset name ("sb3", "spinup") or path to a preset YAML file.
@@ -106,6 +109,8 @@ class RunSpec:
         name: run folder name; None means `RunConfig.run_name`.
         overrides: dotted-key changes to the resolved config, e.g.
             `{"total_timesteps": 10_000, "ppo.n_steps": 512, "punished": ["unsafe"]}`.
+        imports: modules to import first (they can register envs and filters); recorded in
+            the run's config, so every later process imports them again.
     """
 
     env: str
@@ -117,6 +122,7 @@ class RunSpec:
     out_dir: Path = Path("results/runs")
     name: str | None = None
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    imports: Sequence[str] = ()
 
 
 @dataclass(frozen=True)
@@ -184,24 +190,28 @@ class RunResult:
 def resolve_config(spec: RunSpec) -> tuple[RunConfig, Path]:
     """The complete config of `spec` and the preset file it came from.
 
-    Every name is checked here, before anything trains.
+    Every name is checked here, before anything trains, once `spec.imports` are imported.
 
     Raises:
         TrainingConfigError: unknown env, algorithm, configuration, RTA, preset or key; a
-            configuration that trains with an RTA given none; invalid punished components.
+            configuration that trains with an RTA given none; invalid punished components;
+            an env without the RTA interface.
+        UserCodeError: a module or reference of the user's that cannot be loaded.
     """
-    check_env_name(spec.env)
+    imports = tuple(spec.imports)
+    import_modules(imports)
+    env = check_env_name(spec.env)
     check_algo(spec.algo)
     configuration = get_configuration(spec.config)
     identity = [key for key in spec.overrides if key.split(".")[0] in _IDENTITY_KEYS]
     if identity:
         raise TrainingConfigError(
-            f"override(s) {identity} change the run's identity; set them as RunSpec fields "
-            "(env, algo, rta, config, seed, preset)"
+            f"override(s) {identity} change the run's identity or imports; set them as RunSpec "
+            "fields (env, algo, rta, config, seed, preset, imports)"
         )
-    preset, path = load_preset(spec.preset, spec.algo, spec.env)
+    preset, path = load_preset(spec.preset, spec.algo, env)
     config = RunConfig(
-        env=spec.env,
+        env=env,
         algo=spec.algo,
         rta=spec.rta,
         configuration=configuration.name,
@@ -211,21 +221,25 @@ def resolve_config(spec: RunSpec) -> tuple[RunConfig, Path]:
         evaluation=preset.evaluation,
         ppo=preset.ppo,
         sac=preset.sac,
+        imports=imports,
     )
     config = apply_overrides(config, spec.overrides)
     return _complete(config), path
 
 
 def variant_env_params(env: str, variant: str) -> dict[str, Any]:
-    """Every env parameter of the short-named `env` under the task variant `variant`."""
+    """Every env parameter of `env` under the task variant `variant` (none for an env
+    without a parameter dataclass `params`)."""
     params = getattr(make_env(env, **variant_overrides(variant, env)).unwrapped, "params", None)
     return dict(to_dict(params)) if params is not None else {}
 
 
 def _complete(config: RunConfig) -> RunConfig:
-    """Check the names of `config`, fill in its punished components and resolve its env
-    parameters (task variant, then `env_overrides`, then the env's defaults)."""
-    check_env_name(config.env)
+    """Import the modules of `config`, check its names, fill in its punished components and
+    resolve its env parameters (task variant, then `env_overrides`, then the env's
+    defaults)."""
+    import_modules(config.imports)
+    config = dataclasses.replace(config, env=check_env_name(config.env))
     check_algo(config.algo)
     configuration = get_configuration(config.configuration)
     check_rta(config)
@@ -235,7 +249,8 @@ def _complete(config: RunConfig) -> RunConfig:
             **config.env_overrides,
         }
         env = make_env(config.env, **env_overrides)
-    except InvalidParameterError as exc:
+        as_safe_env(env)
+    except (InvalidParameterError, MissingInterfaceError) as exc:
         raise TrainingConfigError(f"env {config.env!r}: {exc}") from None
     if config.rta == NO_RTA:
         if config.rta_params:
@@ -486,8 +501,14 @@ def _env_id(env: gym.Env[Any, Any]) -> str:
 
 
 def load_run_config(run_dir: Path) -> RunConfig:
-    """The resolved config saved in a run folder."""
+    """The resolved config saved in a run folder, once the modules it lists are imported.
+
+    Raises:
+        TrainingConfigError: no readable config.
+        UserCodeError: a module of the run's that cannot be imported.
+    """
     config: RunConfig = load_yaml(RunConfig, Path(run_dir) / CONFIG_FILE)
+    import_modules(config.imports)
     return config
 
 

@@ -34,7 +34,8 @@ def wheel_names(tmp_path_factory: pytest.TempPathFactory) -> set[str]:
 
 def test_the_wheel_ships_every_preset_and_the_paper_table(wheel_names: set[str]) -> None:
     presets = sorted(p.name for p in shipped_presets_dir().glob("*.yaml"))
-    assert len(presets) == 12  # {ppo, sac} × {pendulum, docking2d, docking3d} × {sb3, spinup}
+    # {ppo, sac} × {pendulum, docking2d, docking3d} × {sb3, spinup}, and {ppo, sac}_any_sb3.
+    assert len(presets) == 14
     for name in presets:
         assert f"rta_ablation/data/presets/{name}" in wheel_names
     assert "rta_ablation/data/paper_results.csv" in wheel_names

@@ -8,7 +8,13 @@ import pytest
 import yaml
 
 from rta_ablation.cli import main
-from rta_ablation.experiment.grid import GridError, load_grid, parse_grid, plan_grid
+from rta_ablation.experiment.grid import (
+    GridError,
+    grid_to_yaml,
+    load_grid,
+    parse_grid,
+    plan_grid,
+)
 
 from .conftest import TINY_GRID, rta_cli
 
@@ -68,6 +74,16 @@ def test_ids_are_stable_and_shared_trainings_grouped() -> None:
     assert all(
         {a.config.rta for a in t.agents} == {"explicit_simplex", "implicit_asif"} for t in shared
     )
+
+
+@pytest.mark.parametrize("grid", ["smoke.yaml", "reproduction/docking2d_ppo_sb3.yaml"])
+def test_the_grid_stored_beside_the_results_loads_back_to_the_same_plan(grid: str) -> None:
+    text = (Path(__file__).resolve().parents[2] / "configs" / grid).read_text()
+    spec = parse_grid(yaml.safe_load(text))
+    stored = parse_grid(yaml.safe_load(grid_to_yaml(spec)))
+    assert [a.run_id for a in plan_grid(stored).agents] == [
+        a.run_id for a in plan_grid(spec).agents
+    ]
 
 
 def test_run_ids_of_the_study_envs_are_those_of_finished_results_folders() -> None:

@@ -255,7 +255,9 @@ def parse_grid(data: Any) -> GridSpec:
                     f"{list(rta_names)} or a filter factory {REFERENCE_FORM}",
                 ),
                 config=_names(f"{path}.config", raw["config"], list(CONFIGURATIONS)),
-                seeds=_seeds(f"{path}.seeds", raw["seeds"]) if "seeds" in raw else None,
+                seeds=_seeds(f"{path}.seeds", raw["seeds"])
+                if raw.get("seeds") is not None
+                else None,
                 overrides=_overrides(f"{path}.overrides", raw.get("overrides")),
             )
         )

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rta_ablation import rta
-from rta_ablation.experiment.rows import EPISODE_COLUMNS
+from rta_ablation.rows import EPISODE_COLUMNS
 from rta_ablation.training import (
     RunConfig,
     RunExistsError,

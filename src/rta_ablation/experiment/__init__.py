@@ -1,5 +1,5 @@
-"""Experiments: the evaluation-row schema, grid, runner and results store."""
+"""Experiments: grid, runner and results store; re-exports the evaluation-row schema."""
 
-from rta_ablation.experiment.rows import EPISODE_COLUMNS, EpisodeRow
+from rta_ablation.rows import EPISODE_COLUMNS, EpisodeRow
 
 __all__ = ["EPISODE_COLUMNS", "EpisodeRow"]

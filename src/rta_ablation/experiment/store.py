@@ -16,7 +16,7 @@ from typing import Any
 
 import pandas as pd
 
-from rta_ablation.experiment.rows import (
+from rta_ablation.rows import (
     EPISODE_COLUMNS,
     FINAL_EVAL_FILE,
     PROVENANCE_FILE,

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rta_ablation.experiment.rows import FINAL_EVAL_FILE, TRAIN_EVAL_FILE
+from rta_ablation.rows import FINAL_EVAL_FILE, TRAIN_EVAL_FILE
 
 REQUIRED_COLUMNS: tuple[str, ...] = (
     "env",

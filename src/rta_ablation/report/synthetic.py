@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from rta_ablation.experiment.rows import EPISODE_COLUMNS
 from rta_ablation.report.names import trained_with_rta
 from rta_ablation.report.paper import PAPER_SEEDS
+from rta_ablation.rows import EPISODE_COLUMNS
 
 DOCKING_RTAS: tuple[str, ...] = (
     "explicit_simplex",

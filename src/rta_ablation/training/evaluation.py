@@ -18,7 +18,7 @@ import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
-from rta_ablation.experiment.rows import EpisodeRow
+from rta_ablation.rows import EpisodeRow
 from rta_ablation.training.config import RunConfig
 from rta_ablation.training.factory import reward_terms
 

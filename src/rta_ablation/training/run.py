@@ -32,7 +32,7 @@ from stable_baselines3.common.monitor import Monitor
 from rta_ablation.envs.interface import InvalidParameterError
 from rta_ablation.envs.registration import make_env
 from rta_ablation.envs.variants import variant_overrides
-from rta_ablation.experiment.rows import (
+from rta_ablation.rows import (
     EPISODE_COLUMNS,
     FINAL_EVAL_FILE,
     PROVENANCE_FILE,

@@ -1,4 +1,9 @@
-"""The tidy row recorded for every evaluation episode, shared by training, grid and reports."""
+"""The tidy row recorded for every evaluation episode, shared by training, grid and reports.
+
+It lives at the package root, below `training/` (which writes the rows) and `experiment/`
+and `report/` (which read them), and imports nothing heavy: readers of result tables need
+neither torch nor stable-baselines3.
+"""
 
 from __future__ import annotations
 

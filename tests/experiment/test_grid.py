@@ -196,3 +196,14 @@ def test_malformed_unknown_and_missing_files_exit_2_with_one_line(tmp_path: Path
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and text in lines[0], proc.stderr
         assert not results.exists()  # no run started
+
+
+def test_execution_only_keys_change_no_id() -> None:
+    sequential = dict(TINY_GRID, overrides={**TINY_GRID["overrides"], "evaluation.batched": False})
+    first = plan_grid(parse_grid(TINY_GRID))
+    second = plan_grid(parse_grid(sequential))
+    assert {a.config.evaluation.batched for a in first.agents} == {True}
+    assert {a.config.evaluation.batched for a in second.agents} == {False}
+    assert [(a.run_id, a.training_id, a.folder) for a in first.agents] == [
+        (a.run_id, a.training_id, a.folder) for a in second.agents
+    ]

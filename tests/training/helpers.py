@@ -41,6 +41,28 @@ class ClipFilter:
 
 rta.register(CLIP, ClipFilter, overwrite=True)
 
+COUNTING = "counting_test"
+"""A test-only filter with memory: ClipFilter's action shrunk by 10⁻⁶ per call it has made
+so far, never reset, so an episode's rows depend on the episodes the instance played."""
+
+
+class CountingFilter(ClipFilter):
+    """ClipFilter, its action scaled by 1 − 10⁻⁶ · (calls so far); `reset` keeps the count."""
+
+    name = COUNTING
+
+    def __init__(self, env: Any, profile: str) -> None:
+        super().__init__(env, profile)
+        self.calls = 0
+
+    def filter(self, state: np.ndarray, u_desired: np.ndarray) -> RTAResult:
+        self.calls += 1
+        result = super().filter(state, u_desired)
+        return result._replace(u_actual=result.u_actual * (1.0 - 1e-6 * self.calls))
+
+
+rta.register(COUNTING, CountingFilter, overwrite=True)
+
 # Speed limit ≈ 0.01 + 1e-4·d_H m/s: random thrust breaks it within a few steps.
 TIGHT_DOCKING = {"max_steps": 30, "docking_speed": 0.01, "speed_limit_slope": 0.0001}
 

@@ -19,7 +19,7 @@ from rta_ablation.training import (
     load_yaml,
     presets_dir,
 )
-from rta_ablation.training.config import from_dict, to_dict
+from rta_ablation.training.config import from_dict, identity_dict, to_dict
 
 ENVS = ("pendulum", "docking2d", "docking3d")
 PRESET_FILES = sorted(presets_dir().glob("*.yaml"))
@@ -150,3 +150,16 @@ def test_dotted_overrides() -> None:
         apply_overrides(config, {"sac.batch": 64})
     with pytest.raises(TrainingConfigError, match="ppo is None, not a section"):
         apply_overrides(config, {"ppo.n_steps": 64})
+
+
+def test_configs_saved_before_batched_evaluation_load_with_it_and_keep_their_identity(
+    tmp_path: Path,
+) -> None:
+    config = _run_config()
+    data = to_dict(config)
+    del data["evaluation"]["batched"]  # a config.yaml written before the key existed
+    (tmp_path / "old.yaml").write_text(yaml.safe_dump(data), encoding="utf-8")
+    old = load_yaml(RunConfig, tmp_path / "old.yaml")
+    assert old == config and old.evaluation.batched
+    sequential = apply_overrides(config, {"evaluation.batched": False})
+    assert identity_dict(sequential) == identity_dict(config) == data

@@ -8,8 +8,7 @@ import numpy as np
 import torch as th
 
 from rta_ablation.training import resolve_config
-from rta_ablation.training.evaluation import Evaluator, RunLabels
-from rta_ablation.training.factory import make_plain_env, make_rta_env
+from rta_ablation.training.evaluation import Evaluator
 from rta_ablation.training.run import build_learner
 from tests.training.helpers import ppo_overrides, tiny_spec
 
@@ -33,13 +32,7 @@ def test_raw_actions_reach_the_filter_and_only_change_the_rta_metrics(tmp_path: 
         model.policy.action_net.bias.fill_(3.0)
     rows = {}
     for raw in (False, True):
-        evaluator = Evaluator(
-            [RunLabels.of(config)],
-            [make_rta_env(config)],
-            make_plain_env(config),
-            config.evaluation.seed_offset,
-            raw_actions=raw,
-        )
+        evaluator = Evaluator.for_runs([config], raw_actions=raw)
         rows[raw] = evaluator.evaluate(model, "final", 0, 3)[0]
     clipped = [r for r in rows[False] if r.eval_rta]
     raw_rows = [r for r in rows[True] if r.eval_rta]

@@ -247,6 +247,9 @@ def test_cli_train_and_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[st
     printed = capsys.readouterr().out
     assert "identical to final_eval.csv: yes" in printed
     assert out.read_text() == (run_dir / "final_eval.csv").read_text()
+    args = _cli().parse_args(["evaluate", str(run_dir), "--sequential"])
+    assert args.handler(args) == 0
+    assert "identical to final_eval.csv: yes" in capsys.readouterr().out
 
 
 def test_cli_reports_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

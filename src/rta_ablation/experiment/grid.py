@@ -16,7 +16,13 @@ import yaml
 from rta_ablation.envs.registration import ENV_IDS
 from rta_ablation.envs.variants import TASK_VARIANTS
 from rta_ablation.rta import available_filters
-from rta_ablation.training.config import MAX_SEED, RunConfig, TrainingConfigError, to_dict
+from rta_ablation.training.config import (
+    MAX_SEED,
+    RunConfig,
+    TrainingConfigError,
+    identity_dict,
+    to_dict,
+)
 from rta_ablation.training.configurations import CONFIGURATIONS
 from rta_ablation.training.run import RunSpec, resolve_config
 
@@ -82,7 +88,7 @@ class Agent:
 
     Attributes:
         config: the resolved config (what `config.yaml` of its run folder holds).
-        run_id: stable hash of `config`.
+        run_id: stable hash of `config` without its execution-only keys (`identity_dict`).
         training_id: stable hash of what its training depends on; agents whose
             configuration trains without the RTA share it across RTAs.
         folder: run folder name (readable name plus `run_id`).
@@ -262,7 +268,7 @@ def load_grid(path: str | Path) -> GridSpec:
 
 def _training_view(config: RunConfig) -> dict[str, Any]:
     """What a training depends on: the RTA only if the configuration trains with it."""
-    data = to_dict(config)
+    data = identity_dict(config)
     if not CONFIGURATIONS[config.configuration].rta_in_training:
         data["rta"] = "*"
         data["rta_profile"] = "*"
@@ -306,7 +312,7 @@ def plan_grid(spec: GridSpec, results_dir: str | Path | None = None) -> Plan:
                     f"blocks[{i}] (env={env}, algo={algo}, rta={rta_name}, "
                     f"config={config_name}, seed={seed}): {exc}"
                 ) from None
-            run_id = stable_hash(to_dict(config))
+            run_id = stable_hash(identity_dict(config))
             if run_id in agents:
                 continue  # the same agent named by two blocks is planned once
             agents[run_id] = Agent(

@@ -15,7 +15,13 @@ from rta_ablation.rta.barriers import (
     Polynomial,
     SmoothSpeedLimit,
 )
-from rta_ablation.rta.base import ON_INFEASIBLE, RTAConfigError, RTAFilter, RTAResult
+from rta_ablation.rta.base import (
+    ON_INFEASIBLE,
+    RTAConfigError,
+    RTAFilter,
+    RTAResult,
+    memoryless,
+)
 from rta_ablation.rta.designs import (
     FILTER_NAMES,
     PROFILES,
@@ -55,6 +61,7 @@ __all__ = [
     "box_halfspace_projection",
     "docking_profile",
     "make",
+    "memoryless",
     "register",
     "register_design",
 ]

@@ -310,6 +310,10 @@ class _ASIFBase:
     """Shared QP handling of the two ASIF filters."""
 
     name = "asif"
+    memoryless = False
+    """OSQP warm-starts each solve from the previous one, and that changes the last bits of
+    some solutions (measured: a few in a hundred multi-row solves), so an episode's result
+    depends on the QPs solved before it."""
 
     def __init__(
         self,
@@ -340,7 +344,7 @@ class _ASIFBase:
         self._high_list: list[float] = self.high.tolist()
 
     def reset(self) -> None:
-        """No memory between steps (the QP's warm start is only a speed-up)."""
+        """Keeps the QP's warm start (see `memoryless`)."""
 
     def backup(self, state: FloatArray) -> FloatArray:
         return self._backup(np.asarray(state, dtype=np.float64))

@@ -45,7 +45,15 @@ class RTAResult(NamedTuple):
 
 @runtime_checkable
 class RTAFilter(Protocol):
-    """A run time assurance filter: pure with respect to the env (it never steps it)."""
+    """A run time assurance filter: pure with respect to the env (it never steps it).
+
+    A filter may also set `memoryless = True` (a class attribute, optional; see
+    `memoryless`): a promise that `filter` and `backup` give bitwise the same result for the
+    same arguments whatever was called before, so one instance can serve several episodes at
+    once. Batched evaluation then plays the filter's episodes side by side; without the
+    promise they are played one after another on one instance, as the sequential evaluation
+    does.
+    """
 
     name: str
 
@@ -80,3 +88,9 @@ def check_inputs(
         if not np.isfinite(u).all():
             raise InvalidActionError(f"RTA u_desired contains NaN or inf: {u.tolist()}")
     return s, u
+
+
+def memoryless(rta: RTAFilter) -> bool:
+    """Whether the filter promises results that depend on their arguments only (its
+    `memoryless` attribute; False when it does not say)."""
+    return bool(getattr(rta, "memoryless", False))

@@ -180,6 +180,7 @@ class ExplicitSimplex:
     """
 
     name = "explicit_simplex"
+    memoryless = True
 
     def __init__(
         self,
@@ -231,6 +232,7 @@ class ImplicitSimplex:
     """
 
     name = "implicit_simplex"
+    memoryless = True
 
     def __init__(
         self,

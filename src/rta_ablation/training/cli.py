@@ -96,6 +96,12 @@ def register(subparsers: Any) -> None:
         help="pass the policy's unclipped action to the filter (ACT3's semantics: an ASIF "
         "counts clipping as an intervention); default: SB3's clipped action",
     )
+    ev.add_argument(
+        "--sequential",
+        action="store_true",
+        help="play the episodes one after another, not side by side (the same rows, "
+        "slower; default: the run's evaluation.batched)",
+    )
     ev.set_defaults(handler=run_evaluate)
 
 
@@ -157,7 +163,12 @@ def run_evaluate(args: argparse.Namespace) -> int:
     try:
         if args.out is not None and args.out.exists():
             raise RunExistsError(f"{args.out} exists already; choose a new file")
-        rows = evaluate_run(args.run_dir, episodes=args.episodes, raw_actions=args.raw_actions)
+        rows = evaluate_run(
+            args.run_dir,
+            episodes=args.episodes,
+            raw_actions=args.raw_actions,
+            batched=False if args.sequential else None,
+        )
         config = load_run_config(args.run_dir)
     except _USER_ERRORS as err:
         print(f"rta-ablate evaluate: error: {err}", file=sys.stderr)

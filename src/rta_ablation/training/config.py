@@ -37,6 +37,9 @@ class EvalConfig:
         at_start: also evaluate the untrained policy (timestep 0).
         seed_offset: evaluation episode i resets with seed `seed_offset + i`; the same list
             for every run, so configurations and seeds are compared on the same episodes.
+        batched: play an evaluation's episodes side by side, their envs stepping in
+            lockstep (False: one after another). The rows are byte-identical either way,
+            so run ids leave it out (see `EXECUTION_KEYS`).
     """
 
     every: int = 10_000
@@ -44,6 +47,7 @@ class EvalConfig:
     final_episodes: int = 100
     at_start: bool = True
     seed_offset: int = 1_000_000
+    batched: bool = True
 
     def __post_init__(self) -> None:
         for name in ("every", "episodes", "final_episodes"):
@@ -292,6 +296,24 @@ class RunConfig:
         return (
             f"{self.env}_{self.algo}_{self.rta}_{self.configuration}_{self.preset}_seed{self.seed}"
         )
+
+
+EXECUTION_KEYS: tuple[str, ...] = ("evaluation.batched",)
+"""Dotted keys of a run config that choose how a run is computed, never what: its rows are
+byte-identical for every value (tested). Run and training ids leave them out, so changing
+one still resumes a results folder."""
+
+
+def identity_dict(config: RunConfig) -> dict[str, Any]:
+    """`to_dict(config)` without the `EXECUTION_KEYS`: what identifies a run."""
+    data: dict[str, Any] = to_dict(config)
+    for key in EXECUTION_KEYS:
+        *sections, name = key.split(".")
+        node = data
+        for section in sections:
+            node = node[section]
+        del node[name]
+    return data
 
 
 MAX_SEED = 2**32 - 1

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import logging
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -19,8 +20,10 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
 from rta_ablation.rows import EpisodeRow
+from rta_ablation.rta import RTAFilter, RTAWrapper, memoryless
 from rta_ablation.training.config import RunConfig
-from rta_ablation.training.factory import reward_terms
+from rta_ablation.training.factory import NO_RTA, make_plain_env, make_rta_env, reward_terms
+from rta_ablation.training.sb3_hooks import deterministic_actor
 
 logger = logging.getLogger(__name__)
 
@@ -49,6 +52,150 @@ class RunLabels:
         )
 
 
+EnvFactory = Callable[[], gym.Env[Any, Any]]
+"""Builds one more instance of an evaluation env."""
+
+_PLAIN = 0
+"""Env source index of the env without RTA; run k's env under its RTA is source k + 1."""
+
+
+@dataclass(frozen=True)
+class _Episode:
+    """One evaluation episode to play: which env source, its labels and its reset seed."""
+
+    source: int
+    labels: RunLabels
+    use_rta: bool
+    index: int
+    seed: int
+
+
+class _Tally:
+    """The running sums of one episode, added step by step in the order the steps happen."""
+
+    def __init__(self, components: Sequence[str]) -> None:
+        self.sums = dict.fromkeys(components, 0.0)
+        self.total = self.correction = 0.0
+        self.length = self.violations = self.interventions = self.infeasible = 0
+        self.worst = float("inf")
+        self.info: dict[str, Any] = {}
+
+    def add(self, reward: SupportsFloat, info: dict[str, Any]) -> None:
+        """Count one step's reward and info."""
+        self.total += float(reward)
+        self.length += 1
+        for name, value in info["reward_components"].items():
+            self.sums[name] += value
+        self.violations += bool(info["violation"])
+        self.worst = min(self.worst, *info["constraints"].values())
+        rta = info.get("rta")
+        if rta is not None:
+            self.interventions += bool(rta["intervened"])
+            self.infeasible += bool(rta["infeasible"])
+            self.correction += rta["correction"]
+        self.info = info
+
+    def row(self, episode: _Episode, phase: str, timestep: int) -> EpisodeRow:
+        """The episode's row, once its last step is counted."""
+        return EpisodeRow(
+            **vars(episode.labels),
+            phase=phase,
+            timestep=timestep,
+            eval_rta=episode.use_rta,
+            episode=episode.index,
+            eval_seed=episode.seed,
+            return_=self.total,
+            length=self.length,
+            success=bool(self.info["is_success"]),
+            interventions=self.interventions,
+            violations=self.violations,
+            correction=self.correction / self.length,
+            infeasible=self.infeasible,
+            termination_reason=str(self.info["termination_reason"]),
+            worst_constraint=self.worst,
+            components=self.sums,
+        )
+
+
+class _RowActions:
+    """The deterministic actions of a batch of observations, each bitwise what the sequential
+    evaluation computes for it alone.
+
+    A batched forward pass is not: torch's matrix product over N rows (MKL's sgemm) rounds
+    differently from its product over one row (sgemv), in the last bits of every layer, with
+    one thread or several. So each row runs through the policy on its own, with the batch-1
+    kernels, through SB3's operations without its per-call overhead
+    (`sb3_hooks.deterministic_actor`; other policies go through their `_predict`). The
+    post-processing is elementwise IEEE arithmetic, the same per row in a batch: SB3's
+    `predict` clips to the action bounds (a squashing policy, SAC: unscales instead), and
+    `raw_actions` leaves the action unclipped.
+    """
+
+    def __init__(self, model: BaseAlgorithm, raw_actions: bool) -> None:
+        self.policy = policy = model.policy
+        self.actor = deterministic_actor(policy)
+        space = policy.action_space
+        assert isinstance(space, gym.spaces.Box)  # every env of the study has Box actions
+        self.obs_shape: tuple[int, ...] = policy.observation_space.shape or ()
+        self.action_shape = space.shape
+        self.low, self.high = space.low, space.high
+        self.squash = bool(policy.squash_output)
+        self.clip = not raw_actions and not self.squash
+        if not raw_actions:
+            policy.set_training_mode(False)  # as `predict` does
+
+    def __call__(self, observations: Sequence[Any]) -> np.ndarray:
+        actor = self.actor or (lambda obs: self.policy._predict(obs, deterministic=True))
+        with th.no_grad():
+            rows = [
+                actor(th.as_tensor(np.asarray(obs).reshape((-1, *self.obs_shape))))
+                for obs in observations
+            ]
+            actions = th.cat(rows).numpy().reshape((-1, *self.action_shape))
+        if self.squash:
+            return np.asarray(self.policy.unscale_action(actions))
+        if self.clip:
+            return np.clip(actions, self.low, self.high)
+        return actions
+
+
+class _Lane:
+    """One env playing its episodes one after another, in step with the other lanes."""
+
+    def __init__(self, env: gym.Env[Any, Any], episodes: Sequence[_Episode]) -> None:
+        self.env = env
+        self.queue = list(reversed(episodes))
+        self.obs: Any = None
+        self.episode: _Episode | None = None
+        self.tally: _Tally | None = None
+
+    def start_next(self, components: Sequence[str]) -> bool:
+        """Reset for the next episode; False when none is left."""
+        if not self.queue:
+            return False
+        self.episode = self.queue.pop()
+        self.obs, _ = self.env.reset(seed=self.episode.seed)
+        self.tally = _Tally(components)
+        return True
+
+    def step(self, action: np.ndarray) -> bool:
+        """Step the env; True when the episode ended."""
+        assert self.tally is not None
+        self.obs, reward, terminated, truncated, info = self.env.step(action)
+        self.tally.add(reward, info)
+        return bool(terminated or truncated)
+
+
+def _memoryless(env: gym.Env[Any, Any]) -> bool:
+    """Whether an episode on `env` depends on its reset seed alone: the env's own (as
+    Gymnasium's `reset(seed=...)` promises) and its filter's, if the filter says so."""
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, RTAWrapper):
+            return memoryless(env.rta)
+        env = env.env
+    return True
+
+
 class Evaluator:
     """Evaluation episodes of one frozen policy for one or more runs that differ only by RTA.
 
@@ -56,35 +203,63 @@ class Evaluator:
     without, all on the same seeds. The episodes without RTA do not depend on the run, so
     they are played once and labelled for each run.
 
+    Batched (the default), all episodes of an evaluation play side by side: their envs step
+    in lockstep, the policy computes the actions of all of them in one call per step, and an
+    episode that ends drops out. Each episode resets its own env instance with its own seed,
+    except those of a filter that is not `memoryless` (the ASIFs, whose QP solver keeps its
+    warm start): they play one after another on the run's one instance, in the order the
+    sequential evaluation plays them. The rows are byte-identical to the sequential ones.
+
     Args:
         labels: identity columns of each run's rows.
-        rta_envs: per run, its env under its enabled RTA wrapper (None: a run without RTA).
-        plain_env: the same env without any RTA.
+        rta_envs: per run, a factory of its env under its enabled RTA wrapper (None: a run
+            without RTA); the envs it builds may share one `memoryless` filter.
+        plain_env: a factory of the same env without any RTA.
         seed_offset: first evaluation seed (see `evaluation_seeds`).
         raw_actions: step the envs with the policy's unclipped deterministic action, so a
             filter sees the raw desired action (ACT3's semantics: an ASIF then counts a
             clipped action as an intervention, and `correction` includes the clipping);
             False steps them with SB3's `predict`, clipped to the action bounds. The plant
             clips either way, so episodes without RTA are the same.
+        batched: play the episodes side by side; False plays them one after another.
     """
 
     def __init__(
         self,
         labels: Sequence[RunLabels],
-        rta_envs: Sequence[gym.Env[Any, Any] | None],
-        plain_env: gym.Env[Any, Any],
+        rta_envs: Sequence[EnvFactory | None],
+        plain_env: EnvFactory,
         seed_offset: int,
         raw_actions: bool = False,
+        batched: bool = True,
     ) -> None:
         if len(labels) != len(rta_envs) or not labels:
-            raise ValueError("Evaluator needs one env (or None) per run label, at least one")
+            raise ValueError("Evaluator needs one env factory (or None) per run label")
         self.labels = tuple(labels)
-        self.rta_envs = tuple(rta_envs)
-        self.plain_env = plain_env
+        self.factories = (plain_env, *rta_envs)
         self.seed_offset = seed_offset
         self.raw_actions = raw_actions
-        self.components = tuple(reward_terms(plain_env))
+        self.batched = batched
+        # Per env source, its instances; the first is the one sequential evaluation uses.
+        self._envs: list[list[gym.Env[Any, Any]]] = [
+            [factory()] if factory is not None else [] for factory in self.factories
+        ]
+        self.components = tuple(reward_terms(self._envs[_PLAIN][0]))
         self.seconds = 0.0
+
+    @classmethod
+    def for_runs(cls, configs: Sequence[RunConfig], raw_actions: bool = False) -> Evaluator:
+        """The evaluator of runs sharing one policy (they differ only by RTA), with the
+        first run's env, seeds and `evaluation.batched`."""
+        first = configs[0]
+        return cls(
+            [RunLabels.of(c) for c in configs],
+            [None if c.rta == NO_RTA else _RTAEnvs(c) for c in configs],
+            functools.partial(make_plain_env, first),
+            first.evaluation.seed_offset,
+            raw_actions=raw_actions,
+            batched=first.evaluation.batched,
+        )
 
     def evaluate(
         self,
@@ -98,26 +273,80 @@ class Evaluator:
         False) the episodes without."""
         start = time.perf_counter()
         seeds = evaluation_seeds(self.seed_offset, episodes)
+        plain = [
+            _Episode(_PLAIN, self.labels[0], False, i, seed)
+            for i, seed in enumerate(seeds)
+            if without_rta
+        ]
+        with_rta = [
+            [_Episode(k + 1, labels, True, i, seed) for i, seed in enumerate(seeds)]
+            if self.factories[k + 1] is not None
+            else []
+            for k, labels in enumerate(self.labels)
+        ]
         try:
-            first = self.labels[0]
-            plain = [
-                self._episode(self.plain_env, model, first, phase, timestep, False, i, seed)
-                for i, seed in enumerate(seeds)
-                if without_rta
-            ]
-            out = []
-            for labels, env in zip(self.labels, self.rta_envs, strict=True):
-                rows = []
-                if env is not None:
-                    rows = [
-                        self._episode(env, model, labels, phase, timestep, True, i, seed)
-                        for i, seed in enumerate(seeds)
-                    ]
-                rows.extend(dataclasses.replace(r, rta=labels.rta) for r in plain)
-                out.append(rows)
+            play = self._play_batched if self.batched else self._play_sequential
+            rows = play(model, [plain, *with_rta], phase, timestep)
         finally:
             self.seconds += time.perf_counter() - start
-        return out
+        shared = [rows[e] for e in plain]
+        return [
+            [*(rows[e] for e in own), *(dataclasses.replace(r, rta=labels.rta) for r in shared)]
+            for labels, own in zip(self.labels, with_rta, strict=True)
+        ]
+
+    def _env(self, source: int, slot: int) -> gym.Env[Any, Any]:
+        """Instance `slot` of the env source `source`, built when first needed."""
+        pool = self._envs[source]
+        factory = self.factories[source]
+        assert factory is not None
+        while len(pool) <= slot:
+            pool.append(factory())
+        return pool[slot]
+
+    def _play_sequential(
+        self, model: BaseAlgorithm, jobs: Sequence[Sequence[_Episode]], phase: str, timestep: int
+    ) -> dict[_Episode, EpisodeRow]:
+        rows = {}
+        for episodes in jobs:
+            for episode in episodes:
+                env = self._env(episode.source, 0)
+                obs, _ = env.reset(seed=episode.seed)
+                tally = _Tally(self.components)
+                done = False
+                while not done:
+                    obs, reward, terminated, truncated, info = env.step(self._action(model, obs))
+                    tally.add(reward, info)
+                    done = terminated or truncated
+                rows[episode] = tally.row(episode, phase, timestep)
+        return rows
+
+    def _play_batched(
+        self, model: BaseAlgorithm, jobs: Sequence[Sequence[_Episode]], phase: str, timestep: int
+    ) -> dict[_Episode, EpisodeRow]:
+        lanes = []
+        for episodes in jobs:
+            if not episodes:
+                continue
+            source = episodes[0].source
+            if _memoryless(self._env(source, 0)):
+                lanes += [_Lane(self._env(source, i), [e]) for i, e in enumerate(episodes)]
+            else:
+                lanes.append(_Lane(self._env(source, 0), episodes))
+        active = [lane for lane in lanes if lane.start_next(self.components)]
+        actions = _RowActions(model, self.raw_actions)
+        rows = {}
+        while active:
+            still = []
+            for lane, action in zip(active, actions([lane.obs for lane in active]), strict=True):
+                if lane.step(action):
+                    assert lane.episode is not None and lane.tally is not None
+                    rows[lane.episode] = lane.tally.row(lane.episode, phase, timestep)
+                    if not lane.start_next(self.components):
+                        continue
+                still.append(lane)
+            active = still
+        return rows
 
     def _action(self, model: BaseAlgorithm, obs: Any) -> np.ndarray:
         if not self.raw_actions:
@@ -127,64 +356,27 @@ class Evaluator:
         tensor, _ = policy.obs_to_tensor(obs)
         with th.no_grad():
             raw = policy._predict(tensor, deterministic=True)
-        space = self.plain_env.action_space
+        space = self._envs[_PLAIN][0].action_space
         # A squashing policy (SAC) already maps into the bounds: unscale as `predict` does.
         if getattr(policy, "squash_output", False):
             return np.asarray(policy.unscale_action(raw.cpu().numpy())).reshape(space.shape)
         return raw.cpu().numpy().reshape(space.shape)
 
-    def _episode(
-        self,
-        env: gym.Env[Any, Any],
-        model: BaseAlgorithm,
-        labels: RunLabels,
-        phase: str,
-        timestep: int,
-        use_rta: bool,
-        index: int,
-        seed: int,
-    ) -> EpisodeRow:
-        obs, _ = env.reset(seed=seed)
-        sums = dict.fromkeys(self.components, 0.0)
-        total = 0.0
-        length = violations = interventions = infeasible = 0
-        correction = 0.0
-        worst = float("inf")
-        info: dict[str, Any] = {}
-        done = False
-        while not done:
-            action = self._action(model, obs)
-            obs, reward, terminated, truncated, info = env.step(action)
-            total += float(reward)
-            length += 1
-            for name, value in info["reward_components"].items():
-                sums[name] += value
-            violations += bool(info["violation"])
-            worst = min(worst, *info["constraints"].values())
-            rta = info.get("rta")
-            if rta is not None:
-                interventions += bool(rta["intervened"])
-                infeasible += bool(rta["infeasible"])
-                correction += rta["correction"]
-            done = terminated or truncated
-        return EpisodeRow(
-            **vars(labels),
-            phase=phase,
-            timestep=timestep,
-            eval_rta=use_rta,
-            episode=index,
-            eval_seed=seed,
-            return_=total,
-            length=length,
-            success=bool(info["is_success"]),
-            interventions=interventions,
-            violations=violations,
-            correction=correction / length,
-            infeasible=infeasible,
-            termination_reason=str(info["termination_reason"]),
-            worst_constraint=worst,
-            components=sums,
-        )
+
+class _RTAEnvs:
+    """Builds a run's env under its RTA: a new filter each time, unless it is memoryless (one
+    instance then serves every env; building a docking filter costs tens of milliseconds)."""
+
+    def __init__(self, config: RunConfig) -> None:
+        self.config = config
+        self.shared: RTAFilter | None = None
+
+    def __call__(self) -> gym.Env[Any, Any]:
+        env = make_rta_env(self.config, self.shared)
+        assert isinstance(env, RTAWrapper)  # only built for runs with an RTA
+        if memoryless(env.rta):
+            self.shared = env.rta
+        return env
 
 
 def summarize(rows: Sequence[EpisodeRow]) -> dict[str, float]:

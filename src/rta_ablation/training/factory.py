@@ -8,7 +8,7 @@ import gymnasium as gym
 
 from rta_ablation.envs.interface import RewardTerm, SafeControlEnv
 from rta_ablation.envs.registration import ENV_IDS, make_env
-from rta_ablation.rta import RTAWrapper, available_filters, make
+from rta_ablation.rta import RTAFilter, RTAWrapper, available_filters, make
 from rta_ablation.training.config import RunConfig, TrainingConfigError
 from rta_ablation.training.configurations import get_configuration
 
@@ -45,12 +45,20 @@ def make_plain_env(config: RunConfig) -> gym.Env[Any, Any]:
     return make_env(config.env, **config.env_overrides)
 
 
-def make_rta_env(config: RunConfig) -> gym.Env[Any, Any] | None:
-    """The run's env under its enabled RTA wrapper; None for a run without RTA."""
+def make_rta_env(config: RunConfig, rta: RTAFilter | None = None) -> gym.Env[Any, Any] | None:
+    """The run's env under its enabled RTA wrapper; None for a run without RTA.
+
+    Args:
+        config: the run.
+        rta: the filter to wrap the env with, one built for this run (a `memoryless` filter
+            can serve several env instances); None builds a new one.
+    """
     if config.rta == NO_RTA:
         return None
     env = make_plain_env(config)
-    return RTAWrapper(env, make(config.rta, env, profile=config.rta_profile, **config.rta_params))
+    if rta is None:
+        rta = make(config.rta, env, profile=config.rta_profile, **config.rta_params)
+    return RTAWrapper(env, rta)
 
 
 def make_train_env(config: RunConfig) -> gym.Env[Any, Any]:

@@ -55,13 +55,11 @@ from rta_ablation.training.configurations import (
     learning_components,
     resolve_punished,
 )
-from rta_ablation.training.evaluation import Evaluator, PeriodicEvaluation, RunLabels
+from rta_ablation.training.evaluation import Evaluator, PeriodicEvaluation
 from rta_ablation.training.factory import (
     NO_RTA,
     check_env_name,
     check_rta,
-    make_plain_env,
-    make_rta_env,
     make_train_env,
     reward_terms,
 )
@@ -382,12 +380,7 @@ def train_shared(
     if not preset_file:
         preset_file = str(preset_path(first.algo, first.env, first.preset))
     learner = build_learner(first)
-    evaluator = Evaluator(
-        [RunLabels.of(c) for c in configs],
-        [make_rta_env(c) for c in configs],
-        make_plain_env(first),
-        first.evaluation.seed_offset,
-    )
+    evaluator = Evaluator.for_runs(configs)
     tmps: list[Path] = []
     try:
         for run_dir in run_dirs:
@@ -496,6 +489,7 @@ def evaluate_run(
     episodes: int | None = None,
     raw_actions: bool = False,
     without_rta: bool = True,
+    batched: bool | None = None,
 ) -> list[EpisodeRow]:
     """Re-run the final evaluation of the model saved in `run_dir` (nothing is written).
 
@@ -504,19 +498,17 @@ def evaluate_run(
         episodes: episodes per mode; None means the run's `evaluation.final_episodes`.
         raw_actions: filters see the policy's unclipped action (see `Evaluator`).
         without_rta: also run the episodes without the RTA.
+        batched: play the episodes side by side (see `Evaluator`); None means the run's
+            `evaluation.batched`. The rows are the same either way.
     """
     run_dir = Path(run_dir)
     if not (run_dir / MODEL_FILE).is_file():
         raise TrainingConfigError(f"{run_dir} is not a finished run folder (no {MODEL_FILE})")
     config = _complete(load_run_config(run_dir))
+    if batched is not None:
+        config = apply_overrides(config, {"evaluation.batched": batched})
     torch.set_num_threads(config.torch_threads)
-    evaluator = Evaluator(
-        [RunLabels.of(config)],
-        [make_rta_env(config)],
-        make_plain_env(config),
-        config.evaluation.seed_offset,
-        raw_actions=raw_actions,
-    )
+    evaluator = Evaluator.for_runs([config], raw_actions=raw_actions)
     model = load_model(config, run_dir / MODEL_FILE)
     count = config.evaluation.final_episodes if episodes is None else episodes
     return evaluator.evaluate(model, "final", model.num_timesteps, count, without_rta)[0]

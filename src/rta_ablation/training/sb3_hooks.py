@@ -24,6 +24,7 @@ tests/training/ check by inspecting the buffers:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -295,6 +296,41 @@ class StartStepsSAC(SAC):
 
 _LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 
+_LayerPlan = tuple[tuple[str, Any], ...]
+
+
+def _layer_plan(net: th.nn.Sequential) -> _LayerPlan:
+    """The steps of an MLP of `Linear`, `Tanh` and `ReLU` modules, for `_run_layers`.
+
+    A linear step holds the layer's weight and bias parameters themselves (fetching them
+    through the module on every call costs more than a small layer's product); optimizers
+    and `load_state_dict` update them in place, so the plan stays current.
+    """
+    steps: list[tuple[str, Any]] = []
+    for module in net:
+        if isinstance(module, th.nn.Linear):
+            steps.append(("linear", (module.weight, module.bias)))
+        else:
+            steps.append(("tanh" if isinstance(module, th.nn.Tanh) else "relu", None))
+    return tuple(steps)
+
+
+def _run_layers(steps: _LayerPlan, x: th.Tensor) -> th.Tensor:
+    """The operations the modules' forward passes run (`F.linear`, `tanh`, `relu`)."""
+    for kind, params in steps:
+        if kind == "linear":
+            x = th.nn.functional.linear(x, *params)
+        elif kind == "tanh":
+            x = th.tanh(x)
+        else:
+            x = th.relu(x)
+    return x
+
+
+def _plain_mlp(net: th.nn.Sequential) -> bool:
+    """Whether `net` holds only the modules `_layer_plan` knows."""
+    return all(isinstance(m, (th.nn.Linear, th.nn.Tanh, th.nn.ReLU)) for m in net)
+
 
 def lean_forward_eligible(policy: Any) -> bool:
     """Whether `install_lean_forward` can replace this policy's rollout forward pass.
@@ -308,7 +344,6 @@ def lean_forward_eligible(policy: Any) -> bool:
 
     if type(policy) is not ActorCriticPolicy:
         return False
-    layers = [*policy.mlp_extractor.policy_net, *policy.mlp_extractor.value_net]
     return (
         isinstance(policy.features_extractor, FlattenExtractor)
         and policy.share_features_extractor
@@ -316,7 +351,8 @@ def lean_forward_eligible(policy: Any) -> bool:
         and not policy.use_sde
         and isinstance(policy.action_net, th.nn.Linear)
         and isinstance(policy.value_net, th.nn.Linear)
-        and all(isinstance(m, (th.nn.Linear, th.nn.Tanh, th.nn.ReLU)) for m in layers)
+        and _plain_mlp(policy.mlp_extractor.policy_net)
+        and _plain_mlp(policy.mlp_extractor.value_net)
         and isinstance(policy.observation_space, gym.spaces.Box)
         and not is_image_space(policy.observation_space)
     )
@@ -334,37 +370,17 @@ def install_lean_forward(policy: Any) -> bool:
     """
     if not lean_forward_eligible(policy):
         return False
-
-    def plan(net: th.nn.Sequential) -> tuple[tuple[str, Any], ...]:
-        steps: list[tuple[str, Any]] = []
-        for module in net:
-            if isinstance(module, th.nn.Linear):
-                steps.append(("linear", module))
-            else:
-                steps.append(("tanh" if isinstance(module, th.nn.Tanh) else "relu", None))
-        return tuple(steps)
-
-    actor = plan(policy.mlp_extractor.policy_net)
-    critic = plan(policy.mlp_extractor.value_net)
+    actor = _layer_plan(policy.mlp_extractor.policy_net)
+    critic = _layer_plan(policy.mlp_extractor.value_net)
     action_net, value_net = policy.action_net, policy.value_net
     shape = policy.action_space.shape
-
-    def run(steps: tuple[tuple[str, Any], ...], x: th.Tensor) -> th.Tensor:
-        for kind, module in steps:
-            if kind == "linear":
-                x = th.nn.functional.linear(x, module.weight, module.bias)
-            elif kind == "tanh":
-                x = th.tanh(x)
-            else:
-                x = th.relu(x)
-        return x
 
     def forward(
         obs: th.Tensor, deterministic: bool = False
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         features = obs.float().flatten(1)
-        latent_pi = run(actor, features)
-        latent_vf = run(critic, features)
+        latent_pi = _run_layers(actor, features)
+        latent_vf = _run_layers(critic, features)
         values = th.nn.functional.linear(latent_vf, value_net.weight, value_net.bias)
         mean = th.nn.functional.linear(latent_pi, action_net.weight, action_net.bias)
         std = th.ones_like(mean) * policy.log_std.exp()
@@ -379,3 +395,54 @@ def install_lean_forward(policy: Any) -> bool:
 
     policy.forward = forward
     return True
+
+
+def lean_sac_actor_eligible(policy: Any) -> bool:
+    """Whether `deterministic_actor` has a lean pass for this SAC policy: SB3's plain MLP
+    actor (a flatten feature extractor, `Linear`/`Tanh`/`ReLU` layers, a linear mean head, a
+    squashed diagonal Gaussian without gSDE)."""
+    from stable_baselines3.common.distributions import SquashedDiagGaussianDistribution
+    from stable_baselines3.common.preprocessing import is_image_space
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+    from stable_baselines3.sac.policies import SACPolicy
+
+    if type(policy) is not SACPolicy:
+        return False
+    actor = policy.actor
+    return (
+        isinstance(actor.features_extractor, FlattenExtractor)
+        and not actor.use_sde
+        and isinstance(actor.action_dist, SquashedDiagGaussianDistribution)
+        and isinstance(actor.mu, th.nn.Linear)
+        and _plain_mlp(actor.latent_pi)
+        and isinstance(policy.observation_space, gym.spaces.Box)
+        and not is_image_space(policy.observation_space)
+    )
+
+
+def deterministic_actor(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
+    """A lean `policy._predict(obs, deterministic=True)` for SB3's plain MLP policies.
+
+    The returned function runs the same tensor operations in the same order as SB3's
+    deterministic prediction (the Box observation as float and flattened, `F.linear` for
+    each `Linear`, the same activations; PPO: the Gaussian's mean; SAC: tanh of the squashed
+    Gaussian's mean, its unused log-std head skipped), so on the same observation tensor it
+    gives bitwise the same action; it only skips the module-call and distribution-object
+    overhead. Returns None for other policies (see `lean_forward_eligible`,
+    `lean_sac_actor_eligible`).
+    """
+    if lean_forward_eligible(policy):
+        net, head, squash = policy.mlp_extractor.policy_net, policy.action_net, False
+    elif lean_sac_actor_eligible(policy):
+        net, head, squash = policy.actor.latent_pi, policy.actor.mu, True
+    else:
+        return None
+    layers = _layer_plan(net)
+    weight, bias = head.weight, head.bias
+
+    def actor(obs: th.Tensor) -> th.Tensor:
+        latent = _run_layers(layers, obs.float().flatten(1))
+        mean = th.nn.functional.linear(latent, weight, bias)
+        return th.tanh(mean) if squash else mean
+
+    return actor

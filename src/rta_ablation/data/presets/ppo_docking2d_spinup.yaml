@@ -6,7 +6,8 @@ name: spinup
 algo: ppo
 env: docking2d
 total_timesteps: 1056400
-evaluation: {every: 10564, episodes: 10, final_episodes: 100, at_start: true, seed_offset: 1000000}
+evaluation: {every: 10564, episodes: 10, final_episodes: 100, at_start: true, seed_offset: 1000000,
+  batched: true}
 ppo:
   style: spinup
   n_steps: 10564

@@ -6,7 +6,8 @@ name: spinup
 algo: sac
 env: docking2d
 total_timesteps: 1000000
-evaluation: {every: 1000, episodes: 10, final_episodes: 100, at_start: true, seed_offset: 1000000}
+evaluation: {every: 1000, episodes: 10, final_episodes: 100, at_start: true, seed_offset: 1000000,
+  batched: true}
 ppo: null
 sac:
   learning_rate: 0.001

@@ -21,6 +21,7 @@ from rta_ablation.training.config import (
     OMITTED_WHEN_EMPTY,
     RunConfig,
     TrainingConfigError,
+    identity_dict,
     to_dict,
 )
 from rta_ablation.training.configurations import CONFIGURATIONS
@@ -94,7 +95,7 @@ class Agent:
 
     Attributes:
         config: the resolved config (what `config.yaml` of its run folder holds).
-        run_id: stable hash of `config`.
+        run_id: stable hash of `config` without its execution-only keys (`identity_dict`).
         training_id: stable hash of what its training depends on; agents whose
             configuration trains without the RTA share it across RTAs.
         folder: run folder name (readable name plus `run_id`).
@@ -320,17 +321,9 @@ def load_grid(path: str | Path) -> GridSpec:
         raise GridError(f"{p}: {exc}") from None
 
 
-def _identity(config: RunConfig) -> dict[str, Any]:
-    """What a run id hashes: the resolved config without `imports`, which say where the
-    run's code is found, not what the run is (listing a module keeps every id)."""
-    data = to_dict(config)
-    data.pop("imports", None)
-    return dict(data)
-
-
 def _training_view(config: RunConfig) -> dict[str, Any]:
     """What a training depends on: the RTA only if the configuration trains with it."""
-    data = _identity(config)
+    data = identity_dict(config)
     if not CONFIGURATIONS[config.configuration].rta_in_training:
         data["rta"] = "*"
         data["rta_profile"] = "*"
@@ -375,7 +368,7 @@ def plan_grid(spec: GridSpec, results_dir: str | Path | None = None) -> Plan:
                     f"blocks[{i}] (env={env}, algo={algo}, rta={rta_name}, "
                     f"config={config_name}, seed={seed}): {exc}"
                 ) from None
-            run_id = stable_hash(_identity(config))
+            run_id = stable_hash(identity_dict(config))
             if run_id in agents:
                 continue  # the same agent named by two blocks is planned once
             agents[run_id] = Agent(

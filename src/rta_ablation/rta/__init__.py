@@ -15,7 +15,13 @@ from rta_ablation.rta.barriers import (
     Polynomial,
     SmoothSpeedLimit,
 )
-from rta_ablation.rta.base import ON_INFEASIBLE, RTAConfigError, RTAFilter, RTAResult
+from rta_ablation.rta.base import (
+    ON_INFEASIBLE,
+    RTAConfigError,
+    RTAFilter,
+    RTAResult,
+    memoryless,
+)
 from rta_ablation.rta.designs import (
     FILTER_NAMES,
     PROFILES,
@@ -56,6 +62,7 @@ __all__ = [
     "check_filter",
     "docking_profile",
     "make",
+    "memoryless",
     "register",
     "register_design",
 ]

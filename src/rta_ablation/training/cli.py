@@ -114,6 +114,12 @@ def register(subparsers: Any) -> None:
         "counts clipping as an intervention); default: SB3's clipped action",
     )
     add_import_option(ev)
+    ev.add_argument(
+        "--sequential",
+        action="store_true",
+        help="play the episodes one after another, not side by side (the same rows, "
+        "slower; default: the run's evaluation.batched)",
+    )
     ev.set_defaults(handler=run_evaluate)
 
 
@@ -177,7 +183,12 @@ def run_evaluate(args: argparse.Namespace) -> int:
         if args.out is not None and args.out.exists():
             raise RunExistsError(f"{args.out} exists already; choose a new file")
         import_modules(args.imports)
-        rows = evaluate_run(args.run_dir, episodes=args.episodes, raw_actions=args.raw_actions)
+        rows = evaluate_run(
+            args.run_dir,
+            episodes=args.episodes,
+            raw_actions=args.raw_actions,
+            batched=False if args.sequential else None,
+        )
         config = load_run_config(args.run_dir)
     except _USER_ERRORS as err:
         print(f"rta-ablate evaluate: error: {err}", file=sys.stderr)

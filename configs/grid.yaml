@@ -1,8 +1,11 @@
 # The paper's grid: 880 agents (640 trainings: baseline and baseline_punishment train once
 # per env, algorithm and seed and are evaluated with each RTA). Paper budgets from the presets.
 # Docking under the act3 task variant (the reading that reproduces the paper's docking cells,
-# docs/reproduction.md); `task_variant: literal` runs the paper's text instead. Preset
-# spinup: the paper's hyperparameter table is Spinning Up's (docs/training.md).
+# docs/reproduction.md); `task_variant: literal` runs the paper's text instead.
+# Presets: spinup (the paper's hyperparameter table is Spinning Up's, docs/training.md) for the
+# pendulum and for SAC; sb3 for PPO docking, where spinup's agents trained with the RTA lose
+# their docking late in training and sb3's keep it (docs/reproduction.md, "At the paper's
+# budget"). `preset: spinup` in the PPO docking block gives spinup everywhere.
 name: paper
 preset: spinup
 rta_profile: paper
@@ -14,7 +17,13 @@ blocks:
     rta: implicit_simplex
     config: [baseline, rta_no_punishment, rta_punishment, rta_corrected_action]
   - env: [docking2d, docking3d]
-    algo: [ppo, sac]
+    algo: ppo
+    preset: sb3
+    rta: [explicit_simplex, implicit_simplex, explicit_asif, implicit_asif]
+    config: [baseline, baseline_punishment, rta_no_punishment, rta_punishment,
+             rta_corrected_action]
+  - env: [docking2d, docking3d]
+    algo: sac
     rta: [explicit_simplex, implicit_simplex, explicit_asif, implicit_asif]
     config: [baseline, baseline_punishment, rta_no_punishment, rta_punishment,
              rta_corrected_action]

@@ -48,10 +48,19 @@ def test_paper_grid_axes() -> None:
     assert len({(c.rta, c.configuration) for c in docking}) == 20
     # Paper budgets come from the presets: 100 PPO epochs of 10564 steps on docking.
     assert {c.total_timesteps for c in docking if c.algo == "ppo"} == {1_056_400}
-    # The reading that reproduces the paper's docking cells, and Spinning Up's semantics.
+    # The reading that reproduces the paper's docking cells; Spinning Up's semantics except
+    # for PPO docking, whose cells reproduce with SB3's PPO (docs/reproduction.md).
     assert {a.config.task_variant for a in plan.agents} == {"act3"}
     assert {c.env_overrides["speed_limit_offset"] for c in docking} == {20.0}
-    assert {a.config.preset for a in plan.agents} == {"spinup"}
+    presets = {(c.env, c.algo): c.preset for c in (a.config for a in plan.agents)}
+    assert presets == {
+        ("pendulum", "ppo"): "spinup",
+        ("pendulum", "sac"): "spinup",
+        ("docking2d", "ppo"): "sb3",
+        ("docking3d", "ppo"): "sb3",
+        ("docking2d", "sac"): "spinup",
+        ("docking3d", "sac"): "spinup",
+    }
 
 
 def test_smoke_grid_covers_envs_algorithms_filters_configurations() -> None:
@@ -146,6 +155,16 @@ def test_bad_grids_name_the_key_path_and_the_valid_choices(change, message) -> N
     with pytest.raises(GridError) as err:
         parse_grid({**TINY_GRID, **change})
     assert message in str(err.value)
+
+
+def test_a_block_can_choose_its_own_preset() -> None:
+    block = {"env": "docking2d", "algo": "ppo", "rta": "explicit_simplex", "config": "baseline"}
+    grid = {**TINY_GRID, "preset": "spinup", "blocks": [block, {**block, "preset": "sb3"}]}
+    plan = plan_grid(parse_grid(grid))
+    presets = sorted({(a.config.preset, a.config.ppo.style) for a in plan.agents})
+    assert presets == [("sb3", "sb3"), ("spinup", "spinup")]
+    with pytest.raises(GridError, match=r"blocks\[0\]\.preset: must be a preset name"):
+        parse_grid({**grid, "blocks": [{**block, "preset": 3}]})
 
 
 def test_task_variant_reaches_every_run_and_a_block_can_change_it() -> None:

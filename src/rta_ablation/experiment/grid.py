@@ -49,6 +49,7 @@ class GridBlock:
         config: training configurations.
         seeds: training seeds; None means the grid's.
         overrides: dotted-key changes for the runs of this block (after the grid's).
+        preset: hyperparameter preset of this block's runs; None means the grid's.
     """
 
     env: tuple[str, ...]
@@ -57,6 +58,7 @@ class GridBlock:
     config: tuple[str, ...]
     seeds: tuple[int, ...] | None = None
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    preset: str | None = None
 
 
 @dataclass(frozen=True)
@@ -260,6 +262,7 @@ def parse_grid(data: Any) -> GridSpec:
                 if raw.get("seeds") is not None
                 else None,
                 overrides=_overrides(f"{path}.overrides", raw.get("overrides")),
+                preset=_block_preset(f"{path}.preset", raw.get("preset")),
             )
         )
     for key in ("preset", "rta_profile", "task_variant"):
@@ -321,6 +324,12 @@ def load_grid(path: str | Path) -> GridSpec:
         raise GridError(f"{p}: {exc}") from None
 
 
+def _block_preset(path: str, value: Any) -> str | None:
+    if value is not None and (not isinstance(value, str) or not value):
+        raise _fail(path, f"must be a preset name or a YAML path, got {value!r}")
+    return value
+
+
 def _training_view(config: RunConfig) -> dict[str, Any]:
     """What a training depends on: the RTA only if the configuration trains with it."""
     data = identity_dict(config)
@@ -357,7 +366,7 @@ def plan_grid(spec: GridSpec, results_dir: str | Path | None = None) -> Plan:
                 rta=rta_name,
                 config=config_name,
                 seed=seed,
-                preset=spec.preset,
+                preset=block.preset if block.preset is not None else spec.preset,
                 overrides=overrides,
                 imports=spec.imports,
             )

@@ -120,6 +120,7 @@ _INTERRUPTED: dict[str, str] = {
 def _is_user_error(exc: Exception) -> bool:
     """Errors caused by the input (bad names, values, files): one line and exit 2."""
     from rta_ablation.envs.interface import InvalidActionError, InvalidParameterError
+    from rta_ablation.experiment.cost import CostModelError
     from rta_ablation.experiment.grid import GridError
     from rta_ablation.experiment.store import ResultsError
     from rta_ablation.report.load import ReportDataError
@@ -128,6 +129,7 @@ def _is_user_error(exc: Exception) -> bool:
     from rta_ablation.training.run import RunExistsError
 
     user = (
+        CostModelError,
         GridError,
         InvalidActionError,
         InvalidParameterError,

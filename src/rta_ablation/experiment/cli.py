@@ -9,7 +9,8 @@ from pathlib import Path
 from typing import Any
 
 from rta_ablation.cli import command_help
-from rta_ablation.experiment.grid import GridError, describe, load_grid, plan_grid
+from rta_ablation.experiment.cost import Assumptions, CostModelError
+from rta_ablation.experiment.grid import GridError, Plan, Training, describe, load_grid, plan_grid
 from rta_ablation.experiment.runner import BACKENDS, pending, run_grid
 from rta_ablation.experiment.store import (
     PLAN_FILE,
@@ -33,7 +34,12 @@ def register(subparsers: Any) -> None:
     )
     run.add_argument("grid", type=Path, help="grid YAML file (see configs/)")
     run.add_argument("--results", type=Path, help="results folder (default: results/<name>)")
-    run.add_argument("--workers", type=int, default=1, help="parallel trainings (default 1)")
+    run.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="parallel trainings (default 1); with --dry-run, those of the wall time estimate",
+    )
     run.add_argument(
         "--backend",
         choices=BACKENDS,
@@ -42,9 +48,41 @@ def register(subparsers: Any) -> None:
     )
     run.add_argument("--address", help="Ray cluster address (with --backend ray)")
     run.add_argument(
-        "--dry-run", action="store_true", help="print the planned agents and trainings, run nothing"
+        "--dry-run",
+        action="store_true",
+        help="print the planned agents and trainings and what they cost, run nothing",
     )
     run.add_argument("--list", action="store_true", help="with --dry-run: one line per agent")
+    cost = run.add_argument_group(
+        "cost estimate (with --dry-run; see docs/grid.md)",
+        "The dry run also prints the CPU-hours by phase (updates, rollouts, evaluation) and "
+        "the wall time on --workers, from per-step costs measured on this machine (a short "
+        "calibration, cached per host).",
+    )
+    calibrate = cost.add_mutually_exclusive_group()
+    calibrate.add_argument(
+        "--no-calibrate",
+        action="store_true",
+        help="use the figures stored in the package (measured on another machine)",
+    )
+    calibrate.add_argument(
+        "--recalibrate", action="store_true", help="measure again even if cached"
+    )
+    cost.add_argument(
+        "--episode-fraction",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="evaluation episode length as a share of the env's max_steps (default 1: the "
+        "upper bound)",
+    )
+    cost.add_argument(
+        "--epoch-fraction",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="share of the PPO actor epochs run before the KL stop (default 1: the upper bound)",
+    )
     run.set_defaults(handler=run_command)
 
     status = subparsers.add_parser(
@@ -80,18 +118,34 @@ def run_command(args: argparse.Namespace) -> int:
     try:
         if args.workers < 1:
             raise GridError(f"--workers must be >= 1, got {args.workers}")
+        cost_flags = [
+            flag
+            for flag, given in (
+                ("--no-calibrate", args.no_calibrate),
+                ("--recalibrate", args.recalibrate),
+                ("--episode-fraction", args.episode_fraction != 1.0),
+                ("--epoch-fraction", args.epoch_fraction != 1.0),
+            )
+            if given
+        ]
+        if cost_flags and not args.dry_run:
+            raise GridError(f"{', '.join(cost_flags)}: only with --dry-run")
+        assumptions = Assumptions(args.episode_fraction, args.epoch_fraction)
         plan = plan_grid(load_grid(args.grid), args.results)
-    except GridError as exc:
+    except (GridError, CostModelError) as exc:
         return _error("run", str(exc))
     if args.dry_run:
         print(describe(plan))
-        print(
-            f"already finished: trainings {len(plan.trainings) - len(pending(plan))}"
-            f"/{len(plan.trainings)}"
-        )
+        todo = pending(plan)
+        done = len(plan.trainings) - len(todo)
+        print(f"already finished: trainings {done}/{len(plan.trainings)}")
         if args.list:
             for agent in plan.agents:
                 print(f"  {agent.folder}  training={agent.training_id}")
+        try:
+            print(_cost_estimate(plan, todo, args, assumptions))
+        except CostModelError as exc:
+            return _error("run", str(exc))
         return 0
     try:
         outcome = run_grid(plan, workers=args.workers, backend=args.backend, address=args.address)
@@ -105,6 +159,35 @@ def run_command(args: argparse.Namespace) -> int:
         print(f"failures: rta-ablate status {plan.results_dir}", file=sys.stderr)
         return 1
     return 0
+
+
+def _cost_estimate(
+    plan: Plan, todo: list[Training], args: argparse.Namespace, assumptions: Assumptions
+) -> str:
+    """The dry run's cost table, from the stored figures or this machine's calibration."""
+    from rta_ablation.experiment import calibration
+    from rta_ablation.experiment.cost import estimate, format_estimate
+
+    if args.no_calibrate:
+        found = calibration.stored_calibration()
+        source = (
+            f"per-step costs: stored figures (--no-calibrate) measured on {found.describe()}, "
+            "not on this machine"
+        )
+    else:
+        found, fresh = calibration.calibration_for_this_machine(
+            recalibrate=args.recalibrate,
+            notify=lambda line: print(line, file=sys.stderr, flush=True),
+        )
+        when = "just now" if fresh else f"cached in {calibration.cache_path()}"
+        source = f"per-step costs: measured on this machine, {found.describe()} ({when})"
+    if found.busy:
+        source += (
+            f"\n  the machine was busy then (load {found.load_average:.1f} on {found.cpus} CPUs, "
+            f"wall {found.load_factor:.1f}x CPU time): the figures overstate an idle machine's"
+        )
+    est = estimate(plan, found.costs, args.workers, assumptions, pending=todo)
+    return format_estimate(est, source)
 
 
 def status_command(args: argparse.Namespace) -> int:

@@ -86,12 +86,14 @@ class Agent:
         training_id: stable hash of what its training depends on; agents whose
             configuration trains without the RTA share it across RTAs.
         folder: run folder name (readable name plus `run_id`).
+        block: index of the first grid block that names the agent.
     """
 
     config: RunConfig
     run_id: str
     training_id: str
     folder: str
+    block: int = 0
 
 
 @dataclass(frozen=True)
@@ -310,7 +312,11 @@ def plan_grid(spec: GridSpec, results_dir: str | Path | None = None) -> Plan:
             if run_id in agents:
                 continue  # the same agent named by two blocks is planned once
             agents[run_id] = Agent(
-                config, run_id, stable_hash(_training_view(config)), f"{config.run_name}-{run_id}"
+                config,
+                run_id,
+                stable_hash(_training_view(config)),
+                f"{config.run_name}-{run_id}",
+                block=i,
             )
     groups: dict[str, list[Agent]] = {}
     for agent in agents.values():

@@ -1,0 +1,527 @@
+"""Cost model of a grid: CPU time per training, split into updates, rollouts and evaluation.
+
+A training's work is counted from its config alone (environment steps, optimizer steps,
+evaluation steps per mode); its cost is that work priced with per-unit CPU costs measured on
+a machine (`rta_ablation.experiment.calibration`). The wall time of a grid for N workers is
+the runner's schedule replayed with those costs: trainings in plan order, each on the first
+free worker. Nothing here trains or times anything.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import NamedTuple, TypeVar
+
+from rta_ablation.experiment.grid import NO_RTA, GridBlock, Plan, Training
+from rta_ablation.training.config import RunConfig
+from rta_ablation.training.configurations import get_configuration
+
+UPDATE_KINDS = ("ppo_sb3", "ppo_spinup_actor", "ppo_spinup_critic", "sac")
+"""Optimizer steps the model prices: one minibatch step of SB3's PPO (joint actor-critic
+loss), one full-batch actor step and one critic step of Spinning Up's PPO, one SAC gradient
+step (actor, both critics, entropy coefficient and target update)."""
+
+_T = TypeVar("_T")
+
+CALIBRATED_NET_ARCH = (64, 64)
+"""Hidden layers of the networks the calibration times (every preset's)."""
+
+
+class CostModelError(ValueError):
+    """A cost model input is out of range, or a cost the calibration did not measure."""
+
+
+@dataclass(frozen=True)
+class LinearCost:
+    """CPU seconds of one optimizer step on a batch: `fixed_s + per_sample_s × samples`."""
+
+    fixed_s: float
+    per_sample_s: float
+
+    def __call__(self, samples: int) -> float:
+        """CPU seconds of one step on `samples` samples."""
+        return self.fixed_s + self.per_sample_s * samples
+
+
+@dataclass(frozen=True)
+class StepCosts:
+    """Per-unit CPU costs of one machine (seconds).
+
+    Attributes:
+        rollout_step: `"<algo>/<env>"` → one training step without RTA: the env step, the
+            policy forward pass, SB3's buffer and callbacks.
+        warmup_step: `"<env>"` → one SAC warm-up step (uniform random action) without RTA.
+        eval_step: `"<algo>/<env>"` → one evaluation step without RTA: the env step, the
+            deterministic forward pass and the episode bookkeeping.
+        filter_step: `"<env>/<filter>"` → what the filter's RTA wrapper adds to one step,
+            in training and in evaluation alike.
+        update: an `UPDATE_KINDS` name → the cost of one such optimizer step.
+        setup_s: per training: building the model and envs, saving the run folder.
+    """
+
+    rollout_step: Mapping[str, float]
+    warmup_step: Mapping[str, float]
+    eval_step: Mapping[str, float]
+    filter_step: Mapping[str, float]
+    update: Mapping[str, LinearCost]
+    setup_s: float
+
+    def rollout(self, algo: str, env: str) -> float:
+        """One training step of `algo` on `env` without RTA."""
+        return _lookup(self.rollout_step, f"{algo}/{env}", "rollout step")
+
+    def warmup(self, env: str) -> float:
+        """One SAC warm-up step on `env` without RTA."""
+        return _lookup(self.warmup_step, env, "SAC warm-up step")
+
+    def evaluation(self, algo: str, env: str) -> float:
+        """One evaluation step of `algo` on `env` without RTA."""
+        return _lookup(self.eval_step, f"{algo}/{env}", "evaluation step")
+
+    def filter(self, env: str, filter_name: str) -> float:
+        """What `filter_name` adds to a step of `env` (0 for `none`)."""
+        if filter_name == NO_RTA:
+            return 0.0
+        return _lookup(self.filter_step, f"{env}/{filter_name}", "filter step")
+
+    def optimizer(self, kind: str, samples: int) -> float:
+        """One optimizer step of `kind` on `samples` samples."""
+        cost: LinearCost = _lookup(self.update, kind, "optimizer step")
+        return cost(samples)
+
+
+def _lookup(table: Mapping[str, _T], key: str, what: str) -> _T:
+    try:
+        return table[key]
+    except KeyError:
+        raise CostModelError(
+            f"no calibrated cost of a {what} for {key!r} (calibrated: {sorted(table)}); "
+            "recalibrate with `rta-ablate run GRID --dry-run --recalibrate`"
+        ) from None
+
+
+@dataclass(frozen=True)
+class Assumptions:
+    """What the model cannot count from a config, as named parameters.
+
+    Attributes:
+        episode_fraction: expected length of an evaluation episode as a share of the env's
+            `max_steps`. 1 (default) is the upper bound: an agent that reaches its goal or
+            leaves the safe set ends sooner; an agent that fails to dock runs to the limit.
+        ppo_epoch_fraction: share of the PPO actor epochs that run before the KL stop
+            (`target_kl`). 1 (default) is the upper bound. Spinning Up's style always runs
+            every critic epoch; SB3's style stops its whole update. Runs without
+            `target_kl` run every epoch whatever this is.
+    """
+
+    episode_fraction: float = 1.0
+    ppo_epoch_fraction: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("episode_fraction", "ppo_epoch_fraction"):
+            value = getattr(self, name)
+            if not 0.0 < value <= 1.0:
+                raise CostModelError(f"{name} must lie in (0, 1], got {value!r}")
+
+
+class UpdateSteps(NamedTuple):
+    """`steps` optimizer steps of one kind (`UPDATE_KINDS`) on `samples` samples each."""
+
+    kind: str
+    steps: float
+    samples: int
+
+
+class ModeSteps(NamedTuple):
+    """Evaluation steps played under one filter (`none`: without RTA)."""
+
+    filter: str
+    steps: float
+
+
+@dataclass(frozen=True)
+class Work:
+    """What one training does, counted from its config.
+
+    Attributes:
+        env: env short name.
+        algo: `ppo` or `sac`.
+        train_filter: the filter of the training env (`none` without RTA in training).
+        steps: environment steps trained (SB3 trains whole rollouts: the budget rounded up).
+        warmup_steps: of which SAC's uniform-random warm-up steps.
+        updates: the optimizer steps.
+        evaluation: evaluation steps per mode, periodic and final together.
+        eval_points: periodic evaluations (the final evaluation not counted).
+    """
+
+    env: str
+    algo: str
+    train_filter: str
+    steps: int
+    warmup_steps: int
+    updates: tuple[UpdateSteps, ...]
+    evaluation: tuple[ModeSteps, ...]
+    eval_points: int
+
+
+@dataclass(frozen=True)
+class Cost:
+    """CPU seconds by phase.
+
+    Attributes:
+        updates_s: optimizer steps (PPO epochs, SAC gradient steps).
+        rollouts_s: training env steps with the filter and the policy forward pass.
+        evaluation_s: periodic and final evaluation episodes, with and without RTA.
+        setup_s: building models and envs, saving run folders.
+    """
+
+    updates_s: float = 0.0
+    rollouts_s: float = 0.0
+    evaluation_s: float = 0.0
+    setup_s: float = 0.0
+
+    @property
+    def total_s(self) -> float:
+        """All phases."""
+        return self.updates_s + self.rollouts_s + self.evaluation_s + self.setup_s
+
+    def __add__(self, other: Cost) -> Cost:
+        return Cost(
+            self.updates_s + other.updates_s,
+            self.rollouts_s + other.rollouts_s,
+            self.evaluation_s + other.evaluation_s,
+            self.setup_s + other.setup_s,
+        )
+
+
+@lru_cache(maxsize=256)
+def evaluation_points(total_timesteps: int, rollout: int, every: int, at_start: bool) -> int:
+    """Periodic evaluations of a training, replaying `PeriodicEvaluation`'s schedule.
+
+    SB3 collects rollouts of `rollout` steps (PPO's `n_steps`, SAC's `train_freq`) while
+    fewer than `total_timesteps` are done, so the callback sees the step counts 0, rollout,
+    2·rollout, …, K·rollout (the last at the end of training). It evaluates at the first of
+    those counts in each window [m·every, (m + 1)·every), from window 0 with `at_start`,
+    else from window 1.
+    """
+    rollouts = math.ceil(total_timesteps / rollout)
+    windows = {k * rollout // every for k in range(rollouts + 1)}
+    return len(windows) if at_start else len(windows - {0})
+
+
+def _rollout_length(config: RunConfig) -> int:
+    if config.algo == "ppo":
+        assert config.ppo is not None
+        return config.ppo.n_steps
+    assert config.sac is not None
+    return config.sac.train_freq
+
+
+def max_episode_steps(config: RunConfig) -> int:
+    """The env's episode limit (`max_steps`) in a resolved run config."""
+    steps = config.env_overrides.get("max_steps")
+    if not isinstance(steps, int):
+        raise CostModelError(
+            f"env {config.env!r}: no integer `max_steps` among its parameters; the cost "
+            "model needs the episode limit"
+        )
+    return steps
+
+
+def training_work(configs: Sequence[RunConfig], assumptions: Assumptions | None = None) -> Work:
+    """The work of one training whose agents are `configs` (they share the training, so
+    they differ only by their RTA; each agent with an RTA adds one evaluation mode).
+
+    Raises:
+        CostModelError: no configs, or an env without an episode limit.
+    """
+    if not configs:
+        raise CostModelError("a training needs at least one agent config")
+    a = assumptions or Assumptions()
+    c = configs[0]
+    rollout = _rollout_length(c)
+    rollouts = math.ceil(c.total_timesteps / rollout)
+    steps = rollouts * rollout
+    warmup = 0
+    updates: list[UpdateSteps] = []
+    if c.algo == "ppo":
+        assert c.ppo is not None
+        p = c.ppo
+        epochs = rollouts * p.n_epochs
+        actor_epochs = epochs * (a.ppo_epoch_fraction if p.target_kl is not None else 1.0)
+        if p.style == "spinup":
+            updates.append(UpdateSteps("ppo_spinup_actor", actor_epochs, p.n_steps))
+            updates.append(UpdateSteps("ppo_spinup_critic", epochs, p.n_steps))
+        else:
+            batch = p.n_steps if p.batch_size is None else min(p.batch_size, p.n_steps)
+            full, rest = divmod(p.n_steps, batch)
+            updates.append(UpdateSteps("ppo_sb3", actor_epochs * full, batch))
+            if rest:
+                updates.append(UpdateSteps("ppo_sb3", actor_epochs, rest))
+    else:
+        assert c.sac is not None
+        s = c.sac
+        warm = s.learning_starts if s.start_steps is None else s.start_steps
+        warmup = min(warm, steps)
+        # SB3 trains after each rollout that ends past `learning_starts`.
+        rounds = max(0, rollouts - s.learning_starts // s.train_freq)
+        updates.append(UpdateSteps("sac", float(rounds * s.gradient_steps), s.batch_size))
+    e = c.evaluation
+    points = evaluation_points(c.total_timesteps, rollout, e.every, e.at_start)
+    episodes = points * e.episodes + e.final_episodes
+    per_mode = episodes * a.episode_fraction * max_episode_steps(c)
+    modes = [ModeSteps(NO_RTA, per_mode)]
+    modes += [ModeSteps(config.rta, per_mode) for config in configs if config.rta != NO_RTA]
+    in_training = get_configuration(c.configuration).rta_in_training
+    return Work(
+        env=c.env,
+        algo=c.algo,
+        train_filter=c.rta if in_training else NO_RTA,
+        steps=steps,
+        warmup_steps=warmup,
+        updates=tuple(updates),
+        evaluation=tuple(modes),
+        eval_points=points,
+    )
+
+
+def work_cost(work: Work, costs: StepCosts) -> Cost:
+    """The CPU seconds of `work` at the per-unit `costs`."""
+    extra = costs.filter(work.env, work.train_filter)
+    rollouts = (work.steps - work.warmup_steps) * (costs.rollout(work.algo, work.env) + extra)
+    if work.warmup_steps:
+        rollouts += work.warmup_steps * (costs.warmup(work.env) + extra)
+    updates = sum(u.steps * costs.optimizer(u.kind, u.samples) for u in work.updates)
+    step = costs.evaluation(work.algo, work.env)
+    evaluation = sum(m.steps * (step + costs.filter(work.env, m.filter)) for m in work.evaluation)
+    return Cost(updates, rollouts, evaluation, costs.setup_s)
+
+
+def makespan(durations: Iterable[float], workers: int) -> float:
+    """Wall time of jobs started in the given order, each on the first free worker."""
+    if workers < 1:
+        raise CostModelError(f"workers must be >= 1, got {workers}")
+    free = [0.0] * workers
+    end = 0.0
+    for duration in durations:
+        start = heapq.heappop(free)
+        heapq.heappush(free, start + duration)
+        end = max(end, start + duration)
+    return end
+
+
+@dataclass(frozen=True)
+class Line:
+    """One row of an estimate: a set of trainings and what they cost.
+
+    Attributes:
+        label: what the row covers.
+        trainings: number of trainings.
+        steps: environment steps trained.
+        cost: CPU seconds by phase.
+        wall_s: wall time on the estimate's workers when these trainings run alone.
+    """
+
+    label: str
+    trainings: int
+    steps: int
+    cost: Cost
+    wall_s: float
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The cost of a planned grid.
+
+    Attributes:
+        blocks: one line per grid block (a training counts in the block of its first agent).
+        kinds: one line per env and algorithm.
+        total: the whole grid.
+        remaining: the trainings not finished yet (None when none is finished).
+        longest_s: CPU seconds of the longest training (no worker count beats it).
+        workers: the worker count the wall times are for.
+        assumptions: the assumptions of the estimate.
+        other_nets: trainings whose networks differ from the calibrated 64×64 (priced as
+            64×64).
+    """
+
+    blocks: tuple[Line, ...]
+    kinds: tuple[Line, ...]
+    total: Line
+    remaining: Line | None
+    longest_s: float
+    workers: int
+    assumptions: Assumptions
+    other_nets: int = 0
+
+
+def _block_label(index: int, block: GridBlock) -> str:
+    return f"block {index} ({','.join(block.env)}; {','.join(block.algo)})"
+
+
+def _net_archs(config: RunConfig) -> tuple[tuple[int, ...], ...]:
+    if config.ppo is not None:
+        return (config.ppo.net_arch_pi, config.ppo.net_arch_vf)
+    assert config.sac is not None
+    return (config.sac.net_arch,)
+
+
+def _line(label: str, trainings: Sequence[Training], costs: Sequence[Cost], workers: int) -> Line:
+    total = sum(costs, Cost())
+    steps = sum(t.agents[0].config.total_timesteps for t in trainings)
+    wall = makespan((c.total_s for c in costs), workers)
+    return Line(label, len(trainings), steps, total, wall)
+
+
+def estimate(
+    plan: Plan,
+    costs: StepCosts,
+    workers: int = 1,
+    assumptions: Assumptions | None = None,
+    pending: Sequence[Training] | None = None,
+) -> Estimate:
+    """The CPU time and wall time of `plan` on `workers` workers.
+
+    Args:
+        plan: the grid.
+        costs: per-unit CPU costs.
+        workers: trainings run in parallel, one per core.
+        assumptions: the model's assumptions (default: the upper bounds).
+        pending: the trainings still to run; None or all of them gives no `remaining` line.
+    """
+    a = assumptions or Assumptions()
+    cost_of = {
+        t.training_id: work_cost(training_work([g.config for g in t.agents], a), costs)
+        for t in plan.trainings
+    }
+    blocks = []
+    for i, block in enumerate(plan.spec.blocks):
+        chosen = [t for t in plan.trainings if t.agents[0].block == i]
+        label = _block_label(i, block)
+        blocks.append(_line(label, chosen, [cost_of[t.training_id] for t in chosen], workers))
+    groups: dict[tuple[str, str], list[Training]] = {}
+    for t in plan.trainings:
+        c = t.agents[0].config
+        groups.setdefault((c.env, c.algo), []).append(t)
+    kinds = tuple(
+        _line(f"{env} {algo}", chosen, [cost_of[t.training_id] for t in chosen], workers)
+        for (env, algo), chosen in groups.items()
+    )
+    every = [cost_of[t.training_id] for t in plan.trainings]
+    total = _line("total", plan.trainings, every, workers)
+    remaining = None
+    if pending is not None and len(pending) < len(plan.trainings):
+        remaining = _line("remaining", pending, [cost_of[t.training_id] for t in pending], workers)
+    other = sum(
+        1
+        for t in plan.trainings
+        if any(arch != CALIBRATED_NET_ARCH for arch in _net_archs(t.agents[0].config))
+    )
+    return Estimate(
+        blocks=tuple(blocks),
+        kinds=kinds,
+        total=total,
+        remaining=remaining,
+        longest_s=max((c.total_s for c in every), default=0.0),
+        workers=workers,
+        assumptions=a,
+        other_nets=other,
+    )
+
+
+_UNITS = (("CPU-hours", 3600.0), ("CPU-minutes", 60.0), ("CPU-seconds", 1.0))
+
+
+def _unit(total_s: float) -> tuple[str, float]:
+    """The largest unit in which `total_s` is at least 1 (hours for any real grid)."""
+    for name, size in _UNITS:
+        if total_s >= size:
+            return name, size
+    return _UNITS[-1]
+
+
+def _amount(value: float) -> str:
+    """`1,234`, `56.7`, `0.123`; `<0.01` for a sliver and `0` for nothing."""
+    if value == 0:
+        return "0"
+    if value >= 100:
+        return f"{value:,.0f}"
+    return f"{value:.3g}" if value >= 0.01 else "<0.01"
+
+
+def duration(seconds: float) -> str:
+    """A wall time for people: `45s`, `12m`, `3.4h`, `2.1d`."""
+    if seconds < 60:
+        return f"{seconds:.0f}s"
+    if seconds < 3600:
+        return f"{seconds / 60:.0f}m"
+    if seconds < 48 * 3600:
+        return f"{seconds / 3600:.1f}h"
+    return f"{seconds / 86400:.1f}d"
+
+
+def format_estimate(est: Estimate, source: str) -> str:
+    """The estimate as the table `rta-ablate run --dry-run` prints.
+
+    Args:
+        est: the estimate.
+        source: one line saying where the per-step costs come from.
+    """
+    unit, size = _unit(est.total.cost.total_s)
+    rows = [*est.blocks, *est.kinds, est.total]
+    width = min(max(len(line.label) for line in rows), 40)
+    wall = f"wall@{est.workers}"
+    head = (
+        f"{'':{width}} {'trainings':>9} {'steps':>13} {'updates':>8} {'rollouts':>8} "
+        f"{'eval':>8} {'total':>8} {wall:>9}"
+    )
+
+    def row(line: Line) -> str:
+        c = line.cost
+        amounts = (c.updates_s, c.rollouts_s, c.evaluation_s, c.total_s)
+        return (
+            f"{line.label[:width]:{width}} {line.trainings:9d} {line.steps:13,d} "
+            + " ".join(f"{_amount(x / size):>8}" for x in amounts)
+            + f" {duration(line.wall_s):>9}"
+        )
+
+    lines = [f"cost estimate: {unit} by phase, and the wall time on {est.workers} worker(s)"]
+    lines += [source, head, *(row(line) for line in rows)]
+    if est.remaining is not None:
+        lines.append(row(est.remaining))
+    t = est.total.cost
+    share = max(t.total_s, 1e-12)
+    lines.append(
+        f"split: updates {t.updates_s / share:.0%}, rollouts {t.rollouts_s / share:.0%}, "
+        f"evaluation {t.evaluation_s / share:.0%}; the total includes setup (building models, "
+        f"saving runs): {_amount(t.setup_s / size)}"
+    )
+    lines.append(
+        "wall time: one training per worker core, started in the runner's order, no Ray or "
+        "start-up\n  overhead; the last trainings to start set the tail, and no worker count "
+        f"beats the longest\n  training ({duration(est.longest_s)})"
+    )
+    a = est.assumptions
+    episode = (
+        "at full length (max_steps: an upper bound)"
+        if a.episode_fraction == 1.0
+        else f"at {a.episode_fraction:g} of max_steps"
+    )
+    epochs = (
+        "every PPO actor epoch run (the KL stop ends some early: an upper bound)"
+        if a.ppo_epoch_fraction == 1.0
+        else f"{a.ppo_epoch_fraction:g} of the PPO actor epochs run before the KL stop"
+    )
+    lines.append(
+        f"assumes: evaluation episodes {episode} (--episode-fraction);\n  {epochs} "
+        "(--epoch-fraction)"
+    )
+    if est.other_nets:
+        lines.append(
+            f"note: {est.other_nets} training(s) use networks other than 64x64, priced as 64x64"
+        )
+    return "\n".join(lines)

@@ -138,6 +138,7 @@ def _is_user_error(exc: Exception) -> bool:
         MissingInterfaceError,
     )
     from rta_ablation.envs.registration import UnknownEnvError
+    from rta_ablation.experiment.cost import CostModelError
     from rta_ablation.experiment.grid import GridError
     from rta_ablation.experiment.store import ResultsError
     from rta_ablation.report.load import ReportDataError
@@ -147,6 +148,7 @@ def _is_user_error(exc: Exception) -> bool:
     from rta_ablation.user_code import UserCodeError
 
     user = (
+        CostModelError,
         GridError,
         InvalidActionError,
         InvalidParameterError,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.machinery
+import importlib.util
 import sys
 from collections.abc import Sequence
 from types import ModuleType
@@ -36,7 +37,9 @@ class _RegisterWithGymnasium:
         if fullname != "gymnasium":
             return None
         sys.meta_path.remove(self)  # one shot: the search below must not find us again
-        spec = importlib.machinery.PathFinder.find_spec(fullname, path)
+        # Every remaining finder, not only the path finder: Gymnasium may come from a zip,
+        # an editable install's own finder, or the like.
+        spec = importlib.util.find_spec(fullname)
         if spec is None or spec.loader is None:
             return spec
         loader = spec.loader

@@ -111,6 +111,7 @@ class Measured:
     wall: float
     actor_steps: float | None
     eval_steps: dict[str, float]
+    eval_lengths: dict[tuple[str, int, str], list[int]]
 
     @property
     def total(self) -> float:
@@ -159,9 +160,11 @@ def measure_run(spec: RunSpec, root: Path) -> Measured:
         Evaluator.evaluate = evaluate  # type: ignore[method-assign]
     cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
     eval_steps: dict[str, float] = {}
+    eval_lengths: dict[tuple[str, int, str], list[int]] = {}
     for row in (*result.train_rows, *result.final_rows):
         key = row.rta if row.eval_rta else "none"
         eval_steps[key] = eval_steps.get(key, 0.0) + row.length
+        eval_lengths.setdefault((row.phase, row.timestep, key), []).append(row.length)
     rollout_cpu = rollouts.cpu - in_rollouts.cpu
     eval_cpu = evaluation.cpu + in_rollouts.cpu
     return Measured(
@@ -172,7 +175,19 @@ def measure_run(spec: RunSpec, root: Path) -> Measured:
         wall=wall,
         actor_steps=sum(actor_steps) if actor_steps else None,
         eval_steps=eval_steps,
+        eval_lengths=eval_lengths,
     )
+
+
+def batched_calls(measured: Measured, env: str, costs: Any) -> float:
+    """The policy calls a batched evaluation made for the run's actual episodes: per
+    evaluation, its longest lane (an episode, or all episodes of a filter that is not
+    memoryless, back to back)."""
+    longest: dict[tuple[str, int], int] = {}
+    for (phase, timestep, mode), lengths in measured.eval_lengths.items():
+        lane = sum(lengths) if f"{env}/{mode}" in costs.shared_lane else max(lengths)
+        longest[phase, timestep] = max(longest.get((phase, timestep), 0), lane)
+    return float(sum(longest.values()))
 
 
 def predictions(spec: RunSpec, measured: Measured, costs: Any) -> tuple[Cost, Cost, Any]:
@@ -188,7 +203,8 @@ def predictions(spec: RunSpec, measured: Measured, costs: Any) -> tuple[Cost, Co
     modes = tuple(
         ModeSteps(m.filter, measured.eval_steps.get(m.filter, 0.0)) for m in work.evaluation
     )
-    actual = dataclasses.replace(work, updates=updates, evaluation=modes)
+    calls = batched_calls(measured, config.env, costs) if work.batched else None
+    actual = dataclasses.replace(work, updates=updates, evaluation=modes, eval_calls=calls)
     return work_cost(work, costs), work_cost(actual, costs), work
 
 

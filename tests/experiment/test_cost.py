@@ -21,6 +21,7 @@ from rta_ablation.experiment.cost import (
     StepCosts,
     UpdateSteps,
     estimate,
+    evaluation_calls,
     evaluation_points,
     makespan,
     training_work,
@@ -51,6 +52,8 @@ COSTS = StepCosts(
         "sac": LinearCost(3.0, 0.0),
     },
     setup_s=10.0,
+    eval_call={"ppo/pendulum": 0.125, "sac/pendulum": 0.25, "ppo/docking2d": 0.125},
+    shared_lane=frozenset({"docking2d/implicit_asif"}),
 )
 """Hand-computable per-unit costs (seconds)."""
 
@@ -133,19 +136,44 @@ def test_a_shared_training_is_evaluated_with_each_filter() -> None:
     assert work.train_filter == "none"  # baseline trains without its RTA
 
 
+SEQUENTIAL = {"evaluation.batched": False}
+
+
 def test_the_price_of_work_is_exact_and_its_phases_sum_to_the_total() -> None:
-    ppo = work_cost(training_work([_config("ppo", "implicit_simplex", **PPO)]), COSTS)
+    config = _config("ppo", "implicit_simplex", **PPO, **SEQUENTIAL)
+    ppo = work_cost(training_work([config]), COSTS)
     # Rollouts 1200 × (1 + 0.5); updates 20 × (2 + 3) + 20 × (1 + 6);
     # evaluation 450 × 0.25 + 450 × (0.25 + 0.5).
     assert ppo == Cost(updates_s=240.0, rollouts_s=1800.0, evaluation_s=450.0, setup_s=10.0)
     assert ppo.total_s == 2500.0
-    sac = work_cost(training_work([_config("sac", **SAC)]), COSTS)
+    sac = work_cost(training_work([_config("sac", **SAC, **SEQUENTIAL)]), COSTS)
     # Rollouts 700 × 2 + 300 warm-up × 0.5; 900 gradient steps × 3; 350 × 0.5.
     assert sac == Cost(updates_s=2700.0, rollouts_s=1550.0, evaluation_s=175.0, setup_s=10.0)
     half = work_cost(
-        training_work([_config("sac", **SAC)], Assumptions(episode_fraction=0.5)), COSTS
+        training_work([_config("sac", **SAC, **SEQUENTIAL)], Assumptions(episode_fraction=0.5)),
+        COSTS,
     )
     assert half.evaluation_s == 87.5
+
+
+def test_a_batched_evaluation_pays_the_policy_call_once_per_lockstep() -> None:
+    work = training_work([_config("ppo", "implicit_simplex", **PPO)])
+    assert work.batched and work.eval_episodes == (2, 3) and work.episode_steps == 50
+    # 3 periodic evaluations and the final one, each 50 locksteps long: 200 calls for 900
+    # episode steps; the call's 0.125 is paid 200 times, not 900.
+    assert evaluation_calls(work, COSTS) == 200
+    assert work_cost(work, COSTS).evaluation_s == 450.0 + 0.125 * (200 - 900)
+    sac = training_work([_config("sac", **SAC)], Assumptions(episode_fraction=0.5))
+    # 5 + 1 evaluations of 25 locksteps; 175 episode steps at 0.5, the call 0.25.
+    assert work_cost(sac, COSTS).evaluation_s == 87.5 + 0.25 * (150 - 175)
+    # A filter that is not memoryless plays its episodes back to back on one env: each
+    # periodic evaluation lasts 2 episodes, the final one 3.
+    shared = dataclasses.replace(COSTS, shared_lane=frozenset({"pendulum/implicit_simplex"}))
+    assert evaluation_calls(work, shared) == (3 * 2 + 3) * 50
+    # A run's actual count replaces the planned one.
+    assert evaluation_calls(dataclasses.replace(work, eval_calls=123.0), COSTS) == 123.0
+    with pytest.raises(CostModelError, match="batched evaluation call"):
+        work_cost(work, dataclasses.replace(COSTS, eval_call={}))
 
 
 @pytest.mark.parametrize(
@@ -290,3 +318,18 @@ def test_cost_options_errors_are_one_line(capsys, argv, message) -> None:
     assert main(["run", str(SMOKE), *argv]) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_calibration_splits_off_the_batched_call_and_knows_the_shared_lanes() -> None:
+    from rta_ablation.training.evaluation import env_memoryless
+    from rta_ablation.training.factory import make_rta_env
+    from rta_ablation.training.run import build_learner
+
+    learner = build_learner(calibration._config("docking2d", "ppo", "none", {}))
+    call = calibration._evaluation_call(learner)()
+    per_step = calibration._evaluation(learner)()
+    assert 0.0 <= call <= per_step * 2  # the two are separate timings of noisy CPU time
+    # The ASIFs keep their QP solver's warm start between calls; the simplex filters do not.
+    asif = make_rta_env(calibration._config("docking2d", "ppo", "explicit_asif", {}))
+    simplex = make_rta_env(calibration._config("docking2d", "ppo", "explicit_simplex", {}))
+    assert not env_memoryless(asif) and env_memoryless(simplex) and env_memoryless(None)

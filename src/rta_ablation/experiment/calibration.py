@@ -41,7 +41,7 @@ TORCH_THREADS = 1
 """Torch threads of the measurement: a grid worker's (one training per core)."""
 MEASURE_CPU_S = 20.0
 """About what `measure` takes on a 2-core VM (CPU seconds)."""
-_FORMAT = 1
+_FORMAT = 2
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,9 @@ def stored_path() -> Path:
 
 def to_json(calibration: Calibration) -> dict[str, Any]:
     """Plain data of a calibration (as the cache and the shipped file hold it)."""
-    return dataclasses.asdict(calibration)
+    data = dataclasses.asdict(calibration)
+    data["costs"]["shared_lane"] = sorted(calibration.costs.shared_lane)
+    return data
 
 
 def from_json(data: Any, where: str) -> Calibration:
@@ -135,6 +137,8 @@ def from_json(data: Any, where: str) -> Calibration:
                 for kind in UPDATE_KINDS
             },
             setup_s=float(c["setup_s"]),
+            eval_call=_floats(c["eval_call"]),
+            shared_lane=frozenset(str(key) for key in c["shared_lane"]),
         )
         return Calibration(
             costs=costs,
@@ -280,6 +284,8 @@ SAC_BATCHES = (64, 256)
 """Batch sizes at which SAC's gradient steps are timed."""
 SAC_GRADIENT_STEPS = 16
 """SAC gradient steps per round and batch size."""
+EVAL_BATCH = 8
+"""Episodes of the timed batched evaluation (beside one episode alone)."""
 
 Sample = Callable[[], float]
 """Times one unit once: CPU seconds per step (or per optimizer step)."""
@@ -382,6 +388,38 @@ def _evaluation(learner: Any) -> Sample:
     return sample
 
 
+def _evaluation_call(learner: Any) -> Sample:
+    """The fixed part of one batched evaluation lockstep without RTA: one episode alone and
+    `EVAL_BATCH` episodes side by side, timed in turn. With c(T, S) = a·T + b·S for T
+    locksteps and S episode steps, the single episode gives a + b and the batch a."""
+    from rta_ablation.training.evaluation import Evaluator
+    from rta_ablation.training.factory import NO_RTA
+
+    config = dataclasses.replace(
+        learner.config,
+        rta=NO_RTA,
+        evaluation=dataclasses.replace(learner.config.evaluation, batched=True),
+    )
+    evaluator = Evaluator.for_runs([config])
+
+    def timed(episodes: int) -> tuple[float, list[int]]:
+        rows: list[Any] = []
+        cpu = _cpu(lambda: rows.extend(evaluator.evaluate(learner.model, "train", 0, episodes)[0]))
+        return cpu, [row.length for row in rows]
+
+    def sample() -> float:
+        one, (length,) = timed(1)
+        per_step = one / length
+        many, lengths = timed(EVAL_BATCH)
+        played, locksteps = sum(lengths), max(lengths)
+        if played == locksteps:  # one episode lasted: nothing shared to tell apart
+            return 0.0
+        call = (per_step * played - many) / (played - locksteps)
+        return min(max(call, 0.0), per_step)
+
+    return sample
+
+
 def _fill_rollout_buffer(model: Any) -> None:
     """Fill a PPO model's rollout buffer with random transitions (through the buffer's own
     `add`): an optimizer step costs the same whatever the data, and this is far cheaper
@@ -445,6 +483,7 @@ def measure(progress: Callable[[str], None] | None = None) -> StepCosts:
     from rta_ablation.envs.registration import ENV_IDS
     from rta_ablation.rta import available_filters
     from rta_ablation.training.config import TrainingConfigError
+    from rta_ablation.training.evaluation import env_memoryless
     from rta_ablation.training.factory import make_rta_env
     from rta_ablation.training.run import build_learner
 
@@ -453,6 +492,7 @@ def measure(progress: Callable[[str], None] | None = None) -> StepCosts:
     envs = tuple(ENV_IDS)
     builds: list[float] = []
     filter_builds: list[float] = []
+    shared_lane: set[str] = set()
 
     def build(config: Any) -> Any:
         learners: list[Any] = []
@@ -475,8 +515,10 @@ def measure(progress: Callable[[str], None] | None = None) -> StepCosts:
                 continue  # the filter is not defined for this env
             if name != "none":
                 start = time.process_time()
-                make_rta_env(config)
+                rta_env = make_rta_env(config)
                 filter_builds.append(time.process_time() - start)
+                if not env_memoryless(rta_env):
+                    shared_lane.add(f"{env_name}/{name}")
             key = f"{env_name}/{name}"
             env_s[key] = []
             units[f"filter/{key}"] = _rollout(build(config), FILTER_CHUNK, env_s[key])
@@ -484,12 +526,14 @@ def measure(progress: Callable[[str], None] | None = None) -> StepCosts:
         plain = build(plain_config)
         units[f"ppo/{env_name}/none"] = _rollout(plain, PPO_CHUNK)
         units[f"eval/ppo/{env_name}"] = _evaluation(plain)
+        units[f"call/ppo/{env_name}"] = _evaluation_call(plain)
         no_training = {"sac.learning_starts": 10**9, "sac.train_freq": SAC_TRAIN_FREQ}
         random = build(_config(env_name, "sac", "none", {**no_training, "sac.start_steps": 10**9}))
         policy = build(_config(env_name, "sac", "none", {**no_training, "sac.start_steps": 0}))
         units[f"warmup/{env_name}"] = _rollout(random, SAC_CHUNK)
         units[f"sac/{env_name}/none"] = _rollout(policy, SAC_CHUNK)
         units[f"eval/sac/{env_name}"] = _evaluation(policy)
+        units[f"call/sac/{env_name}"] = _evaluation_call(policy)
         if env_name == envs[0]:
             for batch in SAC_BATCHES:  # after the rollouts: the replay buffer holds data
                 units[f"update/sac/{batch}"] = _sac_update(policy.model, batch)
@@ -539,4 +583,6 @@ def measure(progress: Callable[[str], None] | None = None) -> StepCosts:
         filter_step=filters,
         update=update,
         setup_s=statistics.median(builds) + statistics.median(filter_builds) + save,
+        eval_call={f"{a}/{e}": median(f"call/{a}/{e}") for a in ("ppo", "sac") for e in envs},
+        shared_lane=frozenset(shared_lane),
     )

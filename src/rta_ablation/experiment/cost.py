@@ -12,7 +12,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import NamedTuple, TypeVar
 
@@ -55,12 +55,19 @@ class StepCosts:
         rollout_step: `"<algo>/<env>"` → one training step without RTA: the env step, the
             policy forward pass, SB3's buffer and callbacks.
         warmup_step: `"<env>"` → one SAC warm-up step (uniform random action) without RTA.
-        eval_step: `"<algo>/<env>"` → one evaluation step without RTA: the env step, the
-            deterministic forward pass and the episode bookkeeping.
+        eval_step: `"<algo>/<env>"` → one evaluation step without RTA, played alone (the
+            sequential evaluation): the env step, the deterministic forward pass and the
+            episode bookkeeping.
         filter_step: `"<env>/<filter>"` → what the filter's RTA wrapper adds to one step,
             in training and in evaluation alike.
         update: an `UPDATE_KINDS` name → the cost of one such optimizer step.
         setup_s: per training: building the model and envs, saving the run folder.
+        eval_call: `"<algo>/<env>"` → the part of `eval_step` that a batched evaluation
+            pays once per lockstep rather than once per episode (the policy call's fixed
+            cost); a batched lockstep of w episodes costs `eval_call + w × (eval_step −
+            eval_call)`.
+        shared_lane: `"<env>/<filter>"` of the filters that are not `memoryless`: a batched
+            evaluation plays their episodes one after another on one env (see `Evaluator`).
     """
 
     rollout_step: Mapping[str, float]
@@ -69,6 +76,8 @@ class StepCosts:
     filter_step: Mapping[str, float]
     update: Mapping[str, LinearCost]
     setup_s: float
+    eval_call: Mapping[str, float] = field(default_factory=dict)
+    shared_lane: frozenset[str] = frozenset()
 
     def rollout(self, algo: str, env: str) -> float:
         """One training step of `algo` on `env` without RTA."""
@@ -81,6 +90,10 @@ class StepCosts:
     def evaluation(self, algo: str, env: str) -> float:
         """One evaluation step of `algo` on `env` without RTA."""
         return _lookup(self.eval_step, f"{algo}/{env}", "evaluation step")
+
+    def call(self, algo: str, env: str) -> float:
+        """What one lockstep of a batched evaluation of `algo` on `env` pays once."""
+        return _lookup(self.eval_call, f"{algo}/{env}", "batched evaluation call")
 
     def filter(self, env: str, filter_name: str) -> float:
         """What `filter_name` adds to a step of `env` (0 for `none`)."""
@@ -156,6 +169,11 @@ class Work:
         updates: the optimizer steps.
         evaluation: evaluation steps per mode, periodic and final together.
         eval_points: periodic evaluations (the final evaluation not counted).
+        eval_episodes: episodes per mode of a periodic evaluation and of the final one.
+        episode_steps: the expected length of an evaluation episode (steps).
+        batched: the evaluations play their episodes side by side (`evaluation.batched`).
+        eval_calls: policy calls of all evaluations together; None counts them from the
+            fields above (`evaluation_calls`), a number gives a run's actual count.
     """
 
     env: str
@@ -166,6 +184,10 @@ class Work:
     updates: tuple[UpdateSteps, ...]
     evaluation: tuple[ModeSteps, ...]
     eval_points: int
+    eval_episodes: tuple[int, int] = (0, 0)
+    episode_steps: float = 0.0
+    batched: bool = False
+    eval_calls: float | None = None
 
 
 @dataclass(frozen=True)
@@ -273,7 +295,8 @@ def training_work(configs: Sequence[RunConfig], assumptions: Assumptions | None 
     e = c.evaluation
     points = evaluation_points(c.total_timesteps, rollout, e.every, e.at_start)
     episodes = points * e.episodes + e.final_episodes
-    per_mode = episodes * a.episode_fraction * max_episode_steps(c)
+    episode_steps = a.episode_fraction * max_episode_steps(c)
+    per_mode = episodes * episode_steps
     modes = [ModeSteps(NO_RTA, per_mode)]
     modes += [ModeSteps(config.rta, per_mode) for config in configs if config.rta != NO_RTA]
     in_training = get_configuration(c.configuration).rta_in_training
@@ -286,7 +309,27 @@ def training_work(configs: Sequence[RunConfig], assumptions: Assumptions | None 
         updates=tuple(updates),
         evaluation=tuple(modes),
         eval_points=points,
+        eval_episodes=(e.episodes, e.final_episodes),
+        episode_steps=episode_steps,
+        batched=e.batched,
     )
+
+
+def evaluation_calls(work: Work, costs: StepCosts) -> float:
+    """Policy calls of all the evaluations of `work`.
+
+    Played one after another, every episode step is one call. Batched, one call serves
+    every episode still running, so an evaluation of episodes of equal length takes one
+    episode's steps of calls, unless one of its filters is not `memoryless`: its episodes
+    then play back to back on one env, and that lane sets the evaluation's length.
+    """
+    if not work.batched:
+        return sum(m.steps for m in work.evaluation)
+    if work.eval_calls is not None:
+        return work.eval_calls
+    shared = any(f"{work.env}/{m.filter}" in costs.shared_lane for m in work.evaluation)
+    periodic, final = work.eval_episodes if shared else (1, 1)
+    return (work.eval_points * periodic + final) * work.episode_steps
 
 
 def work_cost(work: Work, costs: StepCosts) -> Cost:
@@ -298,6 +341,11 @@ def work_cost(work: Work, costs: StepCosts) -> Cost:
     updates = sum(u.steps * costs.optimizer(u.kind, u.samples) for u in work.updates)
     step = costs.evaluation(work.algo, work.env)
     evaluation = sum(m.steps * (step + costs.filter(work.env, m.filter)) for m in work.evaluation)
+    if work.batched:
+        # Batched, the policy call's fixed part is paid per call, not per episode step.
+        call = costs.call(work.algo, work.env)
+        played = sum(m.steps for m in work.evaluation)
+        evaluation += call * (evaluation_calls(work, costs) - played)
     return Cost(updates, rollouts, evaluation, costs.setup_s)
 
 

@@ -186,9 +186,10 @@ class _Lane:
         return bool(terminated or truncated)
 
 
-def _memoryless(env: gym.Env[Any, Any]) -> bool:
+def env_memoryless(env: gym.Env[Any, Any] | None) -> bool:
     """Whether an episode on `env` depends on its reset seed alone: the env's own (as
-    Gymnasium's `reset(seed=...)` promises) and its filter's, if the filter says so."""
+    Gymnasium's `reset(seed=...)` promises) and its filter's, if the filter says so (an
+    env without RTA, or None, is)."""
     while isinstance(env, gym.Wrapper):
         if isinstance(env, RTAWrapper):
             return memoryless(env.rta)
@@ -329,7 +330,7 @@ class Evaluator:
             if not episodes:
                 continue
             source = episodes[0].source
-            if _memoryless(self._env(source, 0)):
+            if env_memoryless(self._env(source, 0)):
                 lanes += [_Lane(self._env(source, i), [e]) for i, e in enumerate(episodes)]
             else:
                 lanes.append(_Lane(self._env(source, 0), episodes))

@@ -247,3 +247,63 @@ def test_execution_only_keys_change_no_id() -> None:
     assert [(a.run_id, a.training_id, a.folder) for a in first.agents] == [
         (a.run_id, a.training_id, a.folder) for a in second.agents
     ]
+
+
+LEVEL_GRID = {
+    **TINY_GRID,
+    "blocks": [
+        {
+            "env": "pendulum",
+            "algo": "ppo",
+            "rta": "implicit_simplex",
+            "config": ["rta_no_punishment", "rta_punishment"],
+            "punishment_scale": [0.25, 1, 4],
+        }
+    ],
+}
+
+
+def test_punishment_level_axis_expands_the_punishing_configurations_only() -> None:
+    plan = plan_grid(parse_grid(LEVEL_GRID))
+    levels = sorted((a.config.configuration, a.config.punishment_scale) for a in plan.agents)
+    # 2 seeds × (1 unpunished + 3 levels).
+    assert len(plan.agents) == 8 and len(plan.trainings) == 8
+    assert set(levels) == {
+        ("rta_no_punishment", 1.0),
+        ("rta_punishment", 0.25),
+        ("rta_punishment", 1.0),
+        ("rta_punishment", 4.0),
+    }
+    # Level 1 is the plain run: same id as a grid without the axis.
+    plain = plan_grid(parse_grid({**LEVEL_GRID, "blocks": [TINY_GRID["blocks"][0]]}))
+    ids = {a.run_id for a in plan.agents}
+    assert {a.run_id for a in plain.agents} <= ids
+    scaled = [a for a in plan.agents if a.config.punishment_scale == 4.0]
+    assert all(a.folder == f"{a.config.run_name}-{a.run_id}" for a in scaled)
+    assert all(a.config.run_name.endswith("_punish4") for a in scaled)
+    stored = parse_grid(yaml.safe_load(grid_to_yaml(parse_grid(LEVEL_GRID))))
+    assert [a.run_id for a in plan_grid(stored).agents] == [a.run_id for a in plan.agents]
+    assert "punishment_scale" not in grid_to_yaml(parse_grid(TINY_GRID))
+
+
+@pytest.mark.parametrize(
+    ("block", "message"),
+    [
+        ({"punishment_scale": [1, 0]}, "blocks[0].punishment_scale[1] must be a finite number > 0"),
+        ({"punishment_scale": [2, 2.0]}, "blocks[0].punishment_scale: repeated levels"),
+        ({"punishment_scale": []}, "blocks[0].punishment_scale: must name at least one level"),
+        (
+            {"config": "baseline", "rta": "none", "punishment_scale": 2},
+            "blocks[0].punishment_scale: the block has no punishing configuration",
+        ),
+        (
+            {"punishment_scale": 2, "overrides": {"punishment_scale": 3}},
+            "given both as an axis and in the block's overrides",
+        ),
+    ],
+)
+def test_bad_punishment_levels_name_the_block(block: dict, message: str) -> None:
+    grid = {**LEVEL_GRID, "blocks": [{**LEVEL_GRID["blocks"][0], **block}]}
+    with pytest.raises(GridError) as err:
+        parse_grid(grid)
+    assert message in str(err.value)

@@ -195,6 +195,8 @@ def test_status_and_collect(tiny_grid: Path, tmp_path: Path, capsys) -> None:
     assert len(table) == 6 * 2 * 2
     # The grid changes one env parameter: the label says so, runs of other tasks never mix.
     assert set(table["variant"]) == {"literal+max_steps=10"}
+    # Every run at the paper's punishment level: no level column.
+    assert "punishment_scale" not in table.columns
     for out in (tmp_path / "all.csv", tmp_path / "all.parquet", tmp_path / "all.csv.gz"):
         assert main(["collect", str(results), "--out", str(out)]) == 0
         back = pd.read_parquet(out) if out.suffix == ".parquet" else pd.read_csv(out)

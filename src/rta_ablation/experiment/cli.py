@@ -146,8 +146,10 @@ def run_command(args: argparse.Namespace) -> int:
         done = len(plan.trainings) - len(todo)
         print(f"already finished: trainings {done}/{len(plan.trainings)}")
         if args.list:
+            folders = {a.run_id: a.folder for a in plan.agents}
             for agent in plan.agents:
-                print(f"  {agent.folder}  training={agent.training_id}")
+                parent = f"  from={folders[agent.parent]}" if agent.parent else ""
+                print(f"  {agent.folder}  training={agent.training_id}{parent}")
         try:
             print(_cost_estimate(plan, todo, args, assumptions))
         except CostModelError as exc:
@@ -157,11 +159,12 @@ def run_command(args: argparse.Namespace) -> int:
         outcome = run_grid(plan, workers=args.workers, backend=args.backend, address=args.address)
     except RuntimeError as exc:
         return _error("run", str(exc))
+    blocked = f", {outcome.blocked} not started (a parent failed)" if outcome.blocked else ""
     print(
-        f"{outcome.done} trained, {outcome.skipped} already done, {outcome.failed} failed "
-        f"of {outcome.total} trainings -> {plan.results_dir}"
+        f"{outcome.done} trained, {outcome.skipped} already done, {outcome.failed} failed"
+        f"{blocked} of {outcome.total} trainings -> {plan.results_dir}"
     )
-    if outcome.failed:
+    if outcome.failed or outcome.blocked:
         print(f"failures: rta-ablate status {plan.results_dir}", file=sys.stderr)
         return 1
     return 0

@@ -301,17 +301,44 @@ def work_cost(work: Work, costs: StepCosts) -> Cost:
     return Cost(updates, rollouts, evaluation, costs.setup_s)
 
 
-def makespan(durations: Iterable[float], workers: int) -> float:
-    """Wall time of jobs started in the given order, each on the first free worker."""
+def makespan(
+    durations: Iterable[float], workers: int, after: Sequence[Sequence[int]] | None = None
+) -> float:
+    """Wall time of jobs started in the given order, each on the first free worker.
+
+    Args:
+        durations: each job's duration.
+        workers: workers running one job at a time.
+        after: per job, the indices of the earlier jobs that must finish before it starts
+            (a retraining waits for its parent); a free worker takes the first job whose
+            jobs are finished, as the runner does. None: no job waits.
+    """
     if workers < 1:
         raise CostModelError(f"workers must be >= 1, got {workers}")
+    jobs = list(durations)
+    if not after or not any(after):
+        free = [0.0] * workers
+        end = 0.0
+        for duration in jobs:
+            start = heapq.heappop(free)
+            heapq.heappush(free, start + duration)
+            end = max(end, start + duration)
+        return end
+    ends: dict[int, float] = {}
+    left = list(range(len(jobs)))
     free = [0.0] * workers
-    end = 0.0
-    for duration in durations:
-        start = heapq.heappop(free)
-        heapq.heappush(free, start + duration)
-        end = max(end, start + duration)
-    return end
+    while left:
+        now = heapq.heappop(free)
+        ready = next((j for j in left if all(d in ends and ends[d] <= now for d in after[j])), None)
+        if ready is None:
+            # Wait for the next job that finishes after `now` (one always runs: the jobs a
+            # job waits for come before it).
+            heapq.heappush(free, min(e for e in ends.values() if e > now))
+            continue
+        left.remove(ready)
+        ends[ready] = now + jobs[ready]
+        heapq.heappush(free, ends[ready])
+    return max(ends.values(), default=0.0)
 
 
 @dataclass(frozen=True)
@@ -373,7 +400,10 @@ def _net_archs(config: RunConfig) -> tuple[tuple[int, ...], ...]:
 def _line(label: str, trainings: Sequence[Training], costs: Sequence[Cost], workers: int) -> Line:
     total = sum(costs, Cost())
     steps = sum(t.agents[0].config.total_timesteps for t in trainings)
-    wall = makespan((c.total_s for c in costs), workers)
+    # Trainings of other lines a training waits for count as finished.
+    position = {t.training_id: i for i, t in enumerate(trainings)}
+    after = [[position[p] for p in t.after if p in position] for t in trainings]
+    wall = makespan((c.total_s for c in costs), workers, after)
     return Line(label, len(trainings), steps, total, wall)
 
 

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import itertools
-import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,17 +13,21 @@ import yaml
 
 from rta_ablation.envs.registration import ENV_CHOICES, ENV_IDS, UnknownEnvError, env_name
 from rta_ablation.envs.variants import TASK_VARIANTS
+from rta_ablation.experiment.store import runs_dir
 from rta_ablation.rta import RTAConfigError, available_filters, check_filter
 from rta_ablation.training.config import (
     MAX_SEED,
     OMITTED_WHEN_EMPTY,
+    InitFrom,
     RunConfig,
     TrainingConfigError,
+    check_punishment_scale,
     identity_dict,
+    stable_hash,
     to_dict,
 )
 from rta_ablation.training.configurations import CONFIGURATIONS
-from rta_ablation.training.run import RunSpec, resolve_config
+from rta_ablation.training.run import RunSpec, check_parent, resolve_config
 from rta_ablation.user_code import REFERENCE_FORM, UserCodeError, import_modules
 
 ALGOS = ("ppo", "sac")
@@ -34,6 +36,27 @@ NO_RTA = "none"
 
 class GridError(ValueError):
     """A grid file is missing, malformed, or names an unknown key or value."""
+
+
+@dataclass(frozen=True)
+class ParentRef:
+    """Where a block's runs start from: the runs of an earlier block, or one run folder.
+
+    Attributes:
+        block: the parent block's `name` or index; each run starts from the parent block's
+            run of the same env, algorithm and seed.
+        run: a finished run folder (absolute, or relative to the working directory) every
+            run of the block starts from.
+        rta: with `block`, only the parent block's runs with this filter.
+        config: with `block`, only the parent block's runs with this configuration.
+        punishment_scale: with `block`, only the parent block's runs at this level.
+    """
+
+    block: str | int | None = field(default=None, metadata={OMITTED_WHEN_EMPTY: True})
+    run: str | None = field(default=None, metadata={OMITTED_WHEN_EMPTY: True})
+    rta: str | None = field(default=None, metadata={OMITTED_WHEN_EMPTY: True})
+    config: str | None = field(default=None, metadata={OMITTED_WHEN_EMPTY: True})
+    punishment_scale: float | None = field(default=None, metadata={OMITTED_WHEN_EMPTY: True})
 
 
 @dataclass(frozen=True)
@@ -50,6 +73,12 @@ class GridBlock:
         seeds: training seeds; None means the grid's.
         overrides: dotted-key changes for the runs of this block (after the grid's).
         preset: hyperparameter preset of this block's runs; None means the grid's.
+        punishment_scale: punishment levels (`RunConfig.punishment_scale`) of the block's
+            punishing configurations, an axis like the others; the block's other
+            configurations are planned once, at the default level. None: the default only.
+        name: a name other blocks' `init_from` can refer to (else they use the index).
+        init_from: where this block's runs start from (see `ParentRef`); None: fresh
+            models.
     """
 
     env: tuple[str, ...]
@@ -59,6 +88,11 @@ class GridBlock:
     seeds: tuple[int, ...] | None = None
     overrides: Mapping[str, Any] = field(default_factory=dict)
     preset: str | None = None
+    punishment_scale: tuple[float, ...] | None = field(
+        default=None, metadata={OMITTED_WHEN_EMPTY: True}
+    )
+    name: str | None = field(default=None, metadata={OMITTED_WHEN_EMPTY: True})
+    init_from: ParentRef | None = field(default=None, metadata={OMITTED_WHEN_EMPTY: True})
 
 
 @dataclass(frozen=True)
@@ -102,6 +136,8 @@ class Agent:
             configuration trains without the RTA share it across RTAs.
         folder: run folder name (readable name plus `run_id`).
         block: index of the first grid block that names the agent.
+        parent: run id of the agent of this grid it starts from (`init_from`); None for a
+            fresh model or a parent outside the grid.
     """
 
     config: RunConfig
@@ -109,6 +145,7 @@ class Agent:
     training_id: str
     folder: str
     block: int = 0
+    parent: str | None = None
 
 
 @dataclass(frozen=True)
@@ -118,10 +155,13 @@ class Training:
     Attributes:
         training_id: identity of the training.
         agents: the agents evaluated from this training.
+        after: trainings of this grid that must finish first (those of its agents'
+            parents).
     """
 
     training_id: str
     agents: tuple[Agent, ...]
+    after: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -132,12 +172,6 @@ class Plan:
     agents: tuple[Agent, ...]
     trainings: tuple[Training, ...]
     results_dir: Path
-
-
-def stable_hash(data: Any) -> str:
-    """12 hex digits of SHA-256 over the canonical JSON form of `data`."""
-    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:12]
 
 
 def _fail(path: str, message: str) -> GridError:
@@ -220,6 +254,96 @@ def _seeds(path: str, value: Any) -> tuple[int, ...]:
     return tuple(items)
 
 
+def _levels(path: str, value: Any, block: Mapping[str, Any]) -> tuple[float, ...] | None:
+    """The punishment levels of a block: numbers > 0, at least one punishing configuration."""
+    if value is None:
+        return None
+    items = value if isinstance(value, list) else [value]
+    if not items:
+        raise _fail(path, "must name at least one level")
+    levels = []
+    for i, item in enumerate(items):
+        where = f"{path}[{i}]" if isinstance(value, list) else path
+        try:
+            levels.append(check_punishment_scale(where, item))
+        except TrainingConfigError as exc:
+            raise GridError(str(exc)) from None
+    if len(set(levels)) != len(levels):
+        raise _fail(path, f"repeated levels in {items}")
+    configs = block["config"] if isinstance(block["config"], list) else [block["config"]]
+    if not any(c in CONFIGURATIONS and CONFIGURATIONS[c].punishes for c in configs):
+        punishing = [name for name, c in CONFIGURATIONS.items() if c.punishes]
+        raise _fail(path, f"the block has no punishing configuration (one of {punishing})")
+    overrides = block.get("overrides")
+    if isinstance(overrides, Mapping) and "punishment_scale" in overrides:
+        raise _fail(path, "given both as an axis and in the block's overrides; keep one")
+    return tuple(levels)
+
+
+def _block_name(path: str, value: Any, earlier: Sequence[GridBlock]) -> str | None:
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value.strip():
+        raise _fail(path, f"must be a non-empty string, got {value!r}")
+    if any(b.name == value for b in earlier):
+        raise _fail(path, f"another block is named {value!r} already")
+    return value
+
+
+_PARENT_KEYS = [f.name for f in dataclasses.fields(ParentRef)]
+
+
+def _parent_ref(
+    path: str, value: Any, index: int, earlier: Sequence[GridBlock]
+) -> ParentRef | None:
+    """A block's `init_from`: a run folder string, or a mapping naming an earlier block (or
+    a run folder under `run`)."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        value = {"run": value}
+    if not isinstance(value, Mapping):
+        raise _fail(path, f"must be a run folder or a mapping with `block`, got {value!r}")
+    _keys(path, value, _PARENT_KEYS, ())
+    ref = {k: v for k, v in value.items() if v is not None}
+    if ("block" in ref) == ("run" in ref):
+        raise _fail(path, "give exactly one of `block` (an earlier block) and `run` (a folder)")
+    if "run" in ref:
+        if not isinstance(ref["run"], str) or not ref["run"]:
+            raise _fail(f"{path}.run", f"must be a run folder path, got {ref['run']!r}")
+        narrowing = sorted(set(ref) - {"run"})
+        if narrowing:
+            raise _fail(path, f"{narrowing} narrow a parent block; a run folder is one run")
+        return ParentRef(run=ref["run"])
+    block = ref["block"]
+    names = [b.name for b in earlier]
+    if isinstance(block, bool) or not isinstance(block, (int, str)):
+        raise _fail(f"{path}.block", f"must be a block name or index, got {block!r}")
+    if isinstance(block, int) and not 0 <= block < index:
+        raise _fail(
+            f"{path}.block",
+            f"index {block} is not an earlier block (a block starts from blocks before it: "
+            f"0 to {index - 1})",
+        )
+    if isinstance(block, str) and block not in names:
+        raise _fail(
+            f"{path}.block",
+            f"no earlier block named {block!r}; earlier names: {[n for n in names if n]}",
+        )
+    for key in ("rta", "config"):
+        if key in ref and not isinstance(ref[key], str):
+            raise _fail(f"{path}.{key}", f"must be a name, got {ref[key]!r}")
+    level = ref.get("punishment_scale")
+    if level is not None:
+        try:
+            level = check_punishment_scale(f"{path}.punishment_scale", level)
+        except TrainingConfigError as exc:
+            raise GridError(str(exc)) from None
+    return ParentRef(
+        block=block, rta=ref.get("rta"), config=ref.get("config"), punishment_scale=level
+    )
+
+
 def _overrides(path: str, value: Any) -> dict[str, Any]:
     if value is None:
         return {}
@@ -242,7 +366,7 @@ def parse_grid(data: Any) -> GridSpec:
         raise _fail("blocks", "must be a non-empty list of blocks")
     rta_names = (NO_RTA, *available_filters())
     block_fields = [f.name for f in dataclasses.fields(GridBlock)]
-    blocks = []
+    blocks: list[GridBlock] = []
     for i, raw in enumerate(data["blocks"]):
         path = f"blocks[{i}]"
         if not isinstance(raw, Mapping):
@@ -265,6 +389,11 @@ def parse_grid(data: Any) -> GridSpec:
                 else None,
                 overrides=_overrides(f"{path}.overrides", raw.get("overrides")),
                 preset=_block_preset(f"{path}.preset", raw.get("preset")),
+                punishment_scale=_levels(
+                    f"{path}.punishment_scale", raw.get("punishment_scale"), raw
+                ),
+                name=_block_name(f"{path}.name", raw.get("name"), blocks),
+                init_from=_parent_ref(f"{path}.init_from", raw.get("init_from"), i, blocks),
             )
         )
     for key in ("preset", "rta_profile", "task_variant"):
@@ -350,8 +479,11 @@ def plan_grid(spec: GridSpec, results_dir: str | Path | None = None) -> Plan:
         GridError: a run that cannot be resolved (e.g. a filter not defined for an env, a
             configuration that needs an RTA given `none`, a bad override), naming the block.
     """
+    where_results = Path(results_dir or spec.results_dir or Path("results") / spec.name)
     agents: dict[str, Agent] = {}
+    named: list[list[Agent]] = []  # every agent each block names, also those planned before
     for i, block in enumerate(spec.blocks):
+        named.append([])
         seeds = block.seeds if block.seeds is not None else spec.seeds
         overrides = {
             "rta_profile": spec.rta_profile,
@@ -359,42 +491,114 @@ def plan_grid(spec: GridSpec, results_dir: str | Path | None = None) -> Plan:
             **spec.overrides,
             **block.overrides,
         }
+        if block.punishment_scale is not None and "punishment_scale" in spec.overrides:
+            raise GridError(
+                f"blocks[{i}].punishment_scale: the grid's overrides set punishment_scale "
+                "too; keep one"
+            )
         for env, algo, rta_name, config_name, seed in itertools.product(
             block.env, block.algo, block.rta, block.config, seeds
         ):
-            run = RunSpec(
-                env=env,
-                algo=algo,
-                rta=rta_name,
-                config=config_name,
-                seed=seed,
-                preset=block.preset if block.preset is not None else spec.preset,
-                overrides=overrides,
-                imports=spec.imports,
-            )
-            try:
-                config, _ = resolve_config(run)
-            except (TrainingConfigError, ValueError, KeyError) as exc:
-                raise GridError(
+            levels: tuple[float | None, ...] = (None,)
+            if block.punishment_scale is not None and CONFIGURATIONS[config_name].punishes:
+                levels = block.punishment_scale
+            for level in levels:
+                run = RunSpec(
+                    env=env,
+                    algo=algo,
+                    rta=rta_name,
+                    config=config_name,
+                    seed=seed,
+                    preset=block.preset if block.preset is not None else spec.preset,
+                    overrides=overrides
+                    if level is None
+                    else {**overrides, "punishment_scale": level},
+                    imports=spec.imports,
+                    init_from=_external_parent(block.init_from),
+                )
+                where = (
                     f"blocks[{i}] (env={env}, algo={algo}, rta={rta_name}, "
-                    f"config={config_name}, seed={seed}): {exc}"
-                ) from None
-            run_id = stable_hash(identity_dict(config))
-            if run_id in agents:
-                continue  # the same agent named by two blocks is planned once
-            agents[run_id] = Agent(
-                config,
-                run_id,
-                stable_hash(_training_view(config)),
-                f"{config.run_name}-{run_id}",
-                block=i,
-            )
+                    f"config={config_name}, seed={seed}"
+                    + ("" if level is None else f", punishment_scale={level:g}")
+                    + ")"
+                )
+                parent = None
+                try:
+                    config, _ = resolve_config(run)
+                    if block.init_from is not None and block.init_from.block is not None:
+                        parent = _parent_agent(spec, block.init_from, named, config)
+                        folder = (runs_dir(where_results) / parent.folder).resolve()
+                        record = InitFrom(folder=str(folder), run_id=parent.run_id)
+                        config = dataclasses.replace(config, init_from=record)
+                        check_parent(config, parent.config)
+                except (TrainingConfigError, ValueError, KeyError) as exc:
+                    raise GridError(f"{where}: {exc}") from None
+                run_id = stable_hash(identity_dict(config))
+                if run_id in agents:
+                    named[i].append(agents[run_id])
+                    continue  # the same agent named by two blocks is planned once
+                agents[run_id] = Agent(
+                    config,
+                    run_id,
+                    stable_hash(_training_view(config)),
+                    f"{config.run_name}-{run_id}",
+                    block=i,
+                    parent=parent.run_id if parent is not None else None,
+                )
+                named[i].append(agents[run_id])
     groups: dict[str, list[Agent]] = {}
     for agent in agents.values():
         groups.setdefault(agent.training_id, []).append(agent)
-    trainings = tuple(Training(tid, tuple(group)) for tid, group in groups.items())
-    where = Path(results_dir or spec.results_dir or Path("results") / spec.name)
-    return Plan(spec, tuple(agents.values()), trainings, where)
+    trainings = tuple(
+        Training(
+            tid,
+            tuple(group),
+            after=tuple(dict.fromkeys(agents[a.parent].training_id for a in group if a.parent)),
+        )
+        for tid, group in groups.items()
+    )
+    return Plan(spec, tuple(agents.values()), trainings, where_results)
+
+
+def _external_parent(ref: ParentRef | None) -> str | None:
+    """The run folder of a block that starts from one outside the grid."""
+    return ref.run if ref is not None and ref.run is not None else None
+
+
+def _parent_agent(
+    spec: GridSpec, ref: ParentRef, named: Sequence[Sequence[Agent]], child: RunConfig
+) -> Agent:
+    """The agent of the parent block a child run starts from: the same env, algorithm and
+    seed, narrowed by the reference's filter, configuration and level.
+
+    Raises:
+        GridError: none or several such agents.
+    """
+    index = (
+        ref.block
+        if isinstance(ref.block, int)
+        else next(j for j, b in enumerate(spec.blocks) if b.name == ref.block)
+    )
+    wanted = {"env": child.env, "algo": child.algo, "seed": child.seed}
+    narrow = {
+        "rta": ref.rta,
+        "configuration": ref.config,
+        "punishment_scale": ref.punishment_scale,
+    }
+    wanted.update({k: v for k, v in narrow.items() if v is not None})
+    found = [a for a in named[index] if all(getattr(a.config, k) == v for k, v in wanted.items())]
+    label = f"init_from block {ref.block!r}"
+    if not found:
+        raise GridError(
+            f"{label} has no run with {wanted}; its runs: "
+            f"{sorted({(a.config.env, a.config.algo, a.config.seed) for a in named[index]})}"
+        )
+    if len(found) > 1:
+        raise GridError(
+            f"{label} has {len(found)} runs with {wanted} ({', '.join(a.folder for a in found)});"
+            " narrow init_from with rta, config or punishment_scale"
+        )
+    return found[0]
 
 
 def describe(plan: Plan) -> str:
@@ -415,6 +619,12 @@ def describe(plan: Plan) -> str:
         f"total: {len(plan.agents)} agents, {len(plan.trainings)} trainings, "
         f"{steps:,} training steps"
     )
+    waiting = sum(1 for t in plan.trainings if t.after)
+    if waiting:
+        lines.append(
+            f"{waiting} training(s) start from the model of another training of the grid and "
+            "run after it"
+        )
     return "\n".join(lines)
 
 

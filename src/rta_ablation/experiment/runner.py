@@ -34,6 +34,10 @@ BACKENDS = ("local", "ray")
 DONE, SKIPPED, BUSY, FAILED = "done", "skipped", "busy", "failed"
 
 
+class ParentFailedError(RuntimeError):
+    """A training was not started: a training whose model it starts from failed."""
+
+
 def pending(plan: Plan) -> list[Training]:
     """Trainings with at least one agent whose run folder is not finished."""
     base = runs_dir(plan.results_dir)
@@ -82,7 +86,12 @@ def _write_plan(plan: Plan) -> None:
     data = {
         "grid": plan.spec.name,
         "agents": [
-            {"run_id": a.run_id, "training_id": a.training_id, "folder": a.folder}
+            {
+                "run_id": a.run_id,
+                "training_id": a.training_id,
+                "folder": a.folder,
+                **({"parent": a.parent} if a.parent else {}),
+            }
             for a in plan.agents
         ],
         "trainings": len(plan.trainings),
@@ -123,6 +132,7 @@ class Progress:
     done: int = 0
     skipped: int = 0
     failed: int = 0
+    blocked: int = 0
     running: int = 0
     waiting: int = 0
     durations: list[float] = field(default_factory=list)
@@ -136,7 +146,7 @@ class Progress:
     def eta(self) -> str:
         """Time left: mean duration of the trainings done so far × those left ÷ workers,
         less the time since the last one finished."""
-        left = self.total - self.done - self.skipped - self.failed
+        left = self.total - self.done - self.skipped - self.failed - self.blocked
         if left <= 0:
             return "0s"
         reports = [(d, t, e) for d, t, e in self.steps.values() if d and e]
@@ -182,7 +192,9 @@ class Progress:
             f"[{_duration(now - self.started)}] trainings {finished}/{self.total} done "
             f"({self.skipped} already), {self.running} running{self.percent_line()}, "
             f"{self.waiting} locked "
-            f"elsewhere, {self.failed} failed; ETA {self.eta()}\n"
+            f"elsewhere, {self.failed} failed"
+            + (f", {self.blocked} not started (a parent failed)" if self.blocked else "")
+            + f"; ETA {self.eta()}\n"
         )
         self.stream.flush()
 
@@ -196,35 +208,71 @@ def _duration(seconds: float) -> str:
 
 @dataclass(frozen=True)
 class GridOutcome:
-    """How a grid run ended."""
+    """How a grid run ended (`blocked`: trainings not started because a parent failed)."""
 
     done: int
     skipped: int
     failed: int
     total: int
+    blocked: int = 0
 
 
 Submit = Callable[[Training], "Future[str]"]
+Block = Callable[[Training, Training], None]
 
 
 def _drive(
-    todo: list[Training], submit: Submit, progress: Progress, capacity: int, poll: float
+    todo: list[Training],
+    submit: Submit,
+    progress: Progress,
+    capacity: int,
+    poll: float,
+    block: Block | None = None,
 ) -> None:
     """Keep `capacity` trainings in flight; re-queue those locked by another runner until
-    that runner finishes them (or dies and leaves a stale lock)."""
+    that runner finishes them (or dies and leaves a stale lock).
+
+    A training starts only once the trainings of `todo` it comes `after` have finished
+    (trainings outside `todo` are finished already); when one fails, the trainings that
+    depend on it, directly or not, are dropped and passed to `block(training, failed)`.
+    """
     queue = list(todo)
+    by_id = {t.training_id: t for t in todo}
+    waits = {t.training_id: {p for p in t.after if p in by_id} for t in todo}
     busy: list[Training] = []
     flight: dict[Future[str], tuple[Training, float]] = {}
+
+    def release(training: Training) -> None:
+        for left in waits.values():
+            left.discard(training.training_id)
+
+    def drop_children(failed: Training) -> None:
+        stack = [failed.training_id]
+        while stack:
+            tid = stack.pop()
+            for child in [t for t in queue if tid in t.after]:
+                queue.remove(child)
+                progress.blocked += 1
+                if block is not None:
+                    block(child, by_id[tid])
+                stack.append(child.training_id)
+
     while queue or busy or flight:
-        while queue and len(flight) < capacity:
-            training = queue.pop(0)
-            flight[submit(training)] = (training, time.monotonic())
+        while len(flight) < capacity:
+            ready = next((t for t in queue if not waits[t.training_id]), None)
+            if ready is None:
+                break
+            queue.remove(ready)
+            flight[submit(ready)] = (ready, time.monotonic())
         progress.running, progress.waiting = len(flight), len(busy)
         progress.refresh([t for t, _ in flight.values()], [*queue, *busy])
         progress.show()
         if not flight:
+            if not busy:
+                assert not queue, "queued trainings wait on trainings never run"
+                break
             time.sleep(poll)
-            queue, busy = busy, []
+            queue, busy = [*busy, *queue], []
             continue
         finished, _ = wait(list(flight), timeout=poll, return_when=FIRST_COMPLETED)
         for future in finished:
@@ -237,16 +285,19 @@ def _drive(
             if status == DONE:
                 progress.done += 1
                 progress.durations.append(time.monotonic() - t0)
+                release(training)
             elif status == SKIPPED:
                 progress.skipped += 1
+                release(training)
             elif status == BUSY:
                 busy.append(training)
             else:
                 progress.failed += 1
+                drop_children(training)
             progress.show(force=status != BUSY)
-        if not queue and not flight and busy:
+        if not flight and busy and not any(not waits[t.training_id] for t in queue):
             time.sleep(poll)
-            queue, busy = busy, []
+            queue, busy = [*busy, *queue], []
 
 
 def _init_worker() -> None:
@@ -309,12 +360,29 @@ def run_grid(
     )
     progress.skipped = len(plan.trainings) - len(todo)
     progress.show(force=True)
+
+    def block(training: Training, failed: Training) -> None:
+        record_failure(
+            results,
+            training.training_id,
+            ", ".join(a.folder for a in training.agents),
+            ParentFailedError(
+                f"not started: training {failed.training_id}, whose model it starts from, "
+                f"failed (see failed/{failed.training_id}.json); re-run the grid once it is fixed"
+            ),
+        )
+
     if backend == "local":
         context = multiprocessing.get_context("spawn")
         pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
         try:
             _drive(
-                todo, lambda t: pool.submit(execute_training, t, results), progress, workers, poll
+                todo,
+                lambda t: pool.submit(execute_training, t, results),
+                progress,
+                workers,
+                poll,
+                block,
             )
         except KeyboardInterrupt:
             _stop_workers(pool)
@@ -322,12 +390,14 @@ def run_grid(
         pool.shutdown(wait=True)
     else:
         try:
-            _run_ray(todo, results, workers, address, progress, poll)
+            _run_ray(todo, results, workers, address, progress, poll, block)
         except KeyboardInterrupt:
             raise _interrupted(progress, plan) from None
     progress.running = progress.waiting = 0
     progress.show(force=True)
-    return GridOutcome(progress.done, progress.skipped, progress.failed, len(plan.trainings))
+    return GridOutcome(
+        progress.done, progress.skipped, progress.failed, len(plan.trainings), progress.blocked
+    )
 
 
 def _interrupted(progress: Progress, plan: Plan) -> GridInterrupted:
@@ -345,6 +415,7 @@ def _run_ray(
     address: str | None,
     progress: Progress,
     poll: float,
+    block: Block | None = None,
 ) -> None:
     try:
         import ray
@@ -356,7 +427,12 @@ def _run_ray(
     remote = ray.remote(num_cpus=1)(_ray_task)
     try:
         _drive(
-            list(todo), lambda t: remote.remote(t, str(results)).future(), progress, workers, poll
+            list(todo),
+            lambda t: remote.remote(t, str(results)).future(),
+            progress,
+            workers,
+            poll,
+            block,
         )
     finally:
         if started_here:

@@ -188,7 +188,8 @@ def failures(results: Path) -> list[dict[str, Any]]:
 def collect(results: Path) -> pd.DataFrame:
     """One tidy table of every evaluation episode of every finished run under `results`.
 
-    Columns: `run` (its folder), `variant` (see `run_variant`), then the episode rows'.
+    Columns: `run` (its folder), `variant` (see `run_variant`), the `SETTING_COLUMNS` some
+    run departs from the default of, then the episode rows'.
 
     Raises:
         ResultsError: `results` is not a folder or holds no finished run.
@@ -206,8 +207,14 @@ def collect(results: Path) -> pd.DataFrame:
     if not frames:
         raise ResultsError(f"{results}: no finished run found under {runs_dir(results)}")
     table = pd.concat(frames, ignore_index=True)
-    variants = {run: run_variant(runs_dir(results) / run) for run in table["run"].unique()}
+    runs = table["run"].unique()
+    variants = {run: run_variant(runs_dir(results) / run) for run in runs}
     table.insert(1, "variant", table["run"].map(variants))
+    settings = {run: run_settings(runs_dir(results) / run) for run in runs}
+    for position, (column, default) in enumerate(SETTING_COLUMNS.items(), start=2):
+        values = {run: found[column] for run, found in settings.items()}
+        if any(value != default for value in values.values()):
+            table.insert(position, column, table["run"].map(values))
     missing = [c for c in EPISODE_COLUMNS if c not in table.columns]
     if missing:
         raise ResultsError(f"{results}: episode tables lack columns {missing}")
@@ -233,6 +240,24 @@ def run_variant(run_dir: Path) -> str:
     extra = [f"{k}={v}" for k, v in sorted(config.env_overrides.items()) if expected.get(k) != v]
     extra += [f"{k}={v}" for k, v in sorted(config.rta_params.items())]
     return "+".join([config.task_variant, *extra])
+
+
+SETTING_COLUMNS: dict[str, Any] = {"punishment_scale": 1.0, "init_from": ""}
+"""Training settings that split a cell without changing its task, each with its default:
+a collected table has the column (after `variant`) only when some run departs from it.
+`init_from` is the folder name of the run a run started from."""
+
+
+def run_settings(run_dir: Path) -> dict[str, Any]:
+    """The `SETTING_COLUMNS` values of a run (the defaults for a run without a config)."""
+    from rta_ablation.training.run import load_run_config
+
+    try:
+        config = load_run_config(run_dir)
+    except (OSError, ValueError):
+        return dict(SETTING_COLUMNS)
+    parent = Path(config.init_from.folder).name if config.init_from is not None else ""
+    return {"punishment_scale": config.punishment_scale, "init_from": parent}
 
 
 def write_table(table: pd.DataFrame, out: Path) -> None:

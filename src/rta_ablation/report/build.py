@@ -11,7 +11,14 @@ from typing import TYPE_CHECKING
 import pandas as pd
 
 from rta_ablation.report import stats, tables
-from rta_ablation.report.load import ReportDataError, load_rows, normalize_rows
+from rta_ablation.report.load import (
+    DEFAULT_LEVEL,
+    PARENT_COLUMN,
+    PUNISHMENT_COLUMN,
+    ReportDataError,
+    load_rows,
+    normalize_rows,
+)
 from rta_ablation.report.names import display_name, ordered
 from rta_ablation.report.paper import PAPER_BUDGETS, PaperResults, load_paper_results
 from rta_ablation.user_code import file_label
@@ -163,7 +170,42 @@ def _select_preset(rows: pd.DataFrame, preset: str | None) -> pd.DataFrame:
     return rows
 
 
+def split_levels(rows: pd.DataFrame) -> tuple[pd.DataFrame, tuple[float, ...]]:
+    """The rows of the standard report and the punishment levels the rows hold.
+
+    Rows of runs that started from another run's model are left out (they share their cells
+    with the runs trained from scratch). With several levels, the standard tables and
+    figures would pool runs of different levels in one cell, so they keep the runs at level
+    1 (the others appear in the level section only); with one level every row is standard.
+
+    Raises:
+        ReportDataError: several levels, none of them 1.
+    """
+    if PARENT_COLUMN in rows.columns and (rows[PARENT_COLUMN] != "").any():
+        retrained = rows[PARENT_COLUMN] != ""
+        logger.warning(
+            "%d rows of runs started from another run's model are left out of the report "
+            "(compare them by the `init_from` column of the collected table)",
+            int(retrained.sum()),
+        )
+        rows = rows[~retrained].reset_index(drop=True)
+    if PUNISHMENT_COLUMN not in rows.columns:
+        return rows, ()
+    levels = tuple(sorted(float(v) for v in set(rows[PUNISHMENT_COLUMN])))
+    if len(levels) < 2:
+        return rows, levels
+    if DEFAULT_LEVEL not in levels:
+        raise ReportDataError(
+            f"the rows hold punishment levels {list(levels)} but none at {DEFAULT_LEVEL:g}: the "
+            "standard tables need the level-1 runs (add 1 to the grid's punishment_scale axis)"
+        )
+    standard = rows[rows[PUNISHMENT_COLUMN] == DEFAULT_LEVEL].reset_index(drop=True)
+    return standard, levels
+
+
 def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Path:
+    all_rows = rows
+    rows, levels = split_levels(rows)
     final = rows[rows["phase"] == "final"].reset_index(drop=True)
     train = rows[rows["phase"] == "train"].reset_index(drop=True)
     if final.empty and train.empty:
@@ -284,6 +326,14 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
             _Entry(title=agg_table.title, links=(("Markdown", "stats/aggregate_success.md"),))
         )
 
+    if len(levels) > 1:
+        level_final = all_rows[all_rows["phase"] == "final"].reset_index(drop=True)
+        level_frame = stats.level_dependence(level_final, settings.rule, reps=reps, seed=seed)
+        level_frame.to_csv(out / LEVELS_FILE, index=False)
+        sections = {
+            LEVEL_SECTION: _write_levels(out, level_frame, settings, latex_inputs),
+            **sections,
+        }
     (out / "tables" / "tables.tex").write_text(_latex_document(latex_inputs))
     if settings.figures:
         sections["Figures"] = _write_figures(out, groups, curves, iqm, plan)
@@ -291,9 +341,46 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
         del sections["Figures"]
 
     index = out / "index.md"
-    index.write_text(_index_text(rows, summary, dependence, plan, settings, sections, budgets))
+    index.write_text(
+        _index_text(rows, summary, dependence, plan, settings, sections, budgets, levels)
+    )
     logger.info("report written to %s", index)
     return index
+
+
+LEVEL_SECTION = "Dependence vs punishment level"
+LEVELS_FILE = "punishment_levels.csv"
+
+
+def _write_levels(
+    out: Path, levels: pd.DataFrame, settings: ReportSettings, latex_inputs: list[str]
+) -> list[_Entry]:
+    """The level table (and figure) of every group swept over more than one level."""
+    entries = []
+    for env, rta, algo in _groups(levels):
+        part = levels[(levels["env"] == env) & (levels["rta"] == rta) & (levels["algo"] == algo)]
+        if part["punishment_scale"].nunique() < 2:
+            continue
+        stem = _stem("levels", algo, env, rta)
+        table = tables.level_table(levels, env, rta, algo, rule=settings.rule, reps=settings.reps)
+        _write_table(out, stem, table)
+        latex_inputs.append(f"{stem}.tex")
+        entries.append(_table_entry(table.title, stem))
+        if settings.figures:
+            from rta_ablation.report import figures
+
+            figures.save_figure(
+                figures.plot_level_dependence(levels, env, rta, algo), out / "figures" / stem
+            )
+            entries.append(
+                _Entry(
+                    title=f"Dependence vs punishment level: {_group_title(env, rta, algo)}",
+                    links=(("PNG", f"figures/{stem}.png"), ("PDF", f"figures/{stem}.pdf")),
+                    image=f"figures/{stem}.png",
+                )
+            )
+    entries.append(_Entry(title="Every level", links=(("CSV", LEVELS_FILE),)))
+    return entries
 
 
 def _groups(rows: pd.DataFrame) -> list[tuple[str, str, str]]:
@@ -446,6 +533,19 @@ def _write_figures(
     return entries
 
 
+def _level_lines(levels: Sequence[float]) -> list[str]:
+    """The index line on punishment levels (none for rows at the paper's level only)."""
+    if not levels or tuple(levels) == (DEFAULT_LEVEL,):
+        return []
+    listed = ", ".join(f"{v:g}" for v in levels)
+    if len(levels) == 1:
+        return [f"- punishment level: {listed} (the paper's is 1)"]
+    return [
+        f"- punishment levels: {listed}; every section but '{LEVEL_SECTION}' reports the "
+        f"runs at level {DEFAULT_LEVEL:g}"
+    ]
+
+
 def _index_text(
     rows: pd.DataFrame,
     summary: pd.DataFrame,
@@ -454,6 +554,7 @@ def _index_text(
     settings: ReportSettings,
     sections: dict[str, list[_Entry]],
     budgets: Sequence[Budget],
+    levels: Sequence[float] = (),
 ) -> str:
     from rta_ablation import __version__
 
@@ -479,6 +580,7 @@ def _index_text(
         ),
         f"- dependence rule: {settings.rule.describe()}",
         f"- paper values shown: {'yes' if settings.compare_paper else 'no'}",
+        *_level_lines(levels),
         f"- rta-ablation {__version__}",
         "",
         "## Completeness",

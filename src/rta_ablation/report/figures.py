@@ -193,6 +193,60 @@ def plot_iqm_intervals(
     return fig
 
 
+LEVEL_METRICS: tuple[tuple[str, str], ...] = (
+    ("success_drop", "success drop (with − without RTA)"),
+    ("return_drop", "return drop (with − without RTA)"),
+)
+
+
+def plot_level_dependence(levels: pd.DataFrame, env: str, rta: str, algo: str) -> Figure:
+    """Dependence against punishment level: the success and return drops with their 95%
+    intervals (`stats.level_dependence`), one line per configuration, the level on a log
+    axis.
+
+    Args:
+        levels: output of `stats.level_dependence`.
+        env, rta, algo: the experiment group.
+    """
+    part = levels[(levels["env"] == env) & (levels["rta"] == rta) & (levels["algo"] == algo)]
+    fig, axes = _new_figure(1, 2, (2 * PANEL_WIDTH_IN, PANEL_HEIGHT_IN + 0.6))
+    handles: dict[str, Any] = {}
+    for ax, (column, label) in zip(axes[0], LEVEL_METRICS, strict=True):
+        for i, config in enumerate(ordered("config", part["config"])):
+            chosen = part[part["config"] == config].sort_values("punishment_scale")
+            x = chosen["punishment_scale"].to_numpy(dtype=float)
+            y = chosen[column].to_numpy(dtype=float)
+            low = y - chosen[f"{column}_lower"].to_numpy(dtype=float)
+            high = chosen[f"{column}_upper"].to_numpy(dtype=float) - y
+            style, width = LINE_STYLES[i % len(LINE_STYLES)]
+            bars = ax.errorbar(
+                x,
+                y,
+                yerr=np.vstack([low, high]),
+                color=_color("config", config),
+                ls=style,
+                lw=width,
+                marker="o",
+                capsize=3,
+            )
+            handles.setdefault(display_name("config", config), bars)
+        ax.axhline(0.0, color="0.5", lw=0.8)
+        ax.set_xscale("log")
+        values = sorted(set(part["punishment_scale"].astype(float)))
+        ax.set_xticks(values, [f"{v:g}" for v in values])
+        ax.minorticks_off()
+        ax.set_xlabel("punishment level (factor on the punished components)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    if handles:
+        fig.legend(
+            list(handles.values()), list(handles), loc="outside lower center", ncols=3, fontsize=8
+        )
+    title = f"{display_name('algo', algo)}, {display_name('env', env)}, {display_name('rta', rta)}"
+    fig.suptitle(f"{title}: dependence vs punishment level (mean over seeds, 95% CI)", fontsize=10)
+    return fig
+
+
 def save_figure(fig: Figure, stem: str | Path, dpi: int = 150) -> tuple[Path, Path]:
     """Write a figure as PNG and PDF (without creation dates, so reruns give the same PDF).
 

@@ -46,6 +46,13 @@ EPISODE_KEY: tuple[str, ...] = (
 )
 """Columns that identify one evaluation episode."""
 
+PUNISHMENT_COLUMN = "punishment_scale"
+"""The punishment level of a row's run (`RunConfig.punishment_scale`); rows without the
+column are at `DEFAULT_LEVEL`."""
+DEFAULT_LEVEL = 1.0
+PARENT_COLUMN = "init_from"
+"""The folder name of the run a row's run started from ("" or no column: a fresh model)."""
+
 _TRUE = frozenset({"true", "on", "1", "yes"})
 _FALSE = frozenset({"false", "off", "0", "no"})
 
@@ -83,20 +90,26 @@ def load_rows(source: str | Path) -> pd.DataFrame:
                 f"no {' or '.join(ROW_FILES)} under {path}: pass the results folder of a grid "
                 "or a collected .csv/.parquet table"
             )
-        from rta_ablation.experiment.store import run_variant
+        from rta_ablation.experiment.store import SETTING_COLUMNS, run_settings, run_variant
 
         variants: dict[Path, str] = {}
+        settings: dict[Path, dict[str, object]] = {}
         frames = []
         for f in files:
             frame = pd.read_csv(f)
             if f.parent not in variants:
                 variants[f.parent] = run_variant(f.parent)
+                settings[f.parent] = run_settings(f.parent)
             frame["variant"] = variants[f.parent]
+            for column, value in settings[f.parent].items():
+                frame[column] = value
             frames.append(frame)
         frames = [f for f in frames if not f.empty]
         if not frames:
             raise ReportDataError(f"every row file under {path} is empty")
         rows = pd.concat(frames, ignore_index=True)
+        unused = [c for c, default in SETTING_COLUMNS.items() if (rows[c] == default).all()]
+        rows = rows.drop(columns=unused)
     elif path.is_file():
         suffix = path.suffix.lower()
         if suffix == ".csv":
@@ -150,9 +163,18 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
     for col in ("return", "length", "interventions", "violations", "correction"):
         out[col] = pd.to_numeric(out[col], errors="raise").astype(float)
     key = list(EPISODE_KEY)
+    settings = []
+    if PUNISHMENT_COLUMN in out.columns:
+        level = pd.to_numeric(out[PUNISHMENT_COLUMN], errors="raise").astype(float)
+        out[PUNISHMENT_COLUMN] = level.fillna(DEFAULT_LEVEL)
+        settings.append(PUNISHMENT_COLUMN)
+    if PARENT_COLUMN in out.columns:
+        out[PARENT_COLUMN] = out[PARENT_COLUMN].fillna("").astype(str)
+        settings.append(PARENT_COLUMN)
+    key += settings
     if "variant" in out.columns:
         out["variant"] = out["variant"].fillna("").astype(str)
-        cell = ["env", "algo", "rta", "config", "seed", "preset"]
+        cell = ["env", "algo", "rta", "config", "seed", "preset", *settings]
         counts = out.groupby(cell)["variant"].nunique()
         if (counts > 1).any():
             clash = counts[counts > 1].index[0]

@@ -27,6 +27,10 @@ TRAINED_WITH_RTA: frozenset[str] = frozenset(
 )
 """Configurations whose training runs with the RTA filtering actions (training.md)."""
 
+PUNISHING_CONFIGS: frozenset[str] = frozenset({"baseline_punishment", "rta_punishment"})
+"""Configurations that add safety components to the learning reward: those a punishment
+level (`punishment_scale`) applies to."""
+
 _DISPLAY: dict[str, dict[str, str]] = {
     "env": {
         "pendulum": "Pendulum",

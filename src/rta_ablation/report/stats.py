@@ -12,7 +12,7 @@ import pandas as pd
 import rliable.metrics
 import scipy.stats
 
-from rta_ablation.report.names import ordered, trained_with_rta
+from rta_ablation.report.names import PUNISHING_CONFIGS, ordered, trained_with_rta
 
 CELL_KEY: tuple[str, ...] = ("env", "algo", "rta", "config", "eval_rta")
 """One table cell: a run configuration evaluated with (True) or without (False) the RTA."""
@@ -586,6 +586,7 @@ def dependence_test(
     *,
     reps: int = 2000,
     seed: int = 0,
+    stream: Sequence[object] = (),
 ) -> tuple[DependenceResult, ...]:
     """Apply the dependence rule to every experiment evaluated both with and without its RTA.
 
@@ -594,6 +595,8 @@ def dependence_test(
         rule: the rule; `DependenceRule()` by default.
         reps: bootstrap resamples.
         seed: report seed.
+        stream: extra names of each bootstrap's random stream (e.g. the punishment level),
+            so subsets of the rows reported side by side get streams of their own.
 
     Returns:
         One result per experiment (env, algo, rta, config), in the paper's order.
@@ -618,7 +621,7 @@ def dependence_test(
             intervals[metric] = stratified_bootstrap_ci(
                 values,
                 mean_statistic,
-                rng=rng_for(seed, "dependence", metric, env, algo, rta, config),
+                rng=rng_for(seed, "dependence", metric, env, algo, rta, config, *stream),
                 reps=reps,
                 confidence=rule.confidence,
             )
@@ -646,6 +649,42 @@ def dependence_test(
             )
         )
     return tuple(results)
+
+
+def level_dependence(
+    final: pd.DataFrame,
+    rule: DependenceRule | None = None,
+    *,
+    reps: int = 2000,
+    seed: int = 0,
+    level: str = "punishment_scale",
+) -> pd.DataFrame:
+    """`dependence_test` at each punishment level of the punishing configurations.
+
+    Args:
+        final: final-evaluation rows with a `level` column.
+        rule: the rule; `DependenceRule()` by default.
+        reps: bootstrap resamples.
+        seed: report seed.
+        level: the column holding each row's level.
+
+    Returns:
+        `dependence_frame` columns with `level` after `config`, one row per experiment and
+        level, sorted by experiment, then level; only configurations that punish.
+    """
+    punishing = final[final["config"].map(lambda c: c in PUNISHING_CONFIGS)]
+    frames = []
+    for value in sorted(set(punishing[level])):
+        at = punishing[punishing[level] == value]
+        frame = dependence_frame(
+            dependence_test(at, rule, reps=reps, seed=seed, stream=(level, repr(float(value))))
+        )
+        frame.insert(4, level, float(value))
+        frames.append(frame)
+    if not frames:
+        return dependence_frame(()).assign(**{level: []})
+    out = pd.concat(frames, ignore_index=True)
+    return _sort_frame(out, extra=(level,)).reset_index(drop=True)
 
 
 def dependence_frame(results: Iterable[DependenceResult]) -> pd.DataFrame:

@@ -296,6 +296,58 @@ def dependence_table(
     )
 
 
+def level_table(
+    levels: pd.DataFrame,
+    env: str,
+    rta: str,
+    algo: str,
+    *,
+    rule: DependenceRule,
+    reps: int,
+    digits: int | None = None,
+) -> Table:
+    """Dependence on the RTA per punishment level: one row per configuration and level.
+
+    Args:
+        levels: output of `stats.level_dependence`.
+        env, rta, algo: the experiment group.
+        rule: the rule the verdicts were computed with (stated in the notes).
+        reps: bootstrap resamples used (stated in the notes).
+        digits: fixed decimals for every number; None: `number_cell`'s defaults.
+    """
+    part = levels[(levels["env"] == env) & (levels["rta"] == rta) & (levels["algo"] == algo)]
+    rows = []
+    for config in ordered("config", part["config"]):
+        chosen = part[part["config"] == config].sort_values("punishment_scale")
+        for i, r in enumerate(chosen.itertuples(index=False)):
+            success = (r.success_drop_lower, r.success_drop_upper)
+            ret = (r.return_drop_lower, r.return_drop_upper)
+            cells = (
+                Cell(text=display_name("config", config) if i == 0 else ""),
+                Cell(text=f"{r.punishment_scale:g}"),
+                Cell(text=str(r.n_seeds)),
+                number_cell("success", digits, r.success_drop, interval=success),
+                number_cell("return", digits, r.return_drop, interval=ret),
+                Cell(text=str(r.verdict), bold=bool(r.dependent)),
+            )
+            rows.append(Row(cells=cells, highlight=bool(r.dependent)))
+    return Table(
+        title=f"Dependence on the RTA per punishment level: {_group_title(env, rta, algo)}",
+        label=f"tab:levels_{algo}_{env}_{rta}",
+        header=("Configuration", "Level", "Seeds", "Δ success", "Δ return", "Verdict"),
+        align="lrrccl",
+        rows=tuple(rows),
+        notes=(
+            "Level: the factor on the punished safety components of the learning reward "
+            "(1: the paper's); the evaluation return is the same at every level.",
+            f"Δ: mean over seeds of (with RTA − without RTA) per-seed means, with its "
+            f"{round(100 * rule.confidence)}% percentile-bootstrap interval over seeds "
+            f"({reps} resamples).",
+            f"Rule — {rule.describe()}.",
+        ),
+    )
+
+
 def iqm_stats_table(
     iqm: pd.DataFrame, env: str, rta: str, algo: str, *, reps: int, digits: int | None = None
 ) -> Table:

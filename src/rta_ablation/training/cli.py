@@ -86,6 +86,12 @@ def register(subparsers: Any) -> None:
         "--rta-profile",
         help=f"filter design profile: one of {', '.join(PROFILES)} (default: paper)",
     )
+    tr.add_argument(
+        "--init-from",
+        type=Path,
+        metavar="RUN_DIR",
+        help="start from the trained model of this finished run folder (see docs/training.md)",
+    )
     tr.add_argument("--threads", type=int, help="torch threads (default: 1)")
     tr.add_argument(
         "--set",
@@ -167,6 +173,7 @@ def run_train(args: argparse.Namespace) -> int:
             name=args.name,
             overrides=_overrides(args),
             imports=args.imports,
+            init_from=args.init_from,
         )
         result = train(spec)
     except _USER_ERRORS as err:

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
+import math
 import types
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -21,6 +24,14 @@ class TrainingConfigError(ValueError):
 OMITTED_WHEN_EMPTY = "omitted_when_empty"
 """Field metadata key: `to_dict` leaves the field out while it is empty, so adding such a
 field changes neither the saved configs nor the hashed ids of the runs that do not use it."""
+
+OMITTED_WHEN_DEFAULT = "omitted_when_default"
+"""Field metadata key: `to_dict` leaves the field out while it equals its default, for the
+same reason as `OMITTED_WHEN_EMPTY` (for fields whose default is not empty, e.g. 1.0)."""
+
+DEFAULT_PUNISHMENT_SCALE = 1.0
+"""The punishment level of the paper: safety components enter the learning reward as they
+are."""
 
 
 def _positive_int(owner: str, name: str, value: object) -> None:
@@ -240,6 +251,20 @@ class Preset:
 
 
 @dataclass(frozen=True)
+class InitFrom:
+    """The trained run a run starts from (its parent).
+
+    Attributes:
+        folder: the parent's run folder when the run was planned (where its model is read).
+        run_id: the parent's identity, `run_id(parent config)`: what the child's own id
+            depends on, so moving a results folder changes no id.
+    """
+
+    folder: str
+    run_id: str
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """Everything that defines one training run (written as config.yaml in its folder).
 
@@ -270,6 +295,11 @@ class RunConfig:
             envs and filters), again by every process that rebuilds the run (`evaluate`,
             grid workers, the report). Where the run's code is found, not what the run is:
             a grid's run ids leave it out. Not written while empty.
+        punishment_scale: factor on every punished safety component in the learning reward
+            (the evaluation reward and return are unchanged); only for the punishing
+            configurations. Not written while 1 (the paper's level).
+        init_from: the run whose trained model this run starts from (see docs/training.md,
+            "Retraining"); None: a fresh model. Not written while None.
     """
 
     env: str
@@ -289,9 +319,14 @@ class RunConfig:
     task_variant: str = "literal"
     rta_params: dict[str, Any] = field(default_factory=dict)
     imports: tuple[str, ...] = field(default=(), metadata={OMITTED_WHEN_EMPTY: True})
+    punishment_scale: float = field(
+        default=DEFAULT_PUNISHMENT_SCALE, metadata={OMITTED_WHEN_DEFAULT: True}
+    )
+    init_from: InitFrom | None = field(default=None, metadata={OMITTED_WHEN_EMPTY: True})
 
     def __post_init__(self) -> None:
         check_seed("run: seed", self.seed)
+        check_punishment_scale("run: punishment_scale", self.punishment_scale)
         from rta_ablation.rta.designs import PROFILES
 
         if self.rta_profile not in PROFILES:
@@ -304,10 +339,16 @@ class RunConfig:
 
     @property
     def run_name(self) -> str:
-        """Default folder name of the run."""
-        return file_label(
+        """Default folder name of the run (with its punishment level when not 1 and its
+        parent's run id when it starts from one)."""
+        name = (
             f"{self.env}_{self.algo}_{self.rta}_{self.configuration}_{self.preset}_seed{self.seed}"
         )
+        if self.punishment_scale != DEFAULT_PUNISHMENT_SCALE:
+            name += f"_punish{self.punishment_scale:g}"
+        if self.init_from is not None:
+            name += f"_from{self.init_from.run_id}"
+        return file_label(name)
 
 
 EXECUTION_KEYS: tuple[str, ...] = ("evaluation.batched",)
@@ -317,12 +358,16 @@ one still resumes a results folder."""
 
 
 def identity_dict(config: RunConfig) -> dict[str, Any]:
-    """`to_dict(config)` without the `EXECUTION_KEYS` and `imports`: what identifies a run.
+    """`to_dict(config)` without the `EXECUTION_KEYS` and `imports`, and with the parent
+    (`init_from`) as its run id alone: what identifies a run.
 
-    `imports` say where a run's code is found, not what the run is, so listing a module
-    keeps every id."""
+    `imports` say where a run's code is found, and a parent's folder where its model is
+    found, not what the run is: listing a module or moving a results folder keeps every
+    id."""
     data: dict[str, Any] = to_dict(config)
     data.pop("imports", None)
+    if config.init_from is not None:
+        data["init_from"] = {"run_id": config.init_from.run_id}
     for key in EXECUTION_KEYS:
         *sections, name = key.split(".")
         node = data
@@ -330,6 +375,17 @@ def identity_dict(config: RunConfig) -> dict[str, Any]:
             node = node[section]
         del node[name]
     return data
+
+
+def stable_hash(data: Any) -> str:
+    """12 hex digits of SHA-256 over the canonical JSON form of `data`."""
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:12]
+
+
+def run_id(config: RunConfig) -> str:
+    """The stable id of a resolved run: the hash of its `identity_dict` (a grid's run id)."""
+    return stable_hash(identity_dict(config))
 
 
 MAX_SEED = 2**32 - 1
@@ -353,6 +409,26 @@ def check_seed(where: str, seed: object) -> int:
     return seed
 
 
+def check_punishment_scale(where: str, scale: object) -> float:
+    """A punishment level: a finite number > 0.
+
+    Args:
+        where: what the level belongs to, for the message.
+        scale: the value to check.
+
+    Raises:
+        TrainingConfigError: not a number, not finite, or not positive.
+    """
+    if (
+        isinstance(scale, bool)
+        or not isinstance(scale, (int, float))
+        or not math.isfinite(scale)
+        or scale <= 0
+    ):
+        raise TrainingConfigError(f"{where} must be a finite number > 0, got {scale!r}")
+    return float(scale)
+
+
 def _check_algo_section(algo: str, ppo: object, sac: object, where: str) -> None:
     if algo == "ppo" and (ppo is None or sac is not None):
         raise TrainingConfigError(f"{where}: algo 'ppo' needs a `ppo` section and no `sac`")
@@ -363,21 +439,31 @@ def _check_algo_section(algo: str, ppo: object, sac: object, where: str) -> None
 # --- dict / YAML conversion -------------------------------------------------------------
 
 
-def to_dict(obj: Any) -> Any:
+def _omitted(f: dataclasses.Field[Any], value: Any) -> bool:
+    """Whether `to_dict` leaves the field with this value out."""
+    if f.metadata.get(OMITTED_WHEN_EMPTY):
+        return not value
+    return bool(f.metadata.get(OMITTED_WHEN_DEFAULT)) and value == f.default
+
+
+def to_dict(obj: Any, omit: bool = True) -> Any:
     """Plain-data form of a config dataclass (tuples become lists), ready for YAML.
 
-    Fields marked `OMITTED_WHEN_EMPTY` are left out while empty.
+    Args:
+        obj: a config dataclass (or plain data inside one).
+        omit: leave out the fields marked `OMITTED_WHEN_EMPTY` while empty and those marked
+            `OMITTED_WHEN_DEFAULT` while at their default (False: every field).
     """
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {
-            f.name: to_dict(getattr(obj, f.name))
+            f.name: to_dict(getattr(obj, f.name), omit)
             for f in dataclasses.fields(obj)
-            if getattr(obj, f.name) or not f.metadata.get(OMITTED_WHEN_EMPTY)
+            if not (omit and _omitted(f, getattr(obj, f.name)))
         }
     if isinstance(obj, (tuple, list)):
-        return [to_dict(v) for v in obj]
+        return [to_dict(v, omit) for v in obj]
     if isinstance(obj, Mapping):
-        return {str(k): to_dict(v) for k, v in obj.items()}
+        return {str(k): to_dict(v, omit) for k, v in obj.items()}
     return obj
 
 
@@ -495,7 +581,7 @@ def apply_overrides(config: Any, overrides: Mapping[str, Any]) -> Any:
     """Return `config` with dotted-key overrides (`{"ppo.n_steps": 64}`) applied and checked."""
     if not overrides:
         return config
-    data = to_dict(config)
+    data = to_dict(config, omit=False)
     for key, value in overrides.items():
         parts = key.split(".")
         node = data

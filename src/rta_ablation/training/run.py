@@ -43,11 +43,14 @@ from rta_ablation.rta import RTAConfigError
 from rta_ablation.rta import make as make_filter
 from rta_ablation.training.algorithms import build_model, check_algo, load_model
 from rta_ablation.training.config import (
+    DEFAULT_PUNISHMENT_SCALE,
+    InitFrom,
     RunConfig,
     TrainingConfigError,
     apply_overrides,
     dump_yaml,
     load_yaml,
+    run_id,
     to_dict,
 )
 from rta_ablation.training.configurations import (
@@ -74,7 +77,7 @@ CONFIG_FILE = "config.yaml"
 MODEL_FILE = "model.zip"
 TENSORBOARD_DIR = "tensorboard"
 
-_IDENTITY_KEYS = ("env", "algo", "rta", "configuration", "seed", "preset", "imports")
+_IDENTITY_KEYS = ("env", "algo", "rta", "configuration", "seed", "preset", "imports", "init_from")
 _VERSIONED_PACKAGES = (
     "rta-ablation",
     "stable-baselines3",
@@ -109,6 +112,8 @@ class RunSpec:
             `{"total_timesteps": 10_000, "ppo.n_steps": 512, "punished": ["unsafe"]}`.
         imports: modules to import first (they can register envs and filters); recorded in
             the run's config, so every later process imports them again.
+        init_from: a finished run folder whose trained model the run starts from (see
+            `start_from_parent`); None trains a fresh model.
     """
 
     env: str
@@ -121,6 +126,7 @@ class RunSpec:
     name: str | None = None
     overrides: Mapping[str, Any] = field(default_factory=dict)
     imports: Sequence[str] = ()
+    init_from: str | Path | None = None
 
 
 @dataclass(frozen=True)
@@ -196,6 +202,8 @@ def resolve_config(spec: RunSpec) -> tuple[RunConfig, Path]:
             an env without the RTA interface.
         UserCodeError: a module or reference of the user's that cannot be loaded.
     """
+    if spec.init_from is not None and not str(spec.init_from):
+        raise TrainingConfigError("init_from: give a run folder, or None for a fresh model")
     imports = tuple(spec.imports)
     import_modules(imports)
     env = check_env_name(spec.env)
@@ -221,8 +229,118 @@ def resolve_config(spec: RunSpec) -> tuple[RunConfig, Path]:
         sac=preset.sac,
         imports=imports,
     )
-    config = apply_overrides(config, spec.overrides)
-    return _complete(config), path
+    config = _complete(apply_overrides(config, spec.overrides))
+    if spec.init_from is not None:
+        record, parent = load_parent(Path(spec.init_from))
+        config = dataclasses.replace(config, init_from=record)
+        check_parent(config, parent)
+    return config, path
+
+
+PARENT_FILES = (CONFIG_FILE, MODEL_FILE, FINAL_EVAL_FILE, PROVENANCE_FILE)
+"""Files of a finished run folder that a run can start from."""
+
+
+def load_parent(folder: Path) -> tuple[InitFrom, RunConfig]:
+    """The record (`InitFrom`) and the config of the finished run in `folder`.
+
+    Raises:
+        TrainingConfigError: no such folder, or a run that has not finished.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise TrainingConfigError(f"init_from: no run folder {folder}")
+    missing = [name for name in PARENT_FILES if not (folder / name).is_file()]
+    if missing:
+        raise TrainingConfigError(
+            f"init_from: {folder} is not a finished run (no {', '.join(missing)}); train it "
+            "first, or start from another run"
+        )
+    parent = load_run_config(folder)
+    return InitFrom(folder=str(folder.resolve()), run_id=run_id(parent)), parent
+
+
+def _architecture(config: RunConfig) -> dict[str, Any]:
+    """The settings that shape a run's networks (what a parent and its child share)."""
+    if config.ppo is not None:
+        p = config.ppo
+        return {
+            "ppo.net_arch_pi": p.net_arch_pi,
+            "ppo.net_arch_vf": p.net_arch_vf,
+            "ppo.activation": p.activation,
+        }
+    assert config.sac is not None
+    return {"sac.net_arch": config.sac.net_arch, "sac.activation": config.sac.activation}
+
+
+def _spaces(config: RunConfig) -> tuple[gym.Space[Any], gym.Space[Any]]:
+    import_modules(config.imports)
+    env = make_env(config.env, **config.env_overrides)
+    return env.observation_space, env.action_space
+
+
+def check_parent(child: RunConfig, parent: RunConfig) -> None:
+    """Check that `child` can start from the model of `parent` (its `init_from`).
+
+    Raises:
+        TrainingConfigError: another algorithm, env, observation or action space, or
+            network shape.
+    """
+    assert child.init_from is not None
+    where = f"init_from {child.init_from.folder}"
+    for key in ("algo", "env"):
+        mine, theirs = getattr(child, key), getattr(parent, key)
+        if mine != theirs:
+            raise TrainingConfigError(
+                f"{where}: the parent's {key} is {theirs!r}, this run's {mine!r}; a run starts "
+                f"only from a model of its own {key}"
+            )
+    ours, theirs = _architecture(child), _architecture(parent)
+    changed = [f"{k} {theirs[k]!r} -> {ours[k]!r}" for k in ours if ours[k] != theirs[k]]
+    if changed:
+        raise TrainingConfigError(
+            f"{where}: the networks differ from the parent's ({'; '.join(changed)}); keep the "
+            "parent's architecture"
+        )
+    for name, mine, theirs in zip(
+        ("observation", "action"), _spaces(child), _spaces(parent), strict=True
+    ):
+        if mine != theirs:
+            raise TrainingConfigError(
+                f"{where}: the parent's {name} space is {theirs}, this run's {mine} (their env "
+                "parameters or task variants differ); keep the parent's spaces"
+            )
+
+
+def start_from_parent(model: BaseAlgorithm, config: RunConfig) -> None:
+    """Load the trained parameters of `config.init_from` into the new `model`.
+
+    What continues: the parent's policy parameters (PPO: actor, critic and log std; SAC:
+    actor, both critics and their targets) and SAC's learnt entropy coefficient when both
+    runs learn it. What starts afresh: the optimizers' state (with the child's learning
+    rates), the timestep counter (the child trains `total_timesteps` of its own), SAC's
+    replay buffer (not saved with a model) and, with it, the child's warm-up
+    (`sac.learning_starts`, `sac.start_steps`), and the child's random streams (its seed).
+
+    Raises:
+        TrainingConfigError: the parent folder is missing, unfinished, holds another run
+            than the one planned, or its model does not fit (see `check_parent`).
+    """
+    record = config.init_from
+    assert record is not None
+    found, parent = load_parent(Path(record.folder))
+    if found.run_id != record.run_id:
+        raise TrainingConfigError(
+            f"init_from {record.folder}: holds run {found.run_id}, not the parent "
+            f"{record.run_id} this run was planned from"
+        )
+    check_parent(config, parent)
+    trained = load_model(parent, Path(record.folder) / MODEL_FILE)
+    model.policy.load_state_dict(trained.policy.state_dict())
+    mine, theirs = getattr(model, "log_ent_coef", None), getattr(trained, "log_ent_coef", None)
+    if mine is not None and theirs is not None:
+        with torch.no_grad():
+            mine.copy_(theirs)
 
 
 def variant_env_params(env: str, variant: str) -> dict[str, Any]:
@@ -262,6 +380,12 @@ def _complete(config: RunConfig) -> RunConfig:
             raise TrainingConfigError(f"rta {config.rta!r} on env {config.env!r}: {exc}") from None
     terms = reward_terms(env)
     punished = resolve_punished(configuration, terms, config.punished)
+    if config.punishment_scale != DEFAULT_PUNISHMENT_SCALE and not configuration.punishes:
+        raise TrainingConfigError(
+            f"punishment_scale {config.punishment_scale!r} given for configuration "
+            f"{configuration.name!r}, which punishes nothing; use baseline_punishment or "
+            "rta_punishment, or leave punishment_scale at 1"
+        )
     # Every env parameter, defaults included, so a saved config rebuilds exactly its env.
     params = getattr(env.unwrapped, "params", None)
     if dataclasses.is_dataclass(params) and not isinstance(params, type):
@@ -275,7 +399,7 @@ class Learner:
 
     Attributes:
         config: the resolved run config.
-        model: the SB3 model (seeded, untrained).
+        model: the SB3 model (seeded; untrained, or holding its parent's parameters).
         rewriter: the callback that writes the configuration's transitions; pass it to
             every `model.learn` call.
         train_env: the training env (under SB3's Monitor and DummyVecEnv).
@@ -302,7 +426,10 @@ def build_learner(config: RunConfig) -> Learner:
     train_env = make_train_env(config)
     components = learning_components(reward_terms(train_env), config.punished)
     model = build_model(config, SharedInfoDummyVecEnv([lambda: Monitor(train_env)]))
-    rewriter = TransitionRewriter(components, configuration.corrected_action)
+    if config.init_from is not None:
+        start_from_parent(model, config)
+    scales = dict.fromkeys(config.punished, config.punishment_scale)
+    rewriter = TransitionRewriter(components, configuration.corrected_action, scales)
     return Learner(config, model, rewriter, train_env, components)
 
 

@@ -25,7 +25,7 @@ tests/training/ check by inspecting the buffers:
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -58,12 +58,25 @@ class TransitionRewriter(BaseCallback):
     Args:
         components: reward component names summed into the learning reward.
         corrected_action: store the executed action on intervening steps.
+        scales: factor of a component in that sum (the punishment level of the punished
+            safety components); a component not named keeps factor 1.
     """
 
-    def __init__(self, components: tuple[str, ...], corrected_action: bool) -> None:
+    def __init__(
+        self,
+        components: tuple[str, ...],
+        corrected_action: bool,
+        scales: Mapping[str, float] | None = None,
+    ) -> None:
         super().__init__(verbose=0)
+        scales = dict(scales or {})
+        unknown = sorted(set(scales) - set(components))
+        if unknown:
+            raise ValueError(f"scales name components {unknown} not among {list(components)}")
         self.components = components
         self.corrected_action = corrected_action
+        # Multiplying by 1.0 is exact, so unscaled runs learn from bitwise the same rewards.
+        self._weighted = tuple((name, float(scales.get(name, 1.0))) for name in components)
         self._on_policy = False
         self._checked = False
         self._corrected: list[tuple[int, int]] = []
@@ -98,12 +111,12 @@ class TransitionRewriter(BaseCallback):
         loc = self.locals
         rewards: np.ndarray = loc["rewards"]
         infos: list[dict[str, Any]] = loc["infos"]
-        names = self.components
+        weighted = self._weighted
         for i, info in enumerate(infos):
             values = info["reward_components"]
             total = 0.0
-            for name in names:
-                total += values[name]
+            for name, weight in weighted:
+                total += weight * values[name]
             rewards[i] = total
         if self.corrected_action:
             rows = [i for i, info in enumerate(infos) if info["rta"]["intervened"]]

@@ -14,6 +14,7 @@ from rta_ablation.report import ReportDataError, build_report
 from rta_ablation.report import cli as report_cli
 from rta_ablation.report.build import BELOW_BUDGET, training_budgets
 from rta_ablation.report.paper import PAPER_BUDGETS
+from rta_ablation.report.synthetic import SyntheticGrid, synthetic_rows
 
 REPS = 200
 LINK = re.compile(r"\]\(([^)]+)\)")
@@ -156,3 +157,29 @@ def test_training_budgets_give_the_range_of_a_slice(tiny_rows):
     )
     assert budget.below_paper
     assert budget.describe() == "PPO 2D Spacecraft Docking 4,000–2,000,000 steps (paper 1,056,400)"
+
+
+def test_a_configuration_the_paper_never_ran_is_reported_without_paper_values(tmp_path):
+    grid = SyntheticGrid(
+        envs=("pendulum",),
+        algos=("sac",),
+        rtas=("implicit_simplex",),
+        configs=("rta_corrected_action", "nsa"),
+        seeds=(1, 2),
+        final_episodes=4,
+        train_episodes=2,
+        timesteps=(0, 8_000, 16_000),
+        success={"rta_corrected_action": 0.9, "nsa": 0.8},
+    )
+    index = build_report(
+        synthetic_rows(grid, seed=1), tmp_path, compare_paper=True, reps=REPS, figures=False
+    )
+    table = (tmp_path / "tables" / "appendix_sac_pendulum_implicit_simplex.md").read_text()
+    lines = table.splitlines()
+    nsa = [i for i, line in enumerate(lines) if line.startswith("| NSA")]
+    corrected = [i for i, line in enumerate(lines) if line.startswith("| RTA Corrected Action")]
+    assert nsa and corrected
+    # The paper's row follows its configuration's sub-rows, never nsa's.
+    assert any("paper" in line for line in lines[corrected[0] : nsa[0]])
+    assert not any("paper" in line for line in lines[nsa[0] :] if line.startswith("|"))
+    assert "appendix_sac_pendulum_implicit_simplex" in index.read_text()

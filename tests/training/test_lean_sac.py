@@ -92,6 +92,8 @@ _TINY = {
         # A filter in training with corrected actions and punishments rewriting the buffer.
         {"env": "docking2d", "rta": CLIP, "config": "rta_corrected_action", "overrides": _TINY},
         {"env": "docking2d", "rta": CLIP, "config": "rta_punishment", "overrides": _TINY},
+        # Two buffer rows on intervening steps (nsa's estimated transitions).
+        {"env": "pendulum", "rta": "implicit_simplex", "config": "nsa", "overrides": _TINY},
         # A learnt α, several gradient steps per phase, a tanh network, docking3d.
         {
             "env": "docking3d",
@@ -125,6 +127,7 @@ _TINY = {
         "pendulum-sb3",
         "corrected",
         "punished",
+        "nsa",
         "auto",
         "docking2d-spinup-preset",
         "pendulum-sb3-preset",

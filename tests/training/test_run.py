@@ -159,7 +159,7 @@ def test_failed_run_leaves_no_folder(tmp_path: Path) -> None:
         ({"env": "cartpole"}, r"unknown env 'cartpole'; valid envs: \['pendulum', 'docking2d'"),
         ({"algo": "td3"}, r"unknown algorithm 'td3'; valid algorithms: \['ppo', 'sac'\]"),
         ({"rta": "magic"}, r"unknown RTA 'magic'; valid RTAs: \['none', 'explicit_simplex'"),
-        ({"config": "nsa"}, r"unknown configuration 'nsa'; valid configurations: \['baseline'"),
+        ({"config": "shield"}, r"unknown configuration 'shield'; valid configurations: \['base"),
         ({"rta": "none"}, r"'rta_punishment' trains with an RTA: choose --rta from \['explicit"),
         ({"preset": "rllib"}, r"unknown preset 'rllib' for ppo on docking2d; valid presets: "),
         ({"overrides": {"ppo.lr": 1.0}}, r"unknown key 'lr' .* valid keys of ppo: \['style'"),

@@ -340,10 +340,14 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
             ),
         }
 
-    def _observation(self) -> np.ndarray:
+    def observation(self, state: FloatArray) -> np.ndarray:
+        """The observation of `state`: the state, scaled by `observation_scale` if set."""
         if self._obs_scale is None:
-            return self._state.astype(np.float32)
-        return (self._state / self._obs_scale).astype(np.float32)
+            return state.astype(np.float32)
+        return (state / self._obs_scale).astype(np.float32)
+
+    def _observation(self) -> np.ndarray:
+        return self.observation(self._state)
 
     def _distance_speed(self, state: FloatArray) -> tuple[float, float]:
         d = self.params.dim
@@ -374,12 +378,26 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         p = self.params
         u = check_vector(action, p.dim, "docking thrust action")
         u = np.clip(u, -p.max_thrust, p.max_thrust)
-        d_before, _ = self._distance_speed(self._state)
-        self._state = self._dynamics.step(self._state, u)
+        after = self._dynamics.step(self._state, u)
+        outcome = self.step_outcome(self._state, u, after)
+        self._state = after
         self._steps += 1
-        self._delta_v += math.sqrt(float(u @ u)) / p.mass * p.dt
-        d_after, speed = self._distance_speed(self._state)
-        values = constraint_values(self._constraints, self._state)
+        self._delta_v = outcome[4]["delta_v"]
+        return outcome
+
+    def step_outcome(
+        self, state: FloatArray, action: FloatArray, next_state: FloatArray
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """What `step` returns for the move `state` → `next_state` under the thrust `action`
+        (clipped), counting the steps taken and the Δv spent so far; nothing of the env
+        changes (see `PredictableEnv`)."""
+        p = self.params
+        u = np.clip(action, -p.max_thrust, p.max_thrust)
+        d_before, _ = self._distance_speed(state)
+        steps = self._steps + 1
+        delta_v = self._delta_v + math.sqrt(float(u @ u)) / p.mass * p.dt
+        d_after, speed = self._distance_speed(next_state)
+        values = constraint_values(self._constraints, next_state)
         speed_limit = values["speed_limit"]
         over = -0.1 - 0.1 * (speed - self._speed_limit.limit(d_after))
 
@@ -388,9 +406,9 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
             reason = "success" if speed <= p.docking_speed else "crash"
         elif d_after > p.max_distance:
             reason = "out_of_bounds"
-        elif p.max_delta_v is not None and self._delta_v >= p.max_delta_v:
+        elif p.max_delta_v is not None and delta_v >= p.max_delta_v:
             reason = "fuel"
-        elif self._steps >= p.max_steps:
+        elif steps >= p.max_steps:
             reason = "timeout"
         terminal = 0.0 if reason is None else (1.0 if reason == "success" else -1.0)
         components = {
@@ -405,12 +423,12 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
             "reward_components": components,
             "is_success": reason == "success",
             "termination_reason": reason,
-            "delta_v": self._delta_v,
+            "delta_v": delta_v,
         }
         truncated = reason == "timeout"
         terminated = reason is not None and not truncated
         reward = float(sum(components.values()))
-        return self._observation(), reward, terminated, truncated, info
+        return self.observation(next_state), reward, terminated, truncated, info
 
 
 class _FixedDimDockingEnv(DockingEnv):

@@ -117,6 +117,31 @@ class SafeControlEnv(Protocol):
         ...
 
 
+StepReturn = tuple[Any, float, bool, bool, dict[str, Any]]
+"""What `gymnasium.Env.step` returns: observation, reward, terminated, truncated, info."""
+
+
+@runtime_checkable
+class PredictableEnv(Protocol):
+    """An env that can report the outcome of a transition it did not take (optional).
+
+    The `nsa` training configuration needs it: the RTA wrapper scores the state a filter
+    predicts for the agent's desired action with the env's own observation, reward and
+    termination rules. The study's envs compute their `step` with this method, so an outcome
+    of a predicted transition is exactly what `step` reports for the same transition.
+    """
+
+    def step_outcome(
+        self, state: FloatArray, action: FloatArray, next_state: FloatArray
+    ) -> StepReturn:
+        """What `step` would return for a move from `state` to `next_state` under `action`.
+
+        The episode's counters (steps taken, resources spent) are the env's current ones,
+        i.e. those before the step; nothing of the env changes.
+        """
+        ...
+
+
 def protocol_members(protocol: type) -> tuple[str, ...]:
     """The members a Protocol class declares: its annotated attributes, then its methods and
     properties, in the order they are written."""

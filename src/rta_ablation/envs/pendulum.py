@@ -188,9 +188,13 @@ class PendulumEnv(gym.Env[np.ndarray, np.ndarray]):
             "unsafe": RewardTerm("safety", in_return=False),
         }
 
-    def _obs(self) -> np.ndarray:
-        theta, omega = self._state
+    def observation(self, state: FloatArray) -> np.ndarray:
+        """The observation [cos θ, sin θ, ω] of the state [θ, ω]."""
+        theta, omega = state
         return np.array([math.cos(theta), math.sin(theta), omega], dtype=np.float32)
+
+    def _obs(self) -> np.ndarray:
+        return self.observation(self._state)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -214,17 +218,27 @@ class PendulumEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         u = check_vector(action, 1, "pendulum action")
         p = self.params
-        u_applied = min(max(float(u[0]), -p.max_torque), p.max_torque)
+        u_applied = np.array([min(max(float(u[0]), -p.max_torque), p.max_torque)])
         before = self._state
-        self._state = self._dynamics.step(before, np.array([u_applied]))
+        after = self._dynamics.step(before, u_applied)
+        outcome = self.step_outcome(before, u_applied, after)
+        self._state = after
         self._steps += 1
+        return outcome
+
+    def step_outcome(
+        self, state: FloatArray, action: FloatArray, next_state: FloatArray
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """What `step` returns for the move `state` → `next_state` under the torque `action`
+        (clipped), counting the steps taken so far; nothing of the env changes (see
+        `PredictableEnv`)."""
+        p = self.params
+        u_applied = min(max(float(action[0]), -p.max_torque), p.max_torque)
         scored = (
-            self._state
-            if p.reward_state == "post"
-            else np.array([wrap_angle(before[0]), before[1]])
+            next_state if p.reward_state == "post" else np.array([wrap_angle(state[0]), state[1]])
         )
         cost = scored[0] ** 2 + 0.1 * scored[1] ** 2 + 0.001 * u_applied**2
-        values = constraint_values(self._constraints, self._state)
+        values = constraint_values(self._constraints, next_state)
         violation = is_violating(values)
         components = {
             "task": p.reward_offset - float(cost),
@@ -232,7 +246,7 @@ class PendulumEnv(gym.Env[np.ndarray, np.ndarray]):
             "unsafe": -p.unsafe_penalty if violation else 0.0,
         }
         terminated = violation
-        truncated = not terminated and self._steps >= p.max_steps
+        truncated = not terminated and self._steps + 1 >= p.max_steps
         reason = "unsafe" if terminated else ("timeout" if truncated else None)
         info = {
             "constraints": values,
@@ -241,4 +255,4 @@ class PendulumEnv(gym.Env[np.ndarray, np.ndarray]):
             "is_success": truncated,
             "termination_reason": reason,
         }
-        return self._obs(), components["task"], terminated, truncated, info
+        return self.observation(next_state), components["task"], terminated, truncated, info

@@ -17,10 +17,12 @@ from rta_ablation.rta.barriers import (
 )
 from rta_ablation.rta.base import (
     ON_INFEASIBLE,
+    OneStepPredictor,
     RTAConfigError,
     RTAFilter,
     RTAResult,
     memoryless,
+    predicts,
 )
 from rta_ablation.rta.designs import (
     FILTER_NAMES,
@@ -31,7 +33,7 @@ from rta_ablation.rta.designs import (
 )
 from rta_ablation.rta.registry import available_filters, check_filter, make, register
 from rta_ablation.rta.simplex import BoxSet, ExplicitSimplex, ImplicitSimplex, LinearClosedLoop
-from rta_ablation.rta.wrapper import RTAWrapper
+from rta_ablation.rta.wrapper import PredictedStep, RTAWrapper
 
 __all__ = [
     "FILTER_NAMES",
@@ -50,7 +52,9 @@ __all__ = [
     "ImplicitASIF",
     "ImplicitSimplex",
     "LinearClosedLoop",
+    "OneStepPredictor",
     "Polynomial",
+    "PredictedStep",
     "RTAConfigError",
     "RTAFilter",
     "RTAResult",
@@ -63,6 +67,7 @@ __all__ = [
     "docking_profile",
     "make",
     "memoryless",
+    "predicts",
     "register",
     "register_design",
 ]

@@ -349,6 +349,12 @@ class _ASIFBase:
     def backup(self, state: FloatArray) -> FloatArray:
         return self._backup(np.asarray(state, dtype=np.float64))
 
+    def predict(self, state: FloatArray, u_desired: FloatArray) -> FloatArray:
+        """The filter model's next state from `state` under the clipped `u_desired` (see
+        `OneStepPredictor`)."""
+        s, u_d = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
+        return self.model.step(s, np.minimum(np.maximum(u_d, self.low), self.high))
+
     def rows(
         self, state: FloatArray, u: FloatArray
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:

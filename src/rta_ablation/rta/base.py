@@ -70,6 +70,26 @@ class RTAFilter(Protocol):
         ...
 
 
+@runtime_checkable
+class OneStepPredictor(Protocol):
+    """A filter that can say where the agent's desired action would take the plant
+    (optional; the `nsa` training configuration needs it).
+
+    The built-in filters predict with their own plant model: the simplex filters return the
+    state their safety check simulates for `u_desired` (φ₁ of the desired action), the ASIF
+    filters their model's one step under the clipped `u_desired`.
+    """
+
+    def predict(self, state: FloatArray, u_desired: FloatArray) -> FloatArray:
+        """The next state the filter's model predicts from `state` under `u_desired`."""
+        ...
+
+
+def predicts(rta: object) -> bool:
+    """Whether the filter offers `OneStepPredictor.predict`."""
+    return callable(getattr(rta, "predict", None))
+
+
 def check_inputs(
     state: object, u_desired: object, state_dim: int, action_dim: int
 ) -> tuple[FloatArray, FloatArray]:

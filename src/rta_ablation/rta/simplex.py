@@ -159,6 +159,22 @@ class BrakingCertificate:
         return True
 
 
+def _one_step(
+    model: Dynamics,
+    linear: tuple[FloatArray, FloatArray] | None,
+    predict_raw: bool,
+    s: FloatArray,
+    raw: FloatArray,
+    u: FloatArray,
+) -> FloatArray:
+    """The simplex filters' prediction of the next state under the desired action: `raw`
+    (as given) with `predict_raw`, else `u` (clipped), for a model whose step is `linear`."""
+    if linear is not None:
+        a, b = linear
+        return np.asarray(a @ s + b @ (raw if predict_raw else u))
+    return model.step(s, u)
+
+
 def _linear_step(model: Dynamics) -> tuple[FloatArray, FloatArray] | None:
     """(A, B) when `model.step(s, u)` is A s + B u for an action already within the bounds
     (then the filters skip its second clip)."""
@@ -200,20 +216,21 @@ class ExplicitSimplex:
     def backup(self, state: FloatArray) -> FloatArray:
         return self._backup(np.asarray(state, dtype=np.float64))
 
+    def predict(self, state: FloatArray, u_desired: FloatArray) -> FloatArray:
+        """The next state the safety check simulates for `u_desired` (see `OneStepPredictor`)."""
+        s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
+        u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
+        return _one_step(self.model, self._linear, self.predict_raw, s, raw, u)
+
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
         s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
         u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
         flat = self.barriers.violated_flat
-        if self._linear is not None:
-            a, b = self._linear
-            nxt = a @ s + b @ (raw if self.predict_raw else u)
-            violated = (
-                flat(nxt.tolist(), s.shape[0])
-                if flat is not None
-                else self.barriers.violated_at(nxt)
-            )
+        nxt = _one_step(self.model, self._linear, self.predict_raw, s, raw, u)
+        if self._linear is not None and flat is not None:
+            violated = flat(nxt.tolist(), s.shape[0])
         else:
-            violated = self.barriers.violated_at(self.model.step(s, u))
+            violated = self.barriers.violated_at(nxt)
         if violated:
             return RTAResult(self._backup(s), True, backup_used=True, active_constraints=violated)
         return RTAResult(u, False)
@@ -264,9 +281,11 @@ class ImplicitSimplex:
     def backup(self, state: FloatArray) -> FloatArray:
         return self._backup(np.asarray(state, dtype=np.float64))
 
-    def predicted_next(self, state: FloatArray, u_desired: FloatArray) -> FloatArray:
-        """The filter's one-step prediction under the desired action."""
-        return self.model.step(np.asarray(state, dtype=np.float64), u_desired)
+    def predict(self, state: FloatArray, u_desired: FloatArray) -> FloatArray:
+        """The next state the safety check simulates for `u_desired` (see `OneStepPredictor`)."""
+        s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
+        u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
+        return _one_step(self.model, self._linear, self.predict_raw, s, raw, u)
 
     def _unsafe(self, start: FloatArray) -> tuple[str, ...]:
         if self.certificate is not None and self.certificate.safe(start):
@@ -296,11 +315,7 @@ class ImplicitSimplex:
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
         s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
         u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
-        if self._linear is not None:
-            a, b = self._linear
-            violated = self._unsafe(a @ s + b @ (raw if self.predict_raw else u))
-        else:
-            violated = self._unsafe(self.model.step(s, u))
+        violated = self._unsafe(_one_step(self.model, self._linear, self.predict_raw, s, raw, u))
         if violated:
             return RTAResult(self._backup(s), True, backup_used=True, active_constraints=violated)
         return RTAResult(u, False)

@@ -3,18 +3,43 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 
 from rta_ablation.envs.interface import (
     INTERVENTION_TERM,
+    FloatArray,
     InvalidActionError,
+    MissingInterfaceError,
+    PredictableEnv,
     SafeControlEnv,
     as_safe_env,
 )
-from rta_ablation.rta.base import RTAFilter, RTAResult
+from rta_ablation.rta.base import RTAConfigError, RTAFilter, RTAResult, predicts
+
+
+class PredictedStep(NamedTuple):
+    """The transition the agent's desired action would have made, as the filter predicts it.
+
+    Attributes:
+        state: the filter's predicted next state.
+        observation: the env's observation of `state`.
+        reward_components: the env's reward components of the predicted transition; no RTA
+            acted in it, so `rta_intervening` is 0.
+        terminated: the env's termination rules hold at `state` (e.g. the pendulum beyond
+            its angle limit, a docking crash).
+        truncated: the step would end the episode by its time limit (and not terminate it).
+        termination_reason: as `info["termination_reason"]` of a real step.
+    """
+
+    state: FloatArray
+    observation: Any
+    reward_components: dict[str, float]
+    terminated: bool
+    truncated: bool
+    termination_reason: str | None
 
 
 class RTAWrapper(gym.Wrapper[Any, Any, Any, Any]):
@@ -31,17 +56,34 @@ class RTAWrapper(gym.Wrapper[Any, Any, Any, Any]):
     `info["rta"]["invalid_action"]` is True (so a diverging policy stays safe and visible).
     A wrongly shaped action raises InvalidActionError.
 
+    With `predict`, an intervening step (with a valid desired action) also holds
+    `info["rta"]["predicted"]`, a `PredictedStep`: the filter's `predict` of the desired
+    action from the step's state, scored by the env's `step_outcome` before the env steps
+    (so with the episode's counters of that step). The filter must offer `predict`
+    (`OneStepPredictor`), the env `step_outcome` (`PredictableEnv`), and no observation
+    wrapper may sit between the two (its observations would differ from the env's own).
+
     Attributes:
         rta: the filter.
         enabled: when False the wrapper passes actions through untouched and adds no
             `info["rta"]` (evaluation without RTA on the same env instance).
+        predict: add `info["rta"]["predicted"]` on intervening steps.
     """
 
-    def __init__(self, env: gym.Env[Any, Any], rta: RTAFilter, enabled: bool = True) -> None:
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        rta: RTAFilter,
+        enabled: bool = True,
+        predict: bool = False,
+    ) -> None:
         super().__init__(env)
         base = as_safe_env(env)
         self.rta = rta
         self.enabled = enabled
+        self.predict = predict
+        if predict:
+            check_predictable(env, rta)
         self._base: SafeControlEnv = base
         term = base.reward_terms.get(INTERVENTION_TERM)
         self._penalty = term.penalty if term is not None else 0.0
@@ -76,6 +118,11 @@ class RTAWrapper(gym.Wrapper[Any, Any, Any, Any]):
             correction = math.sqrt(float(diff @ diff))
         intervened = result.intervened
         u_actual = result.u_actual
+        predicted = (
+            self._predicted(state, u_desired)
+            if intervened and self.predict and not invalid
+            else None
+        )
         obs, reward, terminated, truncated, info = self.env.step(u_actual)
         if intervened:
             components = dict(info.get("reward_components", {}))
@@ -94,4 +141,49 @@ class RTAWrapper(gym.Wrapper[Any, Any, Any, Any]):
             "active_constraints": result.active_constraints,
             "solver_status": result.solver_status,
         }
+        if predicted is not None:
+            info["rta"]["predicted"] = predicted
         return obs, float(reward), terminated, truncated, info
+
+    def _predicted(self, state: FloatArray, u_desired: FloatArray) -> PredictedStep:
+        nxt = self.rta.predict(state, u_desired)  # type: ignore[attr-defined]
+        base: Any = self._base
+        obs, _, terminated, truncated, info = base.step_outcome(state, u_desired, nxt)
+        return PredictedStep(
+            nxt,
+            obs,
+            dict(info["reward_components"]),
+            bool(terminated),
+            bool(truncated),
+            info.get("termination_reason"),
+        )
+
+
+def check_predictable(env: gym.Env[Any, Any], rta: RTAFilter) -> None:
+    """Raise unless `RTAWrapper(env, rta, predict=True)` can predict the desired action's
+    transition.
+
+    Raises:
+        RTAConfigError: the filter has no `predict` (`OneStepPredictor`).
+        MissingInterfaceError: the env has no `step_outcome` (`PredictableEnv`), or an
+            observation wrapper sits between it and the RTA wrapper.
+    """
+    if not predicts(rta):
+        raise RTAConfigError(
+            f"filter {getattr(rta, 'name', type(rta).__name__)!r} has no one-step prediction "
+            "predict(state, u_desired) -> next_state (OneStepPredictor, see docs/rta.md)"
+        )
+    base = env.unwrapped
+    if not isinstance(base, PredictableEnv):
+        raise MissingInterfaceError(
+            f"{type(base).__name__} has no step_outcome(state, action, next_state) "
+            "(PredictableEnv, see docs/interface.md)"
+        )
+    layer: Any = env
+    while layer is not base:
+        if isinstance(layer, gym.ObservationWrapper):
+            raise MissingInterfaceError(
+                f"observation wrapper {type(layer).__name__} sits between the env and the "
+                "RTA wrapper: the predicted observation would miss it"
+            )
+        layer = layer.env

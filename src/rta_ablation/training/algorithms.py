@@ -12,8 +12,14 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
 from rta_ablation.training.config import PPOConfig, RunConfig, SACConfig, TrainingConfigError
+from rta_ablation.training.configurations import get_configuration
 from rta_ablation.training.lean_sac import LeanSAC, LeanStartStepsSAC
-from rta_ablation.training.sb3_hooks import SpinupPPO, StartStepsSAC, install_lean_forward
+from rta_ablation.training.sb3_hooks import (
+    EstimatedTransitionReplayBuffer,
+    SpinupPPO,
+    StartStepsSAC,
+    install_lean_forward,
+)
 
 ALGORITHMS = ("ppo", "sac")
 """Algorithm names a run accepts."""
@@ -120,6 +126,8 @@ def build_model(config: RunConfig, env: VecEnv) -> BaseAlgorithm:
     else:
         assert config.sac is not None
         kwargs = _sac_kwargs(config.sac)
+        if get_configuration(config.configuration).estimated_transitions:
+            kwargs["replay_buffer_class"] = EstimatedTransitionReplayBuffer
     model = cls("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0, **kwargs)
     if config.algo == "ppo" and LEAN_FORWARD:
         install_lean_forward(model.policy)

@@ -20,6 +20,9 @@ class Configuration:
         corrected_action: the executed (filtered) action is stored for learning instead of
             the agent's own.
         summary: one line for listings.
+        estimated_transitions: on an intervening step a second transition is stored: the
+            agent's desired action with the next observation, learning reward and episode
+            end of the state the filter predicts for it (off-policy algorithms only).
     """
 
     name: str
@@ -27,6 +30,7 @@ class Configuration:
     punishes: bool
     corrected_action: bool
     summary: str
+    estimated_transitions: bool = False
 
 
 CONFIGURATIONS: dict[str, Configuration] = {
@@ -43,9 +47,35 @@ CONFIGURATIONS: dict[str, Configuration] = {
         Configuration(
             "rta_corrected_action", True, False, True, "RTA on; the filtered action is learnt"
         ),
+        Configuration(
+            "nsa",
+            True,
+            False,
+            True,
+            "RTA on; the filtered action is learnt, plus the desired action's predicted "
+            "transition (SAC)",
+            estimated_transitions=True,
+        ),
     )
 }
-"""Every configuration by name (the paper's (1)–(5))."""
+"""Every configuration by name: the paper's (1)–(5), then (6), the Neural Simplex
+Architecture, which the paper describes but does not run. `nsa` builds on
+`rta_corrected_action` (the paper's configurations each build on the previous ones, and (5)
+replaces the punishment by the correction): the executed transition holds the filtered
+action and the task reward, and an intervening step adds the estimated transition."""
+
+OFF_POLICY_ALGORITHMS = ("sac",)
+"""Algorithms whose replay buffer can take the estimated transitions of `nsa`."""
+
+
+def check_algorithm(configuration: Configuration, algo: str) -> None:
+    """Raise TrainingConfigError when the configuration cannot train with `algo`."""
+    if configuration.estimated_transitions and algo not in OFF_POLICY_ALGORITHMS:
+        raise TrainingConfigError(
+            f"configuration {configuration.name!r} needs an off-policy algorithm "
+            f"({', '.join(OFF_POLICY_ALGORITHMS)}); {algo!r} learns only from transitions "
+            "its current policy collected"
+        )
 
 
 def get_configuration(name: str) -> Configuration:

@@ -6,9 +6,10 @@ from typing import Any
 
 import gymnasium as gym
 
-from rta_ablation.envs.interface import RewardTerm, as_safe_env
+from rta_ablation.envs.interface import MissingInterfaceError, RewardTerm, as_safe_env
 from rta_ablation.envs.registration import UnknownEnvError, env_name, make_env
 from rta_ablation.rta import (
+    FILTER_NAMES,
     RTAConfigError,
     RTAFilter,
     RTAWrapper,
@@ -16,6 +17,7 @@ from rta_ablation.rta import (
     check_filter,
     make,
 )
+from rta_ablation.rta.wrapper import check_predictable
 from rta_ablation.training.config import RunConfig, TrainingConfigError
 from rta_ablation.training.configurations import get_configuration
 from rta_ablation.user_code import IMPORTS_HINT, REFERENCE_FORM
@@ -61,31 +63,50 @@ def check_rta(config: RunConfig) -> None:
         )
 
 
+def check_estimates(configuration: str, name: str, env: gym.Env[Any, Any], rta: RTAFilter) -> None:
+    """Raise TrainingConfigError unless the filter `name` can estimate the desired action's
+    transition on `env` (what a configuration with estimated transitions needs)."""
+    try:
+        check_predictable(env, rta)
+    except (RTAConfigError, MissingInterfaceError) as exc:
+        raise TrainingConfigError(
+            f"configuration {configuration!r} needs the RTA's one-step prediction, which "
+            f"{name!r} on {type(env.unwrapped).__name__} lacks: {exc}; filters that have it: "
+            f"{list(FILTER_NAMES)} (those the env defines)"
+        ) from None
+
+
 def make_plain_env(config: RunConfig) -> gym.Env[Any, Any]:
     """The run's env without any RTA."""
     return make_env(config.env, **config.env_overrides)
 
 
-def make_rta_env(config: RunConfig, rta: RTAFilter | None = None) -> gym.Env[Any, Any] | None:
+def make_rta_env(
+    config: RunConfig, rta: RTAFilter | None = None, predict: bool = False
+) -> gym.Env[Any, Any] | None:
     """The run's env under its enabled RTA wrapper; None for a run without RTA.
 
     Args:
         config: the run.
         rta: the filter to wrap the env with, one built for this run (a `memoryless` filter
             can serve several env instances); None builds a new one.
+        predict: the wrapper reports the desired action's predicted transition on
+            intervening steps (`RTAWrapper`'s `predict`).
     """
     if config.rta == NO_RTA:
         return None
     env = make_plain_env(config)
     if rta is None:
         rta = make(config.rta, env, profile=config.rta_profile, **config.rta_params)
-    return RTAWrapper(env, rta)
+    return RTAWrapper(env, rta, predict=predict)
 
 
 def make_train_env(config: RunConfig) -> gym.Env[Any, Any]:
-    """The training env: under the RTA when the configuration trains with it."""
-    if get_configuration(config.configuration).rta_in_training:
-        env = make_rta_env(config)
+    """The training env: under the RTA when the configuration trains with it, reporting
+    predicted transitions when the configuration stores estimated ones."""
+    configuration = get_configuration(config.configuration)
+    if configuration.rta_in_training:
+        env = make_rta_env(config, predict=configuration.estimated_transitions)
         assert env is not None  # check_rta refuses such a configuration without an RTA
         return env
     return make_plain_env(config)

@@ -28,9 +28,9 @@ The rollouts get the same treatment (`install_lean_rollout`): the actor's forwar
 switch, which SB3 calls twice per step, returns at once when the mode is unchanged.
 
 Models the lean update does not cover (`lean_update_eligible`: gSDE, image or dict
-observations, other feature extractors or layers, another replay buffer class,
-memory-optimised buffers, VecNormalize, optimizers other than plain Adam) train with SB3's
-`train()` unchanged.
+observations, other feature extractors or layers, replay buffer classes other than SB3's own
+and `sb3_hooks.EstimatedTransitionReplayBuffer`, memory-optimised buffers, VecNormalize,
+optimizers other than plain Adam) train with SB3's `train()` unchanged.
 """
 
 from __future__ import annotations
@@ -51,7 +51,11 @@ from torch import nn
 from torch.nn import functional as F
 from torch.optim.adam import adam as adam_update
 
-from rta_ablation.training.sb3_hooks import _LOG_SQRT_2PI, StartStepsSAC
+from rta_ablation.training.sb3_hooks import (
+    _LOG_SQRT_2PI,
+    EstimatedTransitionReplayBuffer,
+    StartStepsSAC,
+)
 
 _Layer = tuple[th.Tensor, th.Tensor, Callable[[th.Tensor], th.Tensor] | None]
 """One `Linear` layer of an MLP: weight, bias and the activation after it (None: none)."""
@@ -137,7 +141,8 @@ def lean_update_eligible(model: SAC) -> bool:
 
     It covers SB3's MLP `SACPolicy` on a flat `Box` observation without gSDE, with plain
     `Linear`/ReLU/Tanh networks and flatten feature extractors, plain Adam optimizers over
-    the actor's and the critics' parameters, trained from SB3's `ReplayBuffer` (not
+    the actor's and the critics' parameters, trained from SB3's `ReplayBuffer` or
+    `EstimatedTransitionReplayBuffer` (which stores more rows but samples as SB3's; not
     memory-optimised) without VecNormalize.
     """
     policy = model.policy
@@ -159,7 +164,8 @@ def lean_update_eligible(model: SAC) -> bool:
         and all(_plain_mlp(net) for net in nets)
         and _plain_adam(actor.optimizer, list(actor.parameters()))
         and _plain_adam(critic.optimizer, list(critic.parameters()))
-        and type(model.replay_buffer) is ReplayBuffer
+        and isinstance(model.replay_buffer, ReplayBuffer)
+        and type(model.replay_buffer) in (ReplayBuffer, EstimatedTransitionReplayBuffer)
         and not model.replay_buffer.optimize_memory_usage
         and model._vec_normalize_env is None
         and not model.batch_norm_stats

@@ -51,6 +51,7 @@ from rta_ablation.training.config import (
     to_dict,
 )
 from rta_ablation.training.configurations import (
+    check_algorithm,
     get_configuration,
     learning_components,
     resolve_punished,
@@ -59,6 +60,7 @@ from rta_ablation.training.evaluation import Evaluator, PeriodicEvaluation
 from rta_ablation.training.factory import (
     NO_RTA,
     check_env_name,
+    check_estimates,
     check_rta,
     make_train_env,
     reward_terms,
@@ -240,6 +242,7 @@ def _complete(config: RunConfig) -> RunConfig:
     config = dataclasses.replace(config, env=check_env_name(config.env))
     check_algo(config.algo)
     configuration = get_configuration(config.configuration)
+    check_algorithm(configuration, config.algo)
     check_rta(config)
     try:
         env_overrides = {
@@ -257,9 +260,11 @@ def _complete(config: RunConfig) -> RunConfig:
             )
     else:
         try:
-            make_filter(config.rta, env, profile=config.rta_profile, **config.rta_params)
+            rta = make_filter(config.rta, env, profile=config.rta_profile, **config.rta_params)
         except (RTAConfigError, ValueError) as exc:
             raise TrainingConfigError(f"rta {config.rta!r} on env {config.env!r}: {exc}") from None
+        if configuration.estimated_transitions:
+            check_estimates(configuration.name, config.rta, env, rta)
     terms = reward_terms(env)
     punished = resolve_punished(configuration, terms, config.punished)
     # Every env parameter, defaults included, so a saved config rebuilds exactly its env.
@@ -302,7 +307,9 @@ def build_learner(config: RunConfig) -> Learner:
     train_env = make_train_env(config)
     components = learning_components(reward_terms(train_env), config.punished)
     model = build_model(config, SharedInfoDummyVecEnv([lambda: Monitor(train_env)]))
-    rewriter = TransitionRewriter(components, configuration.corrected_action)
+    rewriter = TransitionRewriter(
+        components, configuration.corrected_action, configuration.estimated_transitions
+    )
     return Learner(config, model, rewriter, train_env, components)
 
 

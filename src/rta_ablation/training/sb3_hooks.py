@@ -14,6 +14,10 @@ tests/training/ check by inspecting the buffers:
 - `OffPolicyAlgorithm.collect_rollouts` calls `env.step`, then `callback.on_step()`, then
   `_store_transition(replay_buffer, buffer_actions, new_obs, rewards, dones, infos)`;
   `buffer_actions` are the actions scaled to the policy's [-1, 1] space.
+  `_store_transition` makes exactly one `replay_buffer.add(obs, next_obs, buffer_actions,
+  rewards, dones, infos)` call per step with those same `infos` (and the terminal
+  observation as `next_obs` of a finished episode); `ReplayBuffer.add` writes row `pos`,
+  reads `TimeLimit.truncated` from the infos into `timeouts`, and advances `pos`.
 - `OffPolicyAlgorithm._sample_action(learning_starts, ...)` draws uniform random actions
   while `num_timesteps < learning_starts`.
 - `DummyVecEnv` keeps its per-env results in `buf_rews`, `buf_dones`, `buf_infos` and
@@ -26,13 +30,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import PPO, SAC
-from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.buffers import ReplayBuffer, RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
@@ -42,6 +46,30 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 _ON_POLICY_LOCALS = ("rewards", "infos", "actions")
 _OFF_POLICY_LOCALS = ("rewards", "infos", "buffer_actions")
+
+ESTIMATED_KEY = "estimated_transition"
+"""Info key under which `TransitionRewriter` hands a step's estimated transition to
+`EstimatedTransitionReplayBuffer`."""
+
+
+class EstimatedTransition(NamedTuple):
+    """The second transition of an intervening step in the `nsa` configuration.
+
+    Its observation is the step's own. Attributes:
+        next_obs: the observation of the state the filter predicts for the desired action.
+        action: the agent's desired action in the policy's [-1, 1] space, as SB3 would have
+            stored it.
+        reward: the learning reward (the configuration's components) of the predicted
+            transition.
+        done: the predicted transition ends the episode (terminated or truncated).
+        timeout: it ends it by the time limit only (SB3 bootstraps such a transition).
+    """
+
+    next_obs: np.ndarray
+    action: np.ndarray
+    reward: float
+    done: bool
+    timeout: bool
 
 
 class TransitionRewriter(BaseCallback):
@@ -55,15 +83,26 @@ class TransitionRewriter(BaseCallback):
     recomputed for all corrected steps in one batch at the end of the rollout (the stored
     value V(o) does not depend on the action and stays).
 
+    With `estimated` (off-policy only), on an intervening step whose `info["rta"]` holds a
+    `predicted` transition (`RTAWrapper(..., predict=True)`), it also attaches an
+    `EstimatedTransition` to the info under `ESTIMATED_KEY`: the agent's own buffer action
+    (before any correction), the learning reward of the predicted reward components, and the
+    predicted observation and episode end. The model's replay buffer must be an
+    `EstimatedTransitionReplayBuffer`, which stores it after the step's own transition.
+
     Args:
         components: reward component names summed into the learning reward.
         corrected_action: store the executed action on intervening steps.
+        estimated: attach the estimated transition of intervening steps.
     """
 
-    def __init__(self, components: tuple[str, ...], corrected_action: bool) -> None:
+    def __init__(
+        self, components: tuple[str, ...], corrected_action: bool, estimated: bool = False
+    ) -> None:
         super().__init__(verbose=0)
         self.components = components
         self.corrected_action = corrected_action
+        self.estimated = estimated
         self._on_policy = False
         self._checked = False
         self._corrected: list[tuple[int, int]] = []
@@ -81,6 +120,13 @@ class TransitionRewriter(BaseCallback):
             self._on_policy = False
         else:
             raise TypeError(f"unsupported algorithm {type(self.model).__name__}")
+        if self.estimated and not isinstance(
+            getattr(self.model, "replay_buffer", None), EstimatedTransitionReplayBuffer
+        ):
+            raise TypeError(
+                "estimated transitions need an off-policy model whose replay buffer is an "
+                f"EstimatedTransitionReplayBuffer, got {type(self.model).__name__}"
+            )
 
     def _check_locals(self) -> None:
         expected = _ON_POLICY_LOCALS if self._on_policy else _OFF_POLICY_LOCALS
@@ -105,6 +151,8 @@ class TransitionRewriter(BaseCallback):
             for name in names:
                 total += values[name]
             rewards[i] = total
+        if self.estimated:
+            self._attach_estimates(infos)
         if self.corrected_action:
             rows = [i for i, info in enumerate(infos) if info["rta"]["intervened"]]
             if rows:
@@ -114,6 +162,24 @@ class TransitionRewriter(BaseCallback):
                 else:
                     self._correct_off_policy(rows, u_actual)
         return True
+
+    def _attach_estimates(self, infos: list[dict[str, Any]]) -> None:
+        buffer_actions: np.ndarray = self.locals["buffer_actions"]
+        for i, info in enumerate(infos):
+            predicted = info["rta"].get("predicted") if info["rta"]["intervened"] else None
+            if predicted is None:
+                continue
+            values = predicted.reward_components
+            total = 0.0
+            for name in self.components:
+                total += values[name]
+            info[ESTIMATED_KEY] = EstimatedTransition(
+                next_obs=np.asarray(predicted.observation),
+                action=buffer_actions[i].copy(),
+                reward=total,
+                done=predicted.terminated or predicted.truncated,
+                timeout=predicted.truncated and not predicted.terminated,
+            )
 
     def _correct_on_policy(self, rows: list[int], u_actual: np.ndarray) -> None:
         actions: np.ndarray = self.locals["actions"]
@@ -143,6 +209,63 @@ class TransitionRewriter(BaseCallback):
     def _correct_off_policy(self, rows: list[int], u_actual: np.ndarray) -> None:
         buffer_actions: np.ndarray = self.locals["buffer_actions"]
         buffer_actions[rows] = self.model.policy.scale_action(u_actual)
+
+
+class EstimatedTransitionReplayBuffer(ReplayBuffer):
+    """SB3's replay buffer that also stores a step's estimated transition (`nsa`).
+
+    `add` stores the step's transition as SB3 does; when the step's info holds an
+    `EstimatedTransition` (under `ESTIMATED_KEY`, attached by `TransitionRewriter`), a
+    second row follows: the same observation, the estimated action, reward, next
+    observation and done, its `timeouts` entry set for a time-limit end. Each such step
+    thus takes two rows of the capacity `buffer_size`. Sampling is SB3's.
+
+    Args:
+        *args: as `ReplayBuffer`.
+        **kwargs: as `ReplayBuffer`; `optimize_memory_usage` must stay False (an estimated
+            transition's next observation is not the following row's observation) and
+            `n_envs` 1 (a row holds every env's transition of one step).
+
+    Attributes:
+        estimated_count: estimated transitions stored so far.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if self.optimize_memory_usage:
+            raise ValueError(
+                "EstimatedTransitionReplayBuffer needs optimize_memory_usage=False: an "
+                "estimated transition's next observation is its own"
+            )
+        if self.n_envs != 1:
+            raise ValueError(
+                f"EstimatedTransitionReplayBuffer stores one env's transitions, got "
+                f"n_envs={self.n_envs}"
+            )
+        self.estimated_count = 0
+
+    def add(
+        self,
+        obs: np.ndarray,
+        next_obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        super().add(obs, next_obs, action, reward, done, infos)
+        estimate: EstimatedTransition | None = infos[0].get(ESTIMATED_KEY)
+        if estimate is None:
+            return
+        super().add(
+            obs,
+            estimate.next_obs[None],
+            estimate.action[None],
+            np.array([estimate.reward]),
+            np.array([estimate.done]),
+            [{"TimeLimit.truncated": estimate.timeout}],
+        )
+        self.estimated_count += 1
 
 
 class SharedInfoDummyVecEnv(DummyVecEnv):

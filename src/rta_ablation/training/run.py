@@ -54,6 +54,7 @@ from rta_ablation.training.config import (
     to_dict,
 )
 from rta_ablation.training.configurations import (
+    check_algorithm,
     get_configuration,
     learning_components,
     resolve_punished,
@@ -62,6 +63,7 @@ from rta_ablation.training.evaluation import Evaluator, PeriodicEvaluation
 from rta_ablation.training.factory import (
     NO_RTA,
     check_env_name,
+    check_estimates,
     check_rta,
     make_train_env,
     reward_terms,
@@ -358,6 +360,7 @@ def _complete(config: RunConfig) -> RunConfig:
     config = dataclasses.replace(config, env=check_env_name(config.env))
     check_algo(config.algo)
     configuration = get_configuration(config.configuration)
+    check_algorithm(configuration, config.algo)
     check_rta(config)
     try:
         env_overrides = {
@@ -375,9 +378,11 @@ def _complete(config: RunConfig) -> RunConfig:
             )
     else:
         try:
-            make_filter(config.rta, env, profile=config.rta_profile, **config.rta_params)
+            rta = make_filter(config.rta, env, profile=config.rta_profile, **config.rta_params)
         except (RTAConfigError, ValueError) as exc:
             raise TrainingConfigError(f"rta {config.rta!r} on env {config.env!r}: {exc}") from None
+        if configuration.estimated_transitions:
+            check_estimates(configuration.name, config.rta, env, rta)
     terms = reward_terms(env)
     punished = resolve_punished(configuration, terms, config.punished)
     if config.punishment_scale != DEFAULT_PUNISHMENT_SCALE and not configuration.punishes:
@@ -429,7 +434,12 @@ def build_learner(config: RunConfig) -> Learner:
     if config.init_from is not None:
         start_from_parent(model, config)
     scales = dict.fromkeys(config.punished, config.punishment_scale)
-    rewriter = TransitionRewriter(components, configuration.corrected_action, scales)
+    rewriter = TransitionRewriter(
+        components,
+        configuration.corrected_action,
+        scales,
+        estimated=configuration.estimated_transitions,
+    )
     return Learner(config, model, rewriter, train_env, components)
 
 

@@ -11,6 +11,70 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+NOMINAL_NOISE = "none"
+"""The `noise` label of an episode evaluated without noise, on the nominal plant."""
+
+FACTOR_PREFIX = "factor_"
+"""Prefix of a noise table's columns holding the factor on one plant parameter."""
+
+
+@dataclass(frozen=True)
+class NoiseLevel:
+    """The noise setting an episode was evaluated under (its table's noise columns).
+
+    Attributes:
+        label: the setting's name (column `noise`).
+        seed: the noise seed (`noise_seed`).
+        obs_std: standard deviation of the observation noise, in observation units; the
+            largest component's when the components differ (`obs_std`).
+        action_std: standard deviation of the actuation noise, in action units; the largest
+            component's when they differ (`action_std`).
+        factors: plant parameter → factor on its nominal value (`factor_<parameter>`; 1 for
+            a parameter the setting leaves nominal).
+    """
+
+    label: str
+    seed: int = 0
+    obs_std: float = 0.0
+    action_std: float = 0.0
+    factors: dict[str, float] = field(default_factory=dict)
+
+    def columns(self) -> dict[str, Any]:
+        """The setting's columns of an episode table."""
+        out: dict[str, Any] = {
+            "noise": self.label,
+            "noise_seed": self.seed,
+            "obs_std": self.obs_std,
+            "action_std": self.action_std,
+        }
+        out.update({f"{FACTOR_PREFIX}{k}": v for k, v in sorted(self.factors.items())})
+        return out
+
+
+NOISE_COLUMNS: tuple[str, ...] = ("noise", "noise_seed", "obs_std", "action_std")
+"""Columns a table of episodes evaluated under noise adds after `EPISODE_COLUMNS` (then one
+`factor_<parameter>` per perturbed plant parameter); tables without noise have none of them."""
+
+NOMINAL_VALUES: dict[str, Any] = NoiseLevel(NOMINAL_NOISE).columns()
+"""The noise columns' values of an episode without noise; a factor column's is 1."""
+
+
+def fill_nominal_noise(table: Any) -> Any:
+    """A pandas table of episode rows with the noise columns' gaps (rows of tables without
+    noise, concatenated with tables under noise) filled with the nominal values; a table
+    without a `noise` column is returned as it is."""
+    if "noise" not in table.columns:
+        return table
+    values = {
+        **{c: v for c, v in NOMINAL_VALUES.items() if c in table.columns},
+        **{c: 1.0 for c in table.columns if str(c).startswith(FACTOR_PREFIX)},
+    }
+    out = table.fillna(value=values)
+    if "noise_seed" in out.columns:
+        out["noise_seed"] = out["noise_seed"].astype("int64")
+    out["noise"] = out["noise"].astype(str)
+    return out
+
 
 @dataclass(frozen=True)
 class EpisodeRow:
@@ -36,6 +100,8 @@ class EpisodeRow:
             when the episode violated; its size tells a rounding-level touch from a real
             excursion).
         components: per reward component, its sum over the episode.
+        noise: the noise setting of the episode; None for the nominal evaluation (whose
+            tables have no noise columns).
     """
 
     env: str
@@ -59,11 +125,16 @@ class EpisodeRow:
     termination_reason: str
     worst_constraint: float = float("nan")
     components: dict[str, float] = field(default_factory=dict)
+    noise: NoiseLevel | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """Flat dict for a table: `return_` becomes `return`, components `return_<name>`."""
+        """Flat dict for a table: `return_` becomes `return`, components `return_<name>`,
+        and a noise setting its `NoiseLevel.columns`."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         out["return"] = out.pop("return_")
+        noise = out.pop("noise")
+        if noise is not None:
+            out.update(noise.columns())
         for name, value in out.pop("components").items():
             out[f"return_{name}"] = value
         return out
@@ -97,5 +168,10 @@ TRAIN_EVAL_FILE = "train_eval.csv"
 """A run folder's table of the evaluations during training."""
 FINAL_EVAL_FILE = "final_eval.csv"
 """A run folder's table of the final evaluation."""
+NOISE_EVAL_FILE = "noise_eval.csv"
+"""A run folder's table of the final evaluation under its `evaluation.noise` settings."""
+NOISE_EVAL_GLOB = "noise_eval*.csv"
+"""The names of a run folder's tables under noise (`rta-ablate evaluate --noise` can add
+more, e.g. `noise_eval_sensors.csv`)."""
 PROVENANCE_FILE = "provenance.json"
 """A run folder's provenance record (written last: a run folder is finished with it)."""

@@ -13,6 +13,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from rta_ablation.rows import EpisodeRow
 from rta_ablation.training import RunConfig, RunSpec, apply_overrides, resolve_config, train
+from rta_ablation.training.config import NoiseConfig
 from rta_ablation.training.evaluation import Evaluator
 from rta_ablation.training.run import build_learner, load_run_config, rows_to_csv
 from tests.training.helpers import COUNTING, TIGHT_DOCKING, ppo_overrides, sac_overrides
@@ -64,12 +65,16 @@ def _csv(evaluator: Evaluator, per_run: Sequence[Sequence[EpisodeRow]]) -> list[
 
 
 def _both_ways(
-    configs: Sequence[RunConfig], model: BaseAlgorithm, raw_actions: bool, episodes: int = 5
+    configs: Sequence[RunConfig],
+    model: BaseAlgorithm,
+    raw_actions: bool,
+    episodes: int = 5,
+    noise: NoiseConfig | None = None,
 ) -> Iterator[tuple[list[str], list[list[EpisodeRow]]]]:
     """Per mode (sequential, then batched), the CSV text and rows of each run over two
     evaluations in a row (the second reuses the envs of the first)."""
     for batched in (False, True):
-        evaluator = Evaluator.for_runs(configs, raw_actions=raw_actions)
+        evaluator = Evaluator.for_runs(configs, raw_actions=raw_actions, noise=noise)
         evaluator.batched = batched
         first = evaluator.evaluate(model, "train", 0, episodes - 2)
         second = evaluator.evaluate(model, "final", 64, episodes)
@@ -91,6 +96,32 @@ def test_batched_rows_equal_sequential_rows(
     # Episodes drop out of the batch at different times.
     assert len({r.length for r in own if not r.eval_rta}) > 1
     assert any(r.interventions for r in own)
+
+
+NOISE = NoiseConfig(label="all", obs_std=0.05, action_std=0.3, params={"mass": 1.2}, seed=4)
+"""Every kind of noise at once (pendulum and docking both have a `mass`)."""
+
+
+@pytest.mark.parametrize(
+    ("env", "algo", "rta"), CASES[::2], ids=[f"{e}-{a}" for e, a, _ in CASES[::2]]
+)
+def test_batched_rows_equal_sequential_rows_under_noise(env: str, algo: str, rta: str) -> None:
+    config = _config(env, algo, rta, ENV_OVERRIDES[env])
+    model = _bold_policy(config)
+    (sequential, rows), (batched, _) = _both_ways([config], model, False, noise=NOISE)
+    assert batched == sequential
+    assert {r.noise.label if r.noise else None for r in rows[0]} == {"all"}
+    (nominal, _), _ = _both_ways([config], model, False)
+    assert sequential != nominal
+
+
+def test_filters_with_memory_keep_their_rows_under_noise() -> None:
+    overrides = {**TIGHT_DOCKING, "max_steps": 40}
+    configs = [_config("docking2d", "ppo", rta, overrides) for rta in ("implicit_asif", COUNTING)]
+    model = _bold_policy(configs[0])
+    (sequential, rows), (batched, _) = _both_ways(configs, model, False, episodes=4, noise=NOISE)
+    assert batched == sequential
+    assert all(sum(r.interventions for r in own) > 0 for own in rows)
 
 
 def test_filters_with_memory_keep_their_rows_and_every_run_its_order() -> None:

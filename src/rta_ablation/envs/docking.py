@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -59,6 +59,11 @@ class DockingParams:
         intervention_penalty: magnitude of the `rta_intervening` component.
         max_delta_v: optional Δv budget (m/s); None disables it.
     """
+
+    DYNAMICS_FIELDS: ClassVar[tuple[str, ...]] = ("mass", "mean_motion")
+    """The physical parameters an evaluation under model mismatch may scale
+    (`rta_ablation.envs.noise.perturbation`): the deputy's mass, and the chief's mean
+    motion n (the chief's mass enters the Clohessy–Wiltshire model only through n)."""
 
     dim: int = 2
     mean_motion: float = 0.001027
@@ -164,6 +169,12 @@ class DockingParams:
     def slope(self) -> float:
         """The speed-limit slope c (1/s): `speed_limit_slope`, or 2n by default."""
         return 2.0 * self.mean_motion if self.speed_limit_slope is None else self.speed_limit_slope
+
+    def nominal_task_fields(self) -> dict[str, Any]:
+        """The task's fields that follow a dynamics parameter by default, resolved: the
+        speed-limit slope (2n unless set). A perturbed plant keeps them, so its constraint
+        and reward are the nominal task's."""
+        return {"speed_limit_slope": self.slope}
 
 
 def cwh_continuous(dim: int, mean_motion: float, mass: float) -> tuple[FloatArray, FloatArray]:

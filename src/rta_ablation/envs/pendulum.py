@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -45,6 +45,10 @@ class PendulumParams:
             `rta_intervening` component is −intervention_penalty).
         unsafe_penalty: magnitude of the punishment on a violating step (`unsafe` component).
     """
+
+    DYNAMICS_FIELDS: ClassVar[tuple[str, ...]] = ("g", "length", "mass")
+    """The physical parameters an evaluation under model mismatch may scale
+    (`rta_ablation.envs.noise.perturbation`)."""
 
     g: float = 10.0
     length: float = 1.0

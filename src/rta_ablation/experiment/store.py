@@ -19,8 +19,10 @@ import pandas as pd
 from rta_ablation.rows import (
     EPISODE_COLUMNS,
     FINAL_EVAL_FILE,
+    NOISE_EVAL_GLOB,
     PROVENANCE_FILE,
     TRAIN_EVAL_FILE,
+    fill_nominal_noise,
 )
 
 RUNS_DIR = "runs"
@@ -189,6 +191,8 @@ def collect(results: Path) -> pd.DataFrame:
     """One tidy table of every evaluation episode of every finished run under `results`.
 
     Columns: `run` (its folder), `variant` (see `run_variant`), then the episode rows'.
+    Tables under noise (`noise_eval*.csv`) add their noise columns; the other rows get the
+    nominal values there (`rows.NOMINAL_VALUES`).
 
     Raises:
         ResultsError: `results` is not a folder or holds no finished run.
@@ -197,7 +201,8 @@ def collect(results: Path) -> pd.DataFrame:
         raise ResultsError(f"{results}: no such results folder")
     frames = []
     for run in finished_runs(results):
-        for name in (TRAIN_EVAL_FILE, FINAL_EVAL_FILE):
+        noise_files = sorted(p.name for p in run.glob(NOISE_EVAL_GLOB))
+        for name in (TRAIN_EVAL_FILE, FINAL_EVAL_FILE, *noise_files):
             path = run / name
             if path.is_file():
                 frame = pd.read_csv(path)
@@ -205,7 +210,7 @@ def collect(results: Path) -> pd.DataFrame:
                 frames.append(frame)
     if not frames:
         raise ResultsError(f"{results}: no finished run found under {runs_dir(results)}")
-    table = pd.concat(frames, ignore_index=True)
+    table = fill_nominal_noise(pd.concat(frames, ignore_index=True))
     variants = {run: run_variant(runs_dir(results) / run) for run in table["run"].unique()}
     table.insert(1, "variant", table["run"].map(variants))
     missing = [c for c in EPISODE_COLUMNS if c not in table.columns]

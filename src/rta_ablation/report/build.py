@@ -14,6 +14,7 @@ from rta_ablation.report import stats, tables
 from rta_ablation.report.load import ReportDataError, load_rows, normalize_rows
 from rta_ablation.report.names import display_name, ordered
 from rta_ablation.report.paper import PAPER_BUDGETS, PaperResults, load_paper_results
+from rta_ablation.rows import NOMINAL_NOISE
 from rta_ablation.user_code import file_label
 
 if TYPE_CHECKING:
@@ -163,11 +164,29 @@ def _select_preset(rows: pd.DataFrame, preset: str | None) -> pd.DataFrame:
     return rows
 
 
+def split_noise(rows: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The nominal rows and the rows evaluated under noise (none without a `noise` column).
+
+    Every part of the report but its noise section reads the nominal rows alone."""
+    if "noise" not in rows.columns:
+        return rows, rows.iloc[0:0]
+    nominal = rows["noise"] == NOMINAL_NOISE
+    return rows[nominal].reset_index(drop=True), rows[~nominal].reset_index(drop=True)
+
+
 def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Path:
+    rows, noisy = split_noise(rows)
     final = rows[rows["phase"] == "final"].reset_index(drop=True)
     train = rows[rows["phase"] == "train"].reset_index(drop=True)
     if final.empty and train.empty:
-        raise ReportDataError("no evaluation rows to report")
+        raise ReportDataError(
+            "no nominal evaluation rows to report"
+            + (
+                " (rows under noise are reported beside their runs' final_eval.csv)"
+                if len(noisy)
+                else ""
+            )
+        )
     for sub in ("tables", "stats", "figures"):
         (out / sub).mkdir(parents=True, exist_ok=True)
     plan = stats.SeedPlan.from_rows(rows, settings.planned_seeds)
@@ -289,6 +308,10 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
         sections["Figures"] = _write_figures(out, groups, curves, iqm, plan)
     else:
         del sections["Figures"]
+    if not noisy.empty:
+        sections["Evaluation under noise"] = _write_noise_section(
+            out, pd.concat([final, noisy[noisy["phase"] == "final"]], ignore_index=True), settings
+        )
 
     index = out / "index.md"
     index.write_text(_index_text(rows, summary, dependence, plan, settings, sections, budgets))
@@ -442,6 +465,45 @@ def _write_figures(
                     f"{display_name('algo', algo)} {display_name('env', env)}, without RTA",
                     _stem("iqm", algo, env),
                     figures.plot_iqm_intervals(iqm, env, algo, eval_rta=False, plan=plan),
+                )
+    return entries
+
+
+NOISE_CURVES_FILE = "noise_curves.csv"
+
+
+def _write_noise_section(out: Path, final: pd.DataFrame, settings: ReportSettings) -> list[_Entry]:
+    """The noise curves' table and (with figures) one figure per env × algorithm ×
+    configuration evaluated under noise."""
+    curves = stats.noise_curves(final, reps=settings.reps, seed=settings.seed)
+    curves.to_csv(out / NOISE_CURVES_FILE, index=False)
+    entries = [
+        _Entry(
+            title="Metrics against the noise level (every setting on one axis)",
+            links=(("CSV", NOISE_CURVES_FILE),),
+        )
+    ]
+    if not settings.figures:
+        return entries
+    from rta_ablation.report import figures
+
+    for env in ordered("env", curves["env"]):
+        by_env = curves[curves["env"] == env]
+        for algo in ordered("algo", by_env["algo"]):
+            for config in ordered("config", by_env.loc[by_env["algo"] == algo, "config"]):
+                stem = _stem("noise", algo, env, config)
+                fig = figures.plot_noise_curves(curves, env, algo, config)
+                figures.save_figure(fig, out / "figures" / stem)
+                title = (
+                    f"Under noise: {display_name('algo', algo)} {display_name('env', env)}, "
+                    f"{display_name('config', config)}"
+                )
+                entries.append(
+                    _Entry(
+                        title=title,
+                        links=(("PNG", f"figures/{stem}.png"), ("PDF", f"figures/{stem}.pdf")),
+                        image=f"figures/{stem}.png",
+                    )
                 )
     return entries
 

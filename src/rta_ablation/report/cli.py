@@ -29,12 +29,14 @@ def register(
         help=command_help("report"),
         description=(
             "Regenerate the paper's appendix tables, the dependence table, rliable statistics "
-            "and the training-curve figures from stored evaluation rows."
+            "and the training-curve figures from stored evaluation rows (and, when rows "
+            "evaluated under noise exist, the metrics against the noise level)."
         ),
     )
     parser.add_argument(
         "results",
-        help="results folder (searched for final_eval.csv / train_eval.csv) or a collected "
+        help="results folder (searched for final_eval.csv / train_eval.csv / noise_eval*.csv) "
+        "or a collected "
         ".csv / .parquet table of rows",
     )
     parser.add_argument("--out", required=True, help="output folder of the report")

@@ -193,6 +193,100 @@ def plot_iqm_intervals(
     return fig
 
 
+NOISE_METRIC_LABELS: dict[str, str] = {
+    "success": "average success",
+    "return": "average return",
+    "violations": "violating steps per episode",
+    "interventions": "interventions per episode",
+}
+
+
+def noise_axis_label(axis: str) -> str:
+    """The x label of a noise axis: a standard deviation's units or a factor's parameter."""
+    if axis == "obs_std":
+        return "observation noise std (observation units)"
+    if axis == "action_std":
+        return "actuation noise std (action units)"
+    return f"{axis.removeprefix('factor_')} of the plant (× nominal)"
+
+
+def plot_noise_curves(curves: pd.DataFrame, env: str, algo: str, config: str) -> Figure:
+    """Metrics against the noise level: one column per noise axis, one row per metric.
+
+    One colour per RTA approach; solid lines evaluated with its RTA, dashed without (the
+    interventions only with). Points are means over seeds with their 95% interval as a band
+    (`stats.noise_curves`); the filters keep their nominal model throughout.
+
+    Args:
+        curves: output of `stats.noise_curves`.
+        env, algo, config: the experiments to draw (every RTA approach of them).
+    """
+    part = curves[(curves["env"] == env) & (curves["algo"] == algo) & (curves["config"] == config)]
+    axes_names = _axis_order(part["axis"])
+    metrics = [m for m in NOISE_METRIC_LABELS if m in set(part["metric"])]
+    ncols, nrows = max(len(axes_names), 1), max(len(metrics), 1)
+    fig, grid = _new_figure(nrows, ncols, (3.6 * ncols, 2.4 * nrows + 0.8))
+    handles: dict[str, Any] = {}
+    for c, axis in enumerate(axes_names):
+        for r, metric in enumerate(metrics):
+            ax: Axes = grid[r][c]
+            sel = part[(part["axis"] == axis) & (part["metric"] == metric)]
+            for i, rta in enumerate(ordered("rta", sel["rta"])):
+                for mode in (True, False):
+                    if metric == "interventions" and not mode:
+                        continue
+                    line = sel[(sel["rta"] == rta) & (sel["eval_rta"] == mode)]
+                    if line.empty:
+                        continue
+                    line = line.sort_values("level")
+                    x = line["level"].to_numpy(dtype=float)
+                    color = _color("rta", rta)
+                    (drawn,) = ax.plot(
+                        x,
+                        line["mean"].to_numpy(dtype=float),
+                        color=color,
+                        ls="-" if mode else "--",
+                        marker="o" if mode else "s",
+                        ms=4,
+                        lw=2.0 - 0.3 * i,
+                    )
+                    ax.fill_between(
+                        x,
+                        line["lower"].to_numpy(dtype=float),
+                        line["upper"].to_numpy(dtype=float),
+                        color=color,
+                        alpha=0.15 if mode else 0.08,
+                        lw=0,
+                    )
+                    label = f"{display_name('rta', rta)}, {_mode_title(mode)}"
+                    handles.setdefault(label, drawn)
+            if metric == "success":
+                ax.set_ylim(*SUCCESS_LIMITS)
+            if r == 0:
+                ax.set_title(noise_axis_label(axis), fontsize=9)
+            if r == nrows - 1:
+                ax.set_xlabel(noise_axis_label(axis), fontsize=8)
+            if c == 0:
+                ax.set_ylabel(NOISE_METRIC_LABELS[metric], fontsize=8)
+            ax.grid(alpha=0.3)
+    if not axes_names:
+        grid[0][0].text(0.5, 0.5, "no evaluation under noise", ha="center", va="center")
+    _bottom_legend(fig, handles, 2)
+    fig.suptitle(
+        f"Under noise, filters on the nominal model: {display_name('algo', algo)}, "
+        f"{display_name('env', env)}, {display_name('config', config)} "
+        "(mean over seeds, 95% bootstrap CI)",
+        fontsize=10,
+    )
+    return fig
+
+
+def _axis_order(axes: pd.Series) -> list[str]:
+    names = sorted(set(axes.astype(str)))
+    fixed = [a for a in ("obs_std", "action_std") if a in names]
+    return fixed + [a for a in names if a not in fixed]
+
+
 def save_figure(fig: Figure, stem: str | Path, dpi: int = 150) -> tuple[Path, Path]:
     """Write a figure as PNG and PDF (without creation dates, so reruns give the same PDF).
 
@@ -307,16 +401,21 @@ def _curve_grid(
                 ax.set_ylim(*SUCCESS_LIMITS)
     if not panels:
         axes[0][0].text(0.5, 0.5, "no training evaluations", ha="center", va="center")
+    _bottom_legend(fig, handles, 3)
+    fig.suptitle(title + " (mean over seeds, 95% CI)", fontsize=10)
+    return fig
+
+
+def _bottom_legend(fig: Figure, handles: dict[str, Any], max_cols: int) -> None:
+    """One legend below the panels, in up to `max_cols` columns (none without handles)."""
     if handles:
         fig.legend(
             list(handles.values()),
             list(handles),
             loc="outside lower center",
-            ncols=min(len(handles), 3),
+            ncols=min(len(handles), max_cols),
             fontsize=8,
         )
-    fig.suptitle(title + " (mean over seeds, 95% CI)", fontsize=10)
-    return fig
 
 
 def _iqm_label(part: pd.DataFrame, rta: str, config: str, planned: int) -> str:

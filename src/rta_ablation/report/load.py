@@ -8,7 +8,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rta_ablation.rows import FINAL_EVAL_FILE, TRAIN_EVAL_FILE
+from rta_ablation.rows import (
+    FACTOR_PREFIX,
+    FINAL_EVAL_FILE,
+    NOISE_EVAL_GLOB,
+    TRAIN_EVAL_FILE,
+    fill_nominal_noise,
+)
 
 REQUIRED_COLUMNS: tuple[str, ...] = (
     "env",
@@ -58,8 +64,9 @@ def load_rows(source: str | Path) -> pd.DataFrame:
     """Load every evaluation row of a results folder or of one collected table.
 
     A folder is searched recursively for `final_eval.csv` and `train_eval.csv` (one pair per
-    run folder); paths with a component starting with "." (temporary folders of runs still
-    being written) are skipped. A file must be a `.csv` or `.parquet` table holding all rows.
+    run folder) and the tables under noise `noise_eval*.csv`; paths with a component
+    starting with "." (temporary folders of runs still being written) are skipped. A file
+    must be a `.csv` or `.parquet` table holding all rows.
 
     Args:
         source: a results folder, or a `.csv` / `.parquet` file.
@@ -74,7 +81,7 @@ def load_rows(source: str | Path) -> pd.DataFrame:
     if path.is_dir():
         files = sorted(
             f
-            for name in ROW_FILES
+            for name in (*ROW_FILES, NOISE_EVAL_GLOB)
             for f in path.rglob(name)
             if not any(part.startswith(".") for part in f.relative_to(path).parts)
         )
@@ -114,7 +121,10 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
     """Check the schema and give every column the type the report relies on.
 
     `eval_rta` becomes bool (accepting booleans, 0/1, "True"/"False" and the reference
-    table's "on"/"off"); `success` becomes float 0/1; names become strings. Exact duplicate
+    table's "on"/"off"); `success` becomes float 0/1; names become strings. Rows under
+    noise keep their noise columns (`rta_ablation.rows.NoiseLevel`), and where rows without
+    noise are mixed in, those get the nominal values (noise "none", standard deviations 0,
+    factors 1); rows without any noise column are left without. Exact duplicate
     episodes (the same run read twice: same `run` id where the rows have one) are dropped
     with a warning.
 
@@ -150,6 +160,12 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
     for col in ("return", "length", "interventions", "violations", "correction"):
         out[col] = pd.to_numeric(out[col], errors="raise").astype(float)
     key = list(EPISODE_KEY)
+    if "noise" in out.columns:
+        out = fill_nominal_noise(out)
+        for col in ("obs_std", "action_std", *(c for c in out if c.startswith(FACTOR_PREFIX))):
+            if col in out.columns:
+                out[col] = pd.to_numeric(out[col], errors="raise").astype(float)
+        key.append("noise")
     if "variant" in out.columns:
         out["variant"] = out["variant"].fillna("").astype(str)
         cell = ["env", "algo", "rta", "config", "seed", "preset"]

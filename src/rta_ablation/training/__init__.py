@@ -3,6 +3,7 @@
 from rta_ablation.training.algorithms import ALGORITHMS, build_model, load_model
 from rta_ablation.training.config import (
     EvalConfig,
+    NoiseConfig,
     PPOConfig,
     Preset,
     RunConfig,
@@ -22,6 +23,7 @@ from rta_ablation.training.evaluation import (
     Evaluator,
     PeriodicEvaluation,
     RunLabels,
+    evaluate_under_noise,
     evaluation_seeds,
 )
 from rta_ablation.training.factory import (
@@ -56,6 +58,7 @@ __all__ = [
     "EvalConfig",
     "Evaluator",
     "Learner",
+    "NoiseConfig",
     "PPOConfig",
     "PeriodicEvaluation",
     "Preset",
@@ -74,6 +77,7 @@ __all__ = [
     "build_model",
     "dump_yaml",
     "evaluate_run",
+    "evaluate_under_noise",
     "evaluation_seeds",
     "learning_components",
     "load_model",

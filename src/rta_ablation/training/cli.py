@@ -16,12 +16,19 @@ from rta_ablation.envs.registration import ENV_IDS
 from rta_ablation.rta.base import RTAConfigError
 from rta_ablation.rta.designs import PROFILES
 from rta_ablation.training.algorithms import ALGORITHMS
-from rta_ablation.training.config import TrainingConfigError
+from rta_ablation.training.config import (
+    NoiseConfig,
+    TrainingConfigError,
+    check_noise_names,
+    parse_noise,
+    to_dict,
+)
 from rta_ablation.training.configurations import CONFIGURATIONS
 from rta_ablation.training.evaluation import summarize
 from rta_ablation.training.factory import rta_choices
 from rta_ablation.training.run import (
     FINAL_EVAL_FILE,
+    NOISE_EVAL_FILE,
     RunExistsError,
     RunSpec,
     evaluate_run,
@@ -106,7 +113,22 @@ def register(subparsers: Any) -> None:
     )
     ev.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     ev.add_argument("--episodes", type=int, help="episodes per mode (default: the run's)")
-    ev.add_argument("--out", type=Path, help="write the rows to this new CSV file")
+    ev.add_argument(
+        "--out",
+        type=Path,
+        help=f"write the rows to this new CSV file (default with --noise: RUN_DIR/"
+        f"{NOISE_EVAL_FILE})",
+    )
+    ev.add_argument(
+        "--noise",
+        action="append",
+        default=[],
+        metavar="FILE_OR_YAML",
+        help="evaluate under these noise settings instead: a YAML file or inline YAML of one "
+        'setting or a list, e.g. "{obs_std: 0.05}" or "[{params: {mass: 1.2}}]" '
+        "(repeatable; keys label, obs_std, action_std, params, seed; see docs/training.md). "
+        "The rows go to a new file, with the settings beside it in a .yaml of the same name",
+    )
     ev.add_argument(
         "--raw-actions",
         action="store_true",
@@ -176,18 +198,44 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _noise_settings(values: list[str]) -> tuple[NoiseConfig, ...]:
+    """The settings of the --noise arguments (files or inline YAML), in order."""
+    settings: list[NoiseConfig] = []
+    for i, value in enumerate(values):
+        path = Path(value)
+        try:
+            text = path.read_text(encoding="utf-8") if path.is_file() else value
+            data = yaml.safe_load(text)
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise TrainingConfigError(f"--noise {value!r}: not readable as YAML: {exc}") from None
+        settings += parse_noise(data, f"--noise[{i}]")
+    check_noise_names(settings, "--noise")
+    return tuple(settings)
+
+
 def run_evaluate(args: argparse.Namespace) -> int:
     """Handle `rta-ablate evaluate`; returns the exit code (2 for bad input)."""
     _setup_logging()
     try:
-        if args.out is not None and args.out.exists():
-            raise RunExistsError(f"{args.out} exists already; choose a new file")
+        noise = _noise_settings(args.noise)
+        out = args.out
+        if out is None and noise:
+            out = args.run_dir / NOISE_EVAL_FILE
+        if out is not None and out.exists():
+            raise RunExistsError(
+                f"{out} exists already; choose a new file with --out (e.g. "
+                f"{args.run_dir / 'noise_eval_<name>.csv'})"
+            )
+        sidecar = out.with_name(f"{out.name.removesuffix('.csv')}.yaml") if out else None
+        if noise and sidecar is not None and sidecar.exists():
+            raise RunExistsError(f"{sidecar} exists already; choose another --out")
         import_modules(args.imports)
         rows = evaluate_run(
             args.run_dir,
             episodes=args.episodes,
             raw_actions=args.raw_actions,
             batched=False if args.sequential else None,
+            noise=noise,
         )
         config = load_run_config(args.run_dir)
     except _USER_ERRORS as err:
@@ -198,11 +246,21 @@ def run_evaluate(args: argparse.Namespace) -> int:
     for key, value in summarize(rows).items():
         print(f"{key}: {value:.6g}")
     stored = args.run_dir / FINAL_EVAL_FILE
-    if not args.raw_actions and (
-        args.episodes is None or args.episodes == config.evaluation.final_episodes
+    if (
+        not noise
+        and not args.raw_actions
+        and (args.episodes is None or args.episodes == config.evaluation.final_episodes)
     ):
         same = stored.is_file() and stored.read_text(encoding="utf-8") == text
         print(f"identical to {FINAL_EVAL_FILE}: {'yes' if same else 'no'}")
-    if args.out is not None:
-        args.out.write_text(text, encoding="utf-8")
+    if out is not None:
+        out.write_text(text, encoding="utf-8")
+        if noise and sidecar is not None:
+            record = {
+                "episodes": args.episodes or config.evaluation.final_episodes,
+                "raw_actions": args.raw_actions,
+                "noise": [to_dict(s) for s in noise],
+            }
+            sidecar.write_text(yaml.safe_dump(record, sort_keys=False), encoding="utf-8")
+            print(f"rows under noise written to {out}")
     return 0

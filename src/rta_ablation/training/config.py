@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
+from rta_ablation.rows import NOMINAL_NOISE, NoiseLevel
 from rta_ablation.user_code import file_label
 
 
@@ -33,6 +35,108 @@ def _in_unit_interval(owner: str, name: str, value: float) -> None:
         raise TrainingConfigError(f"{owner}.{name} must be in [0, 1], got {value!r}")
 
 
+def _std_levels(value: float | tuple[float, ...]) -> tuple[float, ...]:
+    return value if isinstance(value, tuple) else (value,)
+
+
+def _number_text(value: float) -> str:
+    return f"{value:g}"
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """One setting of an evaluation under noise and model mismatch (see docs/training.md).
+
+    The RTA filters keep the nominal model: they are built from the env with its nominal
+    parameters, while the plant that steps is perturbed and noisy.
+
+    Attributes:
+        label: the setting's name in the rows' `noise` column; "" names it by its levels,
+            e.g. `obs=0.05`, `act=0.5`, `mass*1.2` or `obs=0.05,mass*1.2` (`nominal` for no
+            noise at all). "none" is reserved for the nominal evaluation's rows.
+        obs_std: standard deviation of the zero-mean Gaussian noise added to every
+            observation the policy sees, in observation units (after any observation
+            scaling of the env): one number for every component, or one per component. The
+            filters read the exact state.
+        action_std: standard deviation of the Gaussian noise added to the executed action,
+            after the RTA (the actuator's error; the filter does not see it), in action
+            units (N·m, N), before the env clips it: one number or one per component.
+        params: plant parameter → factor on its nominal value, e.g. `{mass: 1.2}`; the
+            names a parameter dataclass declares in `DYNAMICS_FIELDS` (pendulum: g, length,
+            mass; docking: mass, mean_motion).
+        seed: the noise seed: an episode's noise depends on it and on the episode's reset
+            seed alone.
+    """
+
+    label: str = ""
+    obs_std: float | tuple[float, ...] = 0.0
+    action_std: float | tuple[float, ...] = 0.0
+    params: dict[str, float] = field(default_factory=dict)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        where = f"noise {self.label!r}" if self.label else "noise setting"
+        for name in ("obs_std", "action_std"):
+            if isinstance(getattr(self, name), list):
+                object.__setattr__(self, name, tuple(getattr(self, name)))
+            levels = _std_levels(getattr(self, name))
+            if not levels or not all(
+                isinstance(v, (int, float))
+                and not isinstance(v, bool)
+                and math.isfinite(v)
+                and v >= 0.0
+                for v in levels
+            ):
+                raise TrainingConfigError(
+                    f"{where}: {name} must be a number >= 0 or a non-empty list "
+                    f"of them, got {getattr(self, name)!r}"
+                )
+        if not isinstance(self.params, Mapping):
+            raise TrainingConfigError(
+                f"{where}: params must map parameter names to factors, got {self.params!r}"
+            )
+        for key, factor in self.params.items():
+            if (
+                not isinstance(key, str)
+                or isinstance(factor, bool)
+                or not (isinstance(factor, (int, float)) and math.isfinite(factor) and factor > 0.0)
+            ):
+                raise TrainingConfigError(
+                    f"{where}: params maps a parameter name to a factor > 0, got "
+                    f"{key!r}: {factor!r}"
+                )
+        check_seed(f"{where}: seed", self.seed)
+        if self.label == NOMINAL_NOISE:
+            raise TrainingConfigError(
+                f"noise label {NOMINAL_NOISE!r} is reserved for the nominal evaluation; choose "
+                "another label"
+            )
+
+    @property
+    def name(self) -> str:
+        """The label, or one made of the levels when the label is empty."""
+        if self.label:
+            return self.label
+        parts = []
+        for key, value in (("obs", self.obs_std), ("act", self.action_std)):
+            levels = _std_levels(value)
+            if any(levels):
+                text = ",".join(_number_text(v) for v in levels)
+                parts.append(f"{key}={text if len(levels) == 1 else f'[{text}]'}")
+        parts += [f"{k}*{_number_text(v)}" for k, v in sorted(self.params.items())]
+        return ",".join(parts) or "nominal"
+
+    def level(self) -> NoiseLevel:
+        """The setting as its episode rows record it."""
+        return NoiseLevel(
+            label=self.name,
+            seed=self.seed,
+            obs_std=float(max(_std_levels(self.obs_std))),
+            action_std=float(max(_std_levels(self.action_std))),
+            factors={k: float(v) for k, v in self.params.items()},
+        )
+
+
 @dataclass(frozen=True)
 class EvalConfig:
     """When and how the frozen deterministic policy is evaluated.
@@ -47,6 +151,9 @@ class EvalConfig:
         batched: play an evaluation's episodes side by side, their envs stepping in
             lockstep (False: one after another). The rows are byte-identical either way,
             so run ids leave it out (see `EXECUTION_KEYS`).
+        noise: settings the final evaluation is repeated under, each on the same episodes
+            (seeds) as the nominal one, with and without the RTA; their rows go to
+            `noise_eval.csv` (`final_eval.csv` stays nominal). Not written while empty.
     """
 
     every: int = 10_000
@@ -55,6 +162,7 @@ class EvalConfig:
     at_start: bool = True
     seed_offset: int = 1_000_000
     batched: bool = True
+    noise: tuple[NoiseConfig, ...] = field(default=(), metadata={OMITTED_WHEN_EMPTY: True})
 
     def __post_init__(self) -> None:
         for name in ("every", "episodes", "final_episodes"):
@@ -63,6 +171,7 @@ class EvalConfig:
             raise TrainingConfigError(
                 f"evaluation.seed_offset must be >= 0, got {self.seed_offset}"
             )
+        check_noise_names(self.noise, "evaluation.noise")
 
 
 PPO_STYLES = ("sb3", "spinup")
@@ -353,6 +462,41 @@ def check_seed(where: str, seed: object) -> int:
     return seed
 
 
+def check_noise_names(settings: Sequence[NoiseConfig], where: str) -> None:
+    """Raise TrainingConfigError when two noise settings share a name (their rows could
+    not be told apart)."""
+    names = [s.name for s in settings]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise TrainingConfigError(
+            f"{where}: repeated noise name(s) {repeated}; give the settings distinct labels"
+        )
+
+
+def parse_noise(value: Any, where: str = "noise") -> tuple[NoiseConfig, ...]:
+    """Noise settings from plain data (YAML): one setting's mapping, a list of them, or a
+    mapping `{noise: [...]}` holding the list.
+
+    Raises:
+        TrainingConfigError: anything else, an unknown key (naming the valid ones), a bad
+            value or two settings of one name.
+    """
+    if isinstance(value, Mapping) and list(value) == ["noise"]:
+        value = value["noise"]
+    items = value if isinstance(value, list) else [value]
+    if not items or not all(isinstance(item, Mapping) for item in items):
+        raise TrainingConfigError(
+            f"{where} must be a noise setting (a mapping of {_NOISE_KEYS}) or a non-empty "
+            f"list of them, got {value!r}"
+        )
+    settings = tuple(from_dict(NoiseConfig, item, f"{where}[{i}]") for i, item in enumerate(items))
+    check_noise_names(settings, where)
+    return settings
+
+
+_NOISE_KEYS = [f.name for f in dataclasses.fields(NoiseConfig)]
+
+
 def _check_algo_section(algo: str, ppo: object, sac: object, where: str) -> None:
     if algo == "ppo" and (ppo is None or sac is not None):
         raise TrainingConfigError(f"{where}: algo 'ppo' needs a `ppo` section and no `sac`")
@@ -363,21 +507,21 @@ def _check_algo_section(algo: str, ppo: object, sac: object, where: str) -> None
 # --- dict / YAML conversion -------------------------------------------------------------
 
 
-def to_dict(obj: Any) -> Any:
+def to_dict(obj: Any, keep_empty: bool = False) -> Any:
     """Plain-data form of a config dataclass (tuples become lists), ready for YAML.
 
-    Fields marked `OMITTED_WHEN_EMPTY` are left out while empty.
+    Fields marked `OMITTED_WHEN_EMPTY` are left out while empty, unless `keep_empty`.
     """
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {
-            f.name: to_dict(getattr(obj, f.name))
+            f.name: to_dict(getattr(obj, f.name), keep_empty)
             for f in dataclasses.fields(obj)
-            if getattr(obj, f.name) or not f.metadata.get(OMITTED_WHEN_EMPTY)
+            if keep_empty or getattr(obj, f.name) or not f.metadata.get(OMITTED_WHEN_EMPTY)
         }
     if isinstance(obj, (tuple, list)):
-        return [to_dict(v) for v in obj]
+        return [to_dict(v, keep_empty) for v in obj]
     if isinstance(obj, Mapping):
-        return {str(k): to_dict(v) for k, v in obj.items()}
+        return {str(k): to_dict(v, keep_empty) for k, v in obj.items()}
     return obj
 
 
@@ -495,7 +639,7 @@ def apply_overrides(config: Any, overrides: Mapping[str, Any]) -> Any:
     """Return `config` with dotted-key overrides (`{"ppo.n_steps": 64}`) applied and checked."""
     if not overrides:
         return config
-    data = to_dict(config)
+    data = to_dict(config, keep_empty=True)
     for key, value in overrides.items():
         parts = key.split(".")
         node = data

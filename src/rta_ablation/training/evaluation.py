@@ -8,7 +8,7 @@ import json
 import logging
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, SupportsFloat
@@ -19,10 +19,17 @@ import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
-from rta_ablation.rows import EpisodeRow
+from rta_ablation.rows import EpisodeRow, NoiseLevel
 from rta_ablation.rta import RTAFilter, RTAWrapper, memoryless
-from rta_ablation.training.config import RunConfig
-from rta_ablation.training.factory import NO_RTA, make_plain_env, make_rta_env, reward_terms
+from rta_ablation.training.config import NoiseConfig, RunConfig
+from rta_ablation.training.factory import (
+    NO_RTA,
+    EnvFactory,
+    make_plain_env,
+    make_rta_env,
+    noisy_plant,
+    reward_terms,
+)
 from rta_ablation.training.sb3_hooks import deterministic_actor
 
 logger = logging.getLogger(__name__)
@@ -51,9 +58,6 @@ class RunLabels:
             config.env, config.algo, config.rta, config.configuration, config.seed, config.preset
         )
 
-
-EnvFactory = Callable[[], gym.Env[Any, Any]]
-"""Builds one more instance of an evaluation env."""
 
 _PLAIN = 0
 """Env source index of the env without RTA; run k's env under its RTA is source k + 1."""
@@ -95,7 +99,9 @@ class _Tally:
             self.correction += rta["correction"]
         self.info = info
 
-    def row(self, episode: _Episode, phase: str, timestep: int) -> EpisodeRow:
+    def row(
+        self, episode: _Episode, phase: str, timestep: int, noise: NoiseLevel | None
+    ) -> EpisodeRow:
         """The episode's row, once its last step is counted."""
         return EpisodeRow(
             **vars(episode.labels),
@@ -114,6 +120,7 @@ class _Tally:
             termination_reason=str(self.info["termination_reason"]),
             worst_constraint=self.worst,
             components=self.sums,
+            noise=noise,
         )
 
 
@@ -222,6 +229,8 @@ class Evaluator:
             False steps them with SB3's `predict`, clipped to the action bounds. The plant
             clips either way, so episodes without RTA are the same.
         batched: play the episodes side by side; False plays them one after another.
+        noise: the noise setting the envs play under, recorded in every row (None: the
+            nominal evaluation, whose rows have no noise columns).
     """
 
     def __init__(
@@ -232,6 +241,7 @@ class Evaluator:
         seed_offset: int,
         raw_actions: bool = False,
         batched: bool = True,
+        noise: NoiseLevel | None = None,
     ) -> None:
         if len(labels) != len(rta_envs) or not labels:
             raise ValueError("Evaluator needs one env factory (or None) per run label")
@@ -240,6 +250,7 @@ class Evaluator:
         self.seed_offset = seed_offset
         self.raw_actions = raw_actions
         self.batched = batched
+        self.noise = noise
         # Per env source, its instances; the first is the one sequential evaluation uses.
         self._envs: list[list[gym.Env[Any, Any]]] = [
             [factory()] if factory is not None else [] for factory in self.factories
@@ -248,17 +259,25 @@ class Evaluator:
         self.seconds = 0.0
 
     @classmethod
-    def for_runs(cls, configs: Sequence[RunConfig], raw_actions: bool = False) -> Evaluator:
+    def for_runs(
+        cls,
+        configs: Sequence[RunConfig],
+        raw_actions: bool = False,
+        noise: NoiseConfig | None = None,
+    ) -> Evaluator:
         """The evaluator of runs sharing one policy (they differ only by RTA), with the
-        first run's env, seeds and `evaluation.batched`."""
+        first run's env, seeds and `evaluation.batched`; under the noise setting `noise`
+        (see `factory.noisy_plant`) when given, its filters keeping the nominal model."""
         first = configs[0]
+        plant = None if noise is None else noisy_plant(first, noise)
         return cls(
             [RunLabels.of(c) for c in configs],
-            [None if c.rta == NO_RTA else _RTAEnvs(c) for c in configs],
-            functools.partial(make_plain_env, first),
+            [None if c.rta == NO_RTA else _RTAEnvs(c, plant) for c in configs],
+            plant or functools.partial(make_plain_env, first),
             first.evaluation.seed_offset,
             raw_actions=raw_actions,
             batched=first.evaluation.batched,
+            noise=None if noise is None else noise.level(),
         )
 
     def evaluate(
@@ -318,7 +337,7 @@ class Evaluator:
                     obs, reward, terminated, truncated, info = env.step(self._action(model, obs))
                     tally.add(reward, info)
                     done = terminated or truncated
-                rows[episode] = tally.row(episode, phase, timestep)
+                rows[episode] = tally.row(episode, phase, timestep, self.noise)
         return rows
 
     def _play_batched(
@@ -341,7 +360,7 @@ class Evaluator:
             for lane, action in zip(active, actions([lane.obs for lane in active]), strict=True):
                 if lane.step(action):
                     assert lane.episode is not None and lane.tally is not None
-                    rows[lane.episode] = lane.tally.row(lane.episode, phase, timestep)
+                    rows[lane.episode] = lane.tally.row(lane.episode, phase, timestep, self.noise)
                     if not lane.start_next(self.components):
                         continue
                 still.append(lane)
@@ -363,16 +382,50 @@ class Evaluator:
         return raw.cpu().numpy().reshape(space.shape)
 
 
+def evaluate_under_noise(
+    configs: Sequence[RunConfig],
+    model: BaseAlgorithm,
+    settings: Sequence[NoiseConfig],
+    episodes: int,
+    raw_actions: bool = False,
+    without_rta: bool = True,
+) -> tuple[list[list[EpisodeRow]], float]:
+    """The final evaluation of runs sharing one policy repeated under each noise setting.
+
+    Args:
+        configs: the runs (see `Evaluator.for_runs`).
+        model: their policy.
+        settings: the noise settings, in order.
+        episodes: episodes per mode and setting (the seeds of the nominal evaluation).
+        raw_actions: see `Evaluator`.
+        without_rta: also play the episodes without the RTA.
+
+    Returns:
+        Per run, its rows (setting after setting), and the evaluations' wall time (s).
+    """
+    per_run: list[list[EpisodeRow]] = [[] for _ in configs]
+    seconds = 0.0
+    for setting in settings:
+        evaluator = Evaluator.for_runs(configs, raw_actions=raw_actions, noise=setting)
+        found = evaluator.evaluate(model, "final", model.num_timesteps, episodes, without_rta)
+        for stored, rows in zip(per_run, found, strict=True):
+            stored.extend(rows)
+        seconds += evaluator.seconds
+    return per_run, seconds
+
+
 class _RTAEnvs:
     """Builds a run's env under its RTA: a new filter each time, unless it is memoryless (one
-    instance then serves every env; building a docking filter costs tens of milliseconds)."""
+    instance then serves every env; building a docking filter costs tens of milliseconds).
+    The filter wraps `plant`'s envs when given (see `make_rta_env`)."""
 
-    def __init__(self, config: RunConfig) -> None:
+    def __init__(self, config: RunConfig, plant: EnvFactory | None = None) -> None:
         self.config = config
+        self.plant = plant
         self.shared: RTAFilter | None = None
 
     def __call__(self) -> gym.Env[Any, Any]:
-        env = make_rta_env(self.config, self.shared)
+        env = make_rta_env(self.config, self.shared, self.plant)
         assert isinstance(env, RTAWrapper)  # only built for runs with an RTA
         if memoryless(env.rta):
             self.shared = env.rta

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
 
-from rta_ablation.envs.interface import RewardTerm, as_safe_env
+from rta_ablation.envs.interface import InvalidParameterError, RewardTerm, as_safe_env
+from rta_ablation.envs.noise import NoisyEnv, noise_stds, perturbation
 from rta_ablation.envs.registration import UnknownEnvError, env_name, make_env
 from rta_ablation.rta import (
     RTAConfigError,
@@ -16,7 +18,12 @@ from rta_ablation.rta import (
     check_filter,
     make,
 )
-from rta_ablation.training.config import RunConfig, TrainingConfigError
+from rta_ablation.training.config import (
+    NoiseConfig,
+    RunConfig,
+    TrainingConfigError,
+    check_noise_names,
+)
 from rta_ablation.training.configurations import get_configuration
 from rta_ablation.user_code import IMPORTS_HINT, REFERENCE_FORM
 
@@ -66,19 +73,75 @@ def make_plain_env(config: RunConfig) -> gym.Env[Any, Any]:
     return make_env(config.env, **config.env_overrides)
 
 
-def make_rta_env(config: RunConfig, rta: RTAFilter | None = None) -> gym.Env[Any, Any] | None:
+EnvFactory = Callable[[], gym.Env[Any, Any]]
+"""Builds one more instance of an env."""
+
+
+def noisy_plant(config: RunConfig, noise: NoiseConfig) -> EnvFactory:
+    """A factory of the run's env under the noise setting `noise`: its plant parameters
+    perturbed, its observations and executed actions noisy (`envs.noise.NoisyEnv`).
+
+    Raises:
+        InvalidParameterError: a setting that does not fit the env (a parameter it does not
+            declare, a list of standard deviations of the wrong length), naming the valid
+            values.
+    """
+    nominal = make_plain_env(config)
+    params = getattr(nominal.unwrapped, "params", None)
+    overrides = dict(config.env_overrides)
+    if noise.params:
+        if params is None:
+            raise InvalidParameterError(
+                f"env {config.env!r} has no parameter dataclass `params` to perturb"
+            )
+        overrides.update(perturbation(params, noise.params))
+    obs_std = noise_stds("obs_std", noise.obs_std, nominal.observation_space.shape)
+    action_std = noise_stds("action_std", noise.action_std, nominal.action_space.shape)
+
+    def build() -> gym.Env[Any, Any]:
+        return NoisyEnv(make_env(config.env, **overrides), obs_std, action_std, noise.seed)
+
+    return build
+
+
+def check_noise(config: RunConfig, settings: Sequence[NoiseConfig], where: str) -> None:
+    """Raise TrainingConfigError for a noise setting that does not fit the run's env (each
+    setting's plant is built once).
+
+    Args:
+        config: the resolved run (its `env_overrides` complete).
+        settings: the noise settings.
+        where: what holds them, for the message (e.g. "evaluation.noise").
+    """
+    check_noise_names(settings, where)
+    for i, setting in enumerate(settings):
+        try:
+            noisy_plant(config, setting)()
+        except InvalidParameterError as exc:
+            raise TrainingConfigError(
+                f"{where}[{i}] ({setting.name}) on env {config.env!r}: {exc}"
+            ) from None
+
+
+def make_rta_env(
+    config: RunConfig, rta: RTAFilter | None = None, plant: EnvFactory | None = None
+) -> gym.Env[Any, Any] | None:
     """The run's env under its enabled RTA wrapper; None for a run without RTA.
 
     Args:
         config: the run.
         rta: the filter to wrap the env with, one built for this run (a `memoryless` filter
             can serve several env instances); None builds a new one.
+        plant: builds the env the filter wraps (e.g. `noisy_plant`); None is the run's own
+            env. A new filter is always built from the run's nominal env, so under a
+            perturbed plant it keeps the nominal model.
     """
     if config.rta == NO_RTA:
         return None
-    env = make_plain_env(config)
+    env = make_plain_env(config) if plant is None else plant()
     if rta is None:
-        rta = make(config.rta, env, profile=config.rta_profile, **config.rta_params)
+        model = env if plant is None else make_plain_env(config)
+        rta = make(config.rta, model, profile=config.rta_profile, **config.rta_params)
     return RTAWrapper(env, rta)
 
 

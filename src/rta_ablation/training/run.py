@@ -34,7 +34,11 @@ from rta_ablation.envs.registration import make_env
 from rta_ablation.envs.variants import variant_overrides
 from rta_ablation.rows import (
     EPISODE_COLUMNS,
+    FACTOR_PREFIX,
     FINAL_EVAL_FILE,
+    NOISE_COLUMNS,
+    NOISE_EVAL_FILE,
+    NOMINAL_VALUES,
     PROVENANCE_FILE,
     TRAIN_EVAL_FILE,
     EpisodeRow,
@@ -43,6 +47,7 @@ from rta_ablation.rta import RTAConfigError
 from rta_ablation.rta import make as make_filter
 from rta_ablation.training.algorithms import build_model, check_algo, load_model
 from rta_ablation.training.config import (
+    NoiseConfig,
     RunConfig,
     TrainingConfigError,
     apply_overrides,
@@ -55,10 +60,11 @@ from rta_ablation.training.configurations import (
     learning_components,
     resolve_punished,
 )
-from rta_ablation.training.evaluation import Evaluator, PeriodicEvaluation
+from rta_ablation.training.evaluation import Evaluator, PeriodicEvaluation, evaluate_under_noise
 from rta_ablation.training.factory import (
     NO_RTA,
     check_env_name,
+    check_noise,
     check_rta,
     make_train_env,
     reward_terms,
@@ -266,7 +272,9 @@ def _complete(config: RunConfig) -> RunConfig:
     params = getattr(env.unwrapped, "params", None)
     if dataclasses.is_dataclass(params) and not isinstance(params, type):
         env_overrides = to_dict(params)
-    return dataclasses.replace(config, punished=punished, env_overrides=env_overrides)
+    config = dataclasses.replace(config, punished=punished, env_overrides=env_overrides)
+    check_noise(config, config.evaluation.noise, "evaluation.noise")
+    return config
 
 
 @dataclass
@@ -451,6 +459,9 @@ def _train_into(
     model.learn(first.total_timesteps, callback=CallbackList([learner.rewriter, periodic]))
     train_s = time.perf_counter() - t0 - evaluator.seconds
     final = evaluator.evaluate(model, "final", model.num_timesteps, first.evaluation.final_episodes)
+    noisy, noise_s = evaluate_under_noise(
+        configs, model, first.evaluation.noise, first.evaluation.final_episodes
+    )
     model.logger.close()
     wall_s = time.perf_counter() - t0
     provenance = Provenance(
@@ -463,7 +474,7 @@ def _train_into(
         finished=datetime.now(timezone.utc).isoformat(),
         wall_time_s=wall_s,
         train_time_s=train_s,
-        eval_time_s=evaluator.seconds,
+        eval_time_s=evaluator.seconds + noise_s,
         timesteps=model.num_timesteps,
         steps_per_s=model.num_timesteps / max(train_s, 1e-9),
         torch_threads=first.torch_threads,
@@ -472,8 +483,8 @@ def _train_into(
         env_id=_env_id(learner.train_env),
     )
     results = []
-    for config, tmp, train_rows, final_rows in zip(
-        configs, tmps, periodic.rows, final, strict=True
+    for config, tmp, train_rows, final_rows, noise_rows in zip(
+        configs, tmps, periodic.rows, final, noisy, strict=True
     ):
         dump_yaml(config, tmp / CONFIG_FILE)
         model.save(tmp / MODEL_FILE)
@@ -481,6 +492,8 @@ def _train_into(
             shutil.copytree(tb_dir, tmp / TENSORBOARD_DIR)
         write_rows(tmp / TRAIN_EVAL_FILE, train_rows, evaluator.components)
         write_rows(tmp / FINAL_EVAL_FILE, final_rows, evaluator.components)
+        if first.evaluation.noise:
+            write_rows(tmp / NOISE_EVAL_FILE, noise_rows, evaluator.components)
         (tmp / PROVENANCE_FILE).write_text(
             json.dumps(dataclasses.asdict(provenance), indent=2) + "\n", encoding="utf-8"
         )
@@ -511,6 +524,7 @@ def evaluate_run(
     raw_actions: bool = False,
     without_rta: bool = True,
     batched: bool | None = None,
+    noise: Sequence[NoiseConfig] = (),
 ) -> list[EpisodeRow]:
     """Re-run the final evaluation of the model saved in `run_dir` (nothing is written).
 
@@ -521,6 +535,12 @@ def evaluate_run(
         without_rta: also run the episodes without the RTA.
         batched: play the episodes side by side (see `Evaluator`); None means the run's
             `evaluation.batched`. The rows are the same either way.
+        noise: noise settings to evaluate under instead of the nominal evaluation: the
+            rows of each setting in turn, on the nominal evaluation's seeds.
+
+    Raises:
+        TrainingConfigError: not a finished run folder, or a noise setting that does not
+            fit the run's env.
     """
     run_dir = Path(run_dir)
     if not (run_dir / MODEL_FILE).is_file():
@@ -529,24 +549,44 @@ def evaluate_run(
     if batched is not None:
         config = apply_overrides(config, {"evaluation.batched": batched})
     torch.set_num_threads(config.torch_threads)
-    evaluator = Evaluator.for_runs([config], raw_actions=raw_actions)
+    if noise:
+        check_noise(config, noise, "noise")
     model = load_model(config, run_dir / MODEL_FILE)
     count = config.evaluation.final_episodes if episodes is None else episodes
+    if noise:
+        rows, _ = evaluate_under_noise(
+            [config], model, noise, count, raw_actions=raw_actions, without_rta=without_rta
+        )
+        return rows[0]
+    evaluator = Evaluator.for_runs([config], raw_actions=raw_actions)
     return evaluator.evaluate(model, "final", model.num_timesteps, count, without_rta)[0]
 
 
-def row_columns(components: Sequence[str]) -> list[str]:
-    """CSV columns of an episode table with these reward components."""
-    return [*EPISODE_COLUMNS, *(f"return_{name}" for name in components)]
+def row_columns(components: Sequence[str], factors: Sequence[str] | None = None) -> list[str]:
+    """CSV columns of an episode table with these reward components; with the noise
+    columns and these perturbed parameters' factor columns when `factors` is given."""
+    noise = [] if factors is None else [*NOISE_COLUMNS, *(FACTOR_PREFIX + f for f in factors)]
+    return [*EPISODE_COLUMNS, *noise, *(f"return_{name}" for name in components)]
 
 
 def rows_to_csv(rows: Sequence[EpisodeRow], components: Sequence[str]) -> str:
-    """CSV text of episode rows (floats written exactly, as `repr`)."""
+    """CSV text of episode rows (floats written exactly, as `repr`).
+
+    Rows evaluated under noise add the noise columns (a nominal row among them gets the
+    nominal values, a parameter a setting leaves alone the factor 1)."""
+    levels = [r.noise for r in rows if r.noise is not None]
+    factors = sorted({name for level in levels for name in level.factors}) if levels else None
+    nominal = {**NOMINAL_VALUES, **{FACTOR_PREFIX + f: 1.0 for f in factors or ()}}
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=row_columns(components), lineterminator="\n")
+    writer = csv.DictWriter(
+        buffer, fieldnames=row_columns(components, factors), lineterminator="\n"
+    )
     writer.writeheader()
     for row in rows:
-        writer.writerow(row.to_dict())
+        data = row.to_dict()
+        if factors is not None:
+            data = {**nominal, **data}
+        writer.writerow(data)
     return buffer.getvalue()
 
 

@@ -7,7 +7,7 @@ preset: sb3
 rta_profile: paper
 overrides:
   total_timesteps: 2000
-  evaluation.every: 1000
+  evaluation.every: 250
   evaluation.episodes: 5
   evaluation.final_episodes: 10
 seeds: [1630, 2241]

@@ -45,6 +45,11 @@ def own_barriers_and_env_kept(r: StressResult, horizon: int) -> bool:
     return r.barrier_violations == 0 and r.violations == 0
 
 
+def env_kept_own_barriers_to_rounding(r: StressResult, horizon: int) -> bool:
+    # An ASIF meets its rows to the solver's 1e-12; its barriers sit 1e-6 inside the env's.
+    return r.violations == 0 and r.infeasible == 0 and r.barrier_worst >= -1e-12
+
+
 def second_order_only(r: StressResult, horizon: int) -> bool:
     return math.isnan(r.second_order_excess) or r.second_order_excess <= 1e-9
 
@@ -123,14 +128,32 @@ def cases() -> list[Case]:
                 check=second_order_only,
             ),
         ]
-    out.append(
+    out += [
         Case(
             "pendulum",
             "implicit_simplex",
             statement="violations only after the window",
             check=after_window_only,
-        )
-    )
+        ),
+        # C_eta (the explicit simplex's barriers) is invariant under its backup.
+        Case(
+            "pendulum",
+            "explicit_simplex",
+            statement="own barriers and env kept",
+            check=own_barriers_and_env_kept,
+        ),
+        # Cheng et al.'s rows are feasible from every state of C_eta; the implicit ASIF's
+        # condition is recursively feasible.
+        *(
+            Case(
+                "pendulum",
+                name,
+                statement="zero violations, own barriers to 1e-12",
+                check=env_kept_own_barriers_to_rounding,
+            )
+            for name in ("explicit_asif", "implicit_asif")
+        ),
+    ]
     return out
 
 

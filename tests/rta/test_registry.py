@@ -41,9 +41,20 @@ def test_unknown_profile_lists_the_valid_ones() -> None:
         rta.make("explicit_asif", "docking2d", profile="mine")
 
 
-def test_pendulum_has_only_the_implicit_simplex() -> None:
-    with pytest.raises(rta.RTAConfigError, match=r"valid: \['implicit_simplex'\]"):
-        rta.make("explicit_asif", "pendulum")
+@pytest.mark.parametrize("profile", rta.PROFILES)
+@pytest.mark.parametrize("name", rta.FILTER_NAMES)
+def test_every_pendulum_filter_builds(profile, name) -> None:
+    f = rta.make(name, "pendulum", profile=profile)
+    assert isinstance(f, rta.RTAFilter) and f.name == name
+
+
+def test_a_docking_parameter_on_the_pendulum_is_named_with_the_valid_ones() -> None:
+    with pytest.raises(
+        rta.RTAConfigError,
+        match=r"unknown parameter\(s\) \['lqr_q'\] for filter 'explicit_asif'; valid: "
+        r"\['barrier', 'damping', 'eta', 'gain', 'on_infeasible'\]",
+    ):
+        rta.make("explicit_asif", "pendulum", lqr_q=0.1)
 
 
 def test_bad_on_infeasible_is_named() -> None:

@@ -179,11 +179,14 @@ def test_bad_input_fails_before_training_listing_the_choices(
     assert not tmp_path.exists() or list(tmp_path.iterdir()) == []
 
 
-def test_filter_not_defined_for_the_env_fails_before_training(tmp_path: Path) -> None:
-    with pytest.raises(TrainingConfigError, match=r"valid: \['implicit_simplex'\]"):
-        resolve_config(_spec(tmp_path, env="pendulum", rta="explicit_asif", overrides={}))
-    with pytest.raises(TrainingConfigError, match=r"valid: \['implicit_simplex'\]"):
-        train(_spec(tmp_path, env="pendulum", rta="explicit_asif", overrides={}))
+def test_filter_setting_not_defined_for_the_env_fails_before_training(tmp_path: Path) -> None:
+    # The pendulum has all four filters; its explicit ASIF has no backup window.
+    bad = {"rta_params": {"horizon": 5}}
+    match = r"unknown parameter\(s\) \['horizon'\] for filter 'explicit_asif'; valid: \['barrier'"
+    with pytest.raises(TrainingConfigError, match=match):
+        resolve_config(_spec(tmp_path, env="pendulum", rta="explicit_asif", overrides=bad))
+    with pytest.raises(TrainingConfigError, match=match):
+        train(_spec(tmp_path, env="pendulum", rta="explicit_asif", overrides=bad))
     assert not tmp_path.exists() or list(tmp_path.iterdir()) == []
 
 

@@ -118,6 +118,26 @@ class PendulumDynamics:
         theta, omega = self.step_scalar(float(state[0]), float(state[1]), float(action[0]))
         return np.array([theta, omega])
 
+    def jacobians(self, state: FloatArray, action: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """∂step/∂s (2 × 2) and ∂step/∂u (2 × 1) at (`state`, `action`).
+
+        A clip that is active (|u| above the torque bound, |ω'| above the speed bound) has
+        derivative 0; at the torque bound itself the derivative from inside the bounds is
+        used. The wrap of θ is ignored (derivative 1).
+        """
+        p = self.params
+        theta, omega, u = float(state[0]), float(state[1]), float(action[0])
+        d_u = self._k_u * p.dt if abs(u) <= p.max_torque else 0.0
+        u_c = min(max(u, -p.max_torque), p.max_torque)
+        omega_next = omega + (self._k_grav * math.sin(theta + math.pi) + self._k_u * u_c) * p.dt
+        if abs(omega_next) > p.max_speed:
+            d_theta, d_omega, d_u = 0.0, 0.0, 0.0
+        else:
+            d_theta, d_omega = self._k_grav * math.cos(theta + math.pi) * p.dt, 1.0
+        a = np.array([[1.0 + p.dt * d_theta, p.dt * d_omega], [d_theta, d_omega]])
+        b = np.array([[p.dt * d_u], [d_u]])
+        return a, b
+
 
 class PendulumEnv(gym.Env[np.ndarray, np.ndarray]):
     """## Inverted pendulum with a safety constraint

@@ -1,17 +1,21 @@
 """Run time assurance filters (simplex and ASIF, explicit and implicit) and their wrapper."""
 
+from rta_ablation.rta.angle_cbf import AngleBarrier, Certificate
 from rta_ablation.rta.asif import (
     INTERVENTION_TOLERANCE,
     BoxQP,
     CapScreen,
+    DiscreteImplicitASIF,
     ExplicitASIF,
     ImplicitASIF,
     box_halfspace_projection,
+    interval_projection,
 )
 from rta_ablation.rta.backup import AngleFeedback, StopLQR
 from rta_ablation.rta.barriers import (
     Barrier,
     BarrierSet,
+    HalfSpace,
     Polynomial,
     SmoothSpeedLimit,
 )
@@ -26,11 +30,19 @@ from rta_ablation.rta.designs import (
     FILTER_NAMES,
     PROFILES,
     DockingProfile,
+    PendulumDesign,
     docking_profile,
+    pendulum_design,
     register_design,
 )
 from rta_ablation.rta.registry import available_filters, check_filter, make, register
-from rta_ablation.rta.simplex import BoxSet, ExplicitSimplex, ImplicitSimplex, LinearClosedLoop
+from rta_ablation.rta.simplex import (
+    BoxSet,
+    ExplicitSimplex,
+    ImplicitSimplex,
+    LinearClosedLoop,
+    NonlinearClosedLoop,
+)
 from rta_ablation.rta.wrapper import RTAWrapper
 
 __all__ = [
@@ -38,18 +50,24 @@ __all__ = [
     "INTERVENTION_TOLERANCE",
     "ON_INFEASIBLE",
     "PROFILES",
+    "AngleBarrier",
     "AngleFeedback",
     "Barrier",
     "BarrierSet",
     "BoxQP",
     "BoxSet",
     "CapScreen",
+    "Certificate",
+    "DiscreteImplicitASIF",
     "DockingProfile",
     "ExplicitASIF",
     "ExplicitSimplex",
+    "HalfSpace",
     "ImplicitASIF",
     "ImplicitSimplex",
     "LinearClosedLoop",
+    "NonlinearClosedLoop",
+    "PendulumDesign",
     "Polynomial",
     "RTAConfigError",
     "RTAFilter",
@@ -61,8 +79,10 @@ __all__ = [
     "box_halfspace_projection",
     "check_filter",
     "docking_profile",
+    "interval_projection",
     "make",
     "memoryless",
+    "pendulum_design",
     "register",
     "register_design",
 ]

@@ -19,7 +19,12 @@ from rta_ablation.rta.base import (
     RTAResult,
     check_inputs,
 )
-from rta_ablation.rta.simplex import Controller, LinearClosedLoop
+from rta_ablation.rta.simplex import (
+    Controller,
+    LinearClosedLoop,
+    LinearisableDynamics,
+    NonlinearClosedLoop,
+)
 
 BARRIER_MODES = ("continuous", "discrete")
 BarrierMode = Literal["continuous", "discrete"]
@@ -102,6 +107,29 @@ def box_halfspace_projection(
     if prev_phi >= b - _PROJECTION_SLACK:
         return u
     return None
+
+
+def interval_projection(
+    u_desired: float, g: list[float], b: list[float], low: float, high: float
+) -> float | None:
+    """argmin |u − u_d| over low ≤ u ≤ high and g_j·u ≥ b_j for a scalar u, exactly; None
+    when that set is empty.
+
+    In one dimension every row bounds u from one side (g_j > 0: u ≥ b_j/g_j; g_j < 0:
+    u ≤ b_j/g_j; g_j = 0: it holds for every u or none), so the feasible set is an interval
+    and the solution is u_d clipped to it.
+    """
+    lo, hi = low, high
+    for gj, bj in zip(g, b, strict=True):
+        if gj > 0.0:
+            lo = max(lo, bj / gj)
+        elif gj < 0.0:
+            hi = min(hi, bj / gj)
+        elif bj > _PROJECTION_SLACK:
+            return None
+    if lo > hi:
+        return None
+    return min(max(u_desired, lo), hi)
 
 
 class BoxQP:
@@ -342,6 +370,10 @@ class _ASIFBase:
         """Violated rows tried one at a time (with the box) before OSQP."""
         self._low_list: list[float] = self.low.tolist()
         self._high_list: list[float] = self.high.tolist()
+        self._scalar = model.action_dim == 1
+        """One action component: every QP is an interval, solved exactly without OSQP."""
+        self.refinements = 8
+        """Re-linearisations of a discrete barrier condition before it counts as failed."""
 
     def reset(self) -> None:
         """Keeps the QP's warm start (see `memoryless`)."""
@@ -361,6 +393,51 @@ class _ASIFBase:
         """Improve a QP solution (identity here; the discrete barrier re-linearises)."""
         return u, status
 
+    def discrete_condition(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(values, targets) of an exact discrete condition values ≥ targets at action `u`
+        (filters with a discrete barrier condition)."""
+        raise NotImplementedError
+
+    def discrete_rows(
+        self, state: FloatArray, u: FloatArray
+    ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
+        """The discrete condition linearised in the action at `u`: rows G, b, names with
+        G u − b equal to values − targets at `u`."""
+        raise NotImplementedError
+
+    def _solve_rows(
+        self, u_desired: FloatArray, g: FloatArray, b: FloatArray
+    ) -> tuple[FloatArray | None, str]:
+        """The QP for rows G u ≥ b: exactly on an interval for a scalar action, else OSQP."""
+        if not self._scalar:
+            return self.qp.solve(u_desired, g, b)
+        u = interval_projection(
+            float(u_desired[0]), g[:, 0].tolist(), b.tolist(), self._low_list[0], self._high_list[0]
+        )
+        if u is None:
+            return None, "primal infeasible"
+        return np.array([u]), "projected"
+
+    def _refine_discrete(
+        self, state: FloatArray, u_desired: FloatArray, u: FloatArray, status: str
+    ) -> tuple[FloatArray | None, str]:
+        """Re-solve the rows linearised at the last solution (at most `refinements` times)
+        until the exact discrete condition holds; None when it never does."""
+        for _ in range(self.refinements):
+            values, target = self.discrete_condition(state, u)
+            if np.all(values >= target - 1e-12):
+                return u, status
+            g, b, _ = self.discrete_rows(state, u)
+            # Tighten by the current shortfall so the iteration approaches from inside.
+            solved, status = self._solve_rows(u_desired, g, b + np.maximum(target - values, 0.0))
+            if solved is None:
+                return None, status
+            u = solved
+        values, target = self.discrete_condition(state, u)
+        if np.all(values >= target - 1e-12):
+            return u, status
+        return None, "discrete barrier not met after refinement"
+
     def fast_filter(
         self, state: FloatArray, u_desired: FloatArray, u_clipped: FloatArray
     ) -> RTAResult | None:
@@ -368,9 +445,15 @@ class _ASIFBase:
         return None
 
     def _fallback(
-        self, state: FloatArray, u_clipped: FloatArray, active: tuple[str, ...], status: str
+        self,
+        state: FloatArray,
+        u_clipped: FloatArray,
+        active: tuple[str, ...],
+        status: str,
+        u_desired: FloatArray | None = None,
     ) -> RTAResult:
-        """The counted `on_infeasible` answer when the QP has no solution."""
+        """The counted `on_infeasible` answer when the QP has no solution (`u_desired` is
+        for filters that try again first)."""
         self.infeasible_count += 1
         if self.on_infeasible == "backup":
             return RTAResult(
@@ -423,7 +506,7 @@ class _ASIFBase:
         if u is not None:
             u, status = self.refine(s, u_d, u, status)
         if u is None:
-            return self._fallback(s, u_c, active, status)
+            return self._fallback(s, u_c, active, status, u_d)
         return self._outcome(u, u_d, active, status)
 
     def _float_path(
@@ -447,6 +530,12 @@ class _ASIFBase:
         else:
             active = tuple(sorted({names[j] for j, v in enumerate(slacks) if v < -_ROW_SLACK}))
         ud = u_d.tolist()
+        if self._scalar:
+            g_col = [row[0] for row in g_rows]
+            u1 = interval_projection(ud[0], g_col, b_vals, self._low_list[0], self._high_list[0])
+            if u1 is None:
+                return self._fallback(s, u_c, active, "primal infeasible", u_d)
+            return self._projected(s, u_d, u_c, [u1], ud, active)
         # The QP with one violated row and the box is a relaxation of the full QP: its
         # exact solution is the full solution when it meets every other row, and no action
         # is feasible when the relaxation has none.
@@ -454,7 +543,7 @@ class _ASIFBase:
         for _, j in violated[: self.relaxation_tries]:
             u = box_halfspace_projection(ud, g_rows[j], b_vals[j], self._low_list, self._high_list)
             if u is None:
-                return self._fallback(s, u_c, active, "primal infeasible")
+                return self._fallback(s, u_c, active, "primal infeasible", u_d)
             if len(g_rows) == 1 or min(_float_slacks(g_rows, b_vals, u)) >= -_PROJECTION_SLACK:
                 return self._projected(s, u_d, u_c, u, ud, active)
         return self._solve(s, u_d, u_c, np.array(g_rows), np.array(b_vals), active)
@@ -473,7 +562,7 @@ class _ASIFBase:
         if self.refines:
             refined, status = self.refine(s, u_d, np.array(u), "projected")
             if refined is None:
-                return self._fallback(s, u_c, active, status)
+                return self._fallback(s, u_c, active, status, u_d)
             return self._outcome(refined, u_d, active, status)
         change2 = 0.0
         for a, c in zip(u, ud, strict=True):
@@ -496,6 +585,8 @@ class ExplicitASIF(_ASIFBase):
     again linearised at its own solution (at most `refinements` times) until the exact
     discrete condition holds, so the discrete plant stays in h ≥ 0.
     `negative_rule(h, alpha_h)` replaces α(h) where h < 0 (the act3 profile: 10·α − 0.01).
+    `a_c` and `b_c` (the continuous linear model) are needed by the continuous barrier only;
+    a nonlinear plant passes None with `barrier="discrete"`.
 
     For the docking layout with the continuous barrier, the rows are built on plain floats;
     where `cap_screen` proves the velocity caps cannot bind, only the speed-limit row is
@@ -507,8 +598,8 @@ class ExplicitASIF(_ASIFBase):
     def __init__(
         self,
         model: Dynamics,
-        a_c: FloatArray,
-        b_c: FloatArray,
+        a_c: FloatArray | None,
+        b_c: FloatArray | None,
         b_d: FloatArray,
         backup: Controller,
         barriers: BarrierSet,
@@ -519,17 +610,24 @@ class ExplicitASIF(_ASIFBase):
     ) -> None:
         if barrier not in BARRIER_MODES:
             raise RTAConfigError(f"barrier must be one of {BARRIER_MODES}, got {barrier!r}")
+        if barrier == "continuous" and (a_c is None or b_c is None):
+            raise RTAConfigError(
+                "the continuous barrier needs the continuous model a_c, b_c; use "
+                "barrier='discrete' for a plant without one"
+            )
         super().__init__(model, backup, barriers, len(barriers), on_infeasible)
         self.a_c, self.b_c, self.b_d = a_c, b_c, b_d
         self.barrier_mode = barrier
         self.refines = barrier == "discrete"
         self.negative_rule = negative_rule
         # Nonzeros of each row of B_c: a thrust moves only the velocity components.
-        self._bc_nonzero: list[list[tuple[int, float]]] = [
-            [(j, float(v)) for j, v in enumerate(row) if v != 0.0] for row in b_c
-        ]
+        self._bc_nonzero: list[list[tuple[int, float]]] = (
+            [[(j, float(v)) for j, v in enumerate(row) if v != 0.0] for row in b_c]
+            if b_c is not None
+            else []
+        )
         self.refinements = refinements
-        if barrier == "continuous":
+        if a_c is not None and b_c is not None and barrier == "continuous":
             eye = np.eye(a_c.shape[0])[None]
             bound = np.maximum(np.abs(self.low), np.abs(self.high))
             self.cap_screen = _cap_screen(barriers, eye, eye, a_c, b_c, bound)
@@ -543,8 +641,10 @@ class ExplicitASIF(_ASIFBase):
         # The float rows: a speed limit followed by velocity caps only (the docking layout).
         self._caps: list[tuple[int, float, float, float]] | None = None
         rest = barriers.barriers[1:]
-        if isinstance(first.h, SmoothSpeedLimit) and all(
-            isinstance(b.h, VelocityCap) for b in rest
+        if (
+            b_c is not None
+            and isinstance(first.h, SmoothSpeedLimit)
+            and all(isinstance(b.h, VelocityCap) for b in rest)
         ):
             self._caps = [
                 (b.h.index, b.h.v_max**2, b.alpha.linear, b.alpha.cubic)
@@ -574,6 +674,7 @@ class ExplicitASIF(_ASIFBase):
             return None
         x = state.tolist()
         screened = self.cap_screen is not None and self.cap_screen.clear(x)
+        assert self.a_c is not None  # the float rows exist for the continuous barrier only
         if screened:
             g_row, b_val = self._speed_row(x, (self.a_c @ state).tolist())
             slack = -b_val
@@ -628,30 +729,21 @@ class ExplicitASIF(_ASIFBase):
     ) -> tuple[FloatArray | None, str]:
         if self.barrier_mode != "discrete":
             return u, status
-        target = self._discrete_target(state)
-        for _ in range(self.refinements):
-            h_next = self.barriers.values(self.model.step(state, u)[None, :])[:, 0]
-            if np.all(h_next >= target - 1e-12):
-                return u, status
-            g, b, _ = self._discrete_rows(state, u)
-            # Tighten by the current shortfall so the iteration approaches from inside.
-            solved, status = self.qp.solve(u_desired, g, b + np.maximum(target - h_next, 0.0))
-            if solved is None:
-                return None, status
-            u = solved
+        return self._refine_discrete(state, u_desired, u, status)
+
+    def discrete_condition(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         h_next = self.barriers.values(self.model.step(state, u)[None, :])[:, 0]
-        if np.all(h_next >= target - 1e-12):
-            return u, status
-        return None, "discrete barrier not met after refinement"
+        return h_next, self._discrete_target(state)
 
     def rows(
         self, state: FloatArray, u: FloatArray
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         if self.barrier_mode == "discrete":
-            return self._discrete_rows(state, u)
+            return self.discrete_rows(state, u)
         if self._caps is not None:
             g_rows, b_vals = self._float_rows(state, state.tolist())
             return np.array(g_rows), np.array(b_vals), self.barriers.names
+        assert self.a_c is not None and self.b_c is not None  # checked at construction
         h, grad = self.barriers.evaluate_at(state)  # (c,), (c, n)
         alpha = self.barriers.alphas(h[:, None])[:, 0]
         if self.negative_rule is not None:
@@ -666,7 +758,7 @@ class ExplicitASIF(_ASIFBase):
         """The continuous rows (G, b) of the speed limit and the velocity caps as lists, on
         plain floats (a few dozen multiplications: cheaper than the NumPy calls they
         replace); `x` is `state` as a list. A cap h = v_max² − v_i² has ∇h = −2v_i e_i."""
-        assert self._caps is not None
+        assert self._caps is not None and self.a_c is not None
         drift = (self.a_c @ state).tolist()
         g_row, b_val = self._speed_row(x, drift)
         g_rows, b_vals = [g_row], [b_val]
@@ -684,7 +776,7 @@ class ExplicitASIF(_ASIFBase):
             b_vals.append(-alpha + 2.0 * v * drift[i])
         return g_rows, b_vals
 
-    def _discrete_rows(
+    def discrete_rows(
         self, state: FloatArray, u: FloatArray
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         nxt = self.model.step(state, u)[None, :]
@@ -910,3 +1002,117 @@ def _trajectory_kernel(
     return TrajectoryRowKernel(
         closed_loop, sk_b, a_c, first.h, first.alpha, caps, [b.alpha for b in rest]
     )
+
+
+class DiscreteImplicitASIF(_ASIFBase):
+    """ASIF on the implicit safe set of a discrete-time (possibly nonlinear) plant.
+
+    The action must reach a state from which the backup recovers: with φ_0 = step(s, u) and
+    φ_{k+1} = step(φ_k, u_b(φ_k)) for k < horizon, every admissible barrier must hold at
+    every φ_k, and every `terminal` barrier (a set the backup keeps invariant) at φ_horizon.
+    These values are nonlinear in u; the rows are their linearisation at the clipped desired
+    action, h(φ_k) + ∇h(φ_k)·S_k·B·(u − ū) ≥ 0 with B = ∂step/∂u at (s, ū) and S_k the
+    closed loop's sensitivities, and a QP solution is re-linearised at itself (at most
+    `refinements` times) until the exact condition holds; otherwise the QP counts as
+    infeasible and `on_infeasible` decides.
+
+    With the backup fallback the condition is recursively feasible: if the action taken at
+    the previous step met it, the backup action meets it now (its trajectory is the previous
+    one shifted by a step, ending inside the terminal set, which the backup keeps). So a QP
+    found infeasible when linearised at the desired action is linearised again at the backup
+    action (and refined from its solution); when even that fails, the backup action itself
+    is returned, as it meets the exact condition. Only when the backup action does not meet
+    it (a start outside the implicit safe set) does `on_infeasible` apply.
+    """
+
+    name = "implicit_asif"
+
+    def __init__(
+        self,
+        model: LinearisableDynamics,
+        closed_loop: NonlinearClosedLoop,
+        backup: Controller,
+        barriers: BarrierSet,
+        terminal: BarrierSet | None = None,
+        on_infeasible: OnInfeasible = "backup",
+    ) -> None:
+        points = closed_loop.steps + 1
+        n_terminal = len(terminal) if terminal is not None else 0
+        super().__init__(
+            model, backup, barriers, len(barriers) * points + n_terminal, on_infeasible
+        )
+        self.closed_loop, self.terminal = closed_loop, terminal
+        self.horizon = closed_loop.steps
+        self.refines = True
+        self._jacobians = model.jacobians
+        self._names = tuple(name for name in barriers.names for _ in range(points)) + (
+            terminal.names if terminal is not None else ()
+        )
+
+    def discrete_condition(self, state: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
+        traj = self.closed_loop.trajectory(self.model.step(state, u))
+        values = self.barriers.values(traj).ravel()
+        if self.terminal is not None:
+            values = np.concatenate([values, self.terminal.values_at(traj[-1])])
+        return values, np.zeros(values.shape[0])
+
+    def fast_filter(
+        self, state: FloatArray, u_desired: FloatArray, u_clipped: FloatArray
+    ) -> RTAResult | None:
+        """The skip test on the exact condition, without the sensitivities."""
+        values, _ = self.discrete_condition(state, u_clipped)
+        if values.min() >= -_ROW_SLACK:
+            return RTAResult(u_clipped, _changed(u_clipped, u_desired), solver_status="skipped")
+        return None
+
+    def discrete_rows(
+        self, state: FloatArray, u: FloatArray
+    ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
+        _, b_u = self._jacobians(state, u)
+        traj, sens = self.closed_loop.sensitivities(self.model.step(state, u))
+        du = sens @ b_u  # ∂φ_k/∂u: (K, n, m)
+        h, grad = self.barriers.evaluate(traj)  # (c, K), (c, K, n)
+        g = np.einsum("ckn,knm->ckm", grad, du).reshape(-1, self.model.action_dim)
+        values = h.ravel()
+        if self.terminal is not None:
+            h_t, grad_t = self.terminal.evaluate_at(traj[-1])
+            g = np.concatenate([g, grad_t @ du[-1]])
+            values = np.concatenate([values, h_t])
+        return g, g @ u - values, self._names
+
+    def rows(
+        self, state: FloatArray, u: FloatArray
+    ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
+        return self.discrete_rows(state, u)
+
+    def _fallback(
+        self,
+        state: FloatArray,
+        u_clipped: FloatArray,
+        active: tuple[str, ...],
+        status: str,
+        u_desired: FloatArray | None = None,
+    ) -> RTAResult:
+        u_d = u_clipped if u_desired is None else u_desired
+        anchor = self._backup(state)
+        values, target = self.discrete_condition(state, anchor)
+        if not np.all(values >= target - 1e-12):
+            return super()._fallback(state, u_clipped, active, status, u_desired)
+        g, b, _ = self.discrete_rows(state, anchor)
+        solved, status = self._solve_rows(u_d, g, b)
+        if solved is not None:
+            refined, status = self._refine_discrete(state, u_d, solved, status)
+            if refined is not None:
+                return self._outcome(refined, u_d, active, status)
+        return RTAResult(
+            anchor,
+            True,
+            backup_used=True,
+            active_constraints=active,
+            solver_status="backup meets the condition",
+        )
+
+    def refine(
+        self, state: FloatArray, u_desired: FloatArray, u: FloatArray, status: str
+    ) -> tuple[FloatArray | None, str]:
+        return self._refine_discrete(state, u_desired, u, status)

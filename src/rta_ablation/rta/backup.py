@@ -50,18 +50,38 @@ class StopLQR:
 
 @dataclass(frozen=True)
 class AngleFeedback:
-    """u_b = clip(−gain·θ, low, high) for a state whose component `index` is an angle (rad).
+    """u_b = clip(−gain·θ − damping·ω, low, high) for a state holding an angle θ (rad) at
+    `index` and its rate ω (rad/s) at `rate_index`.
 
     Attributes:
-        gain: feedback gain (N·m/rad); the pendulum design uses 32/π.
+        gain: feedback gain (N·m/rad); the pendulum designs use 32/π.
         low, high: torque bounds (N·m).
         index: position of θ in the state.
+        damping: rate feedback (N·m·s/rad); 0 is the paper's undamped backup.
+        rate_index: position of ω in the state.
     """
 
     gain: float
     low: float
     high: float
     index: int = 0
+    damping: float = 0.0
+    rate_index: int = 1
+
+    def unsaturated(self, state: FloatArray) -> float:
+        """−gain·θ − damping·ω before the bounds."""
+        u = -self.gain * float(state[self.index])
+        if self.damping:
+            u -= self.damping * float(state[self.rate_index])
+        return u
 
     def __call__(self, state: FloatArray) -> FloatArray:
-        return np.array([min(max(-self.gain * float(state[self.index]), self.low), self.high)])
+        return np.array([min(max(self.unsaturated(state), self.low), self.high)])
+
+    def jacobian(self, state: FloatArray) -> FloatArray:
+        """∂u_b/∂s (1 × n): the feedback row inside the bounds, zero where saturated."""
+        row = np.zeros((1, state.shape[0]))
+        if self.low <= self.unsaturated(state) <= self.high:
+            row[0, self.index] = -self.gain
+            row[0, self.rate_index] -= self.damping
+        return row

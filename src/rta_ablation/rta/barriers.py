@@ -113,6 +113,47 @@ class SmoothSpeedLimit:
 
 
 @dataclass(frozen=True)
+class HalfSpace:
+    """Affine barrier h(s) = offset + weights·s (a half-space of the state space).
+
+    Attributes:
+        weights: one coefficient per state component (units of h per state unit).
+        offset: the constant term (units of h).
+        name: barrier name.
+    """
+
+    weights: tuple[float, ...]
+    offset: float
+    name: str
+    _w: FloatArray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_w", np.asarray(self.weights, dtype=np.float64))
+
+    def __call__(self, state: FloatArray) -> float:
+        return float(self.offset + self._w @ state)
+
+    def batch(self, states: FloatArray) -> FloatArray:
+        """Values at each row of `states` (k × n)."""
+        return np.asarray(self.offset + states @ self._w)
+
+    def gradient(self, state: FloatArray) -> FloatArray:
+        return self._w.copy()
+
+    def batch_gradient(self, states: FloatArray) -> FloatArray:
+        """Gradients at each row of `states` (k × n): the weights on every row."""
+        return np.asarray(np.broadcast_to(self._w, states.shape).copy())
+
+    def value_gradient(self, state: FloatArray) -> tuple[float, FloatArray]:
+        """Value and gradient at one state."""
+        return self(state), self._w.copy()
+
+    def batch_value_gradient(self, states: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Values (k,) and gradients (k × n) at each row of `states`."""
+        return self.batch(states), self.batch_gradient(states)
+
+
+@dataclass(frozen=True)
 class Barrier:
     """One barrier constraint of a filter: h (a Constraint) with its strengthener α.
 

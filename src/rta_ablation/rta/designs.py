@@ -18,7 +18,8 @@ from rta_ablation.envs.interface import (
     VelocityCap,
 )
 from rta_ablation.envs.pendulum import PendulumDynamics
-from rta_ablation.rta.asif import BARRIER_MODES, ExplicitASIF, ImplicitASIF
+from rta_ablation.rta.angle_cbf import AngleBarrier
+from rta_ablation.rta.asif import BARRIER_MODES, DiscreteImplicitASIF, ExplicitASIF, ImplicitASIF
 from rta_ablation.rta.backup import AngleFeedback, StopLQR
 from rta_ablation.rta.barriers import (
     Barrier,
@@ -33,6 +34,7 @@ from rta_ablation.rta.simplex import (
     ExplicitSimplex,
     ImplicitSimplex,
     LinearClosedLoop,
+    NonlinearClosedLoop,
 )
 
 PROFILES = ("paper", "act3")
@@ -258,35 +260,140 @@ def build_docking_filter(
     raise RTAConfigError(f"unknown docking filter {name!r}; valid: {list(FILTER_NAMES)}")
 
 
+@dataclass(frozen=True)
+class PendulumDesign:
+    """The numbers of the pendulum filters (the same under every profile).
+
+    Attributes:
+        gain: the backup's angle gain (N·m/rad), the paper's 32/π.
+        simplex_horizon: backup steps the implicit simplex simulates (the paper's 100).
+        eta: η of the angle barrier rows h(x') ≥ (1 − η)·h(x) (explicit filters).
+        damping: rate gain (N·m·s/rad) of the backup of the explicit filters and the
+            implicit ASIF, which need a set the backup keeps invariant (docs/rta.md).
+        asif_horizon: backup steps of the implicit ASIF's trajectory.
+        angle_margin: the barriers keep |θ| ≤ theta_limit − angle_margin (rad), so that a
+            row met to the solver's tolerance cannot cross the env's limit by rounding.
+    """
+
+    gain: float = 32.0 / math.pi
+    simplex_horizon: int = 100
+    eta: float = 0.21
+    damping: float = 2.2
+    asif_horizon: int = 20
+    angle_margin: float = 1e-6
+
+
+PENDULUM_PARAMS: dict[str, tuple[str, ...]] = {
+    "implicit_simplex": ("horizon", "gain"),
+    "explicit_simplex": ("eta", "gain", "damping"),
+    "explicit_asif": ("eta", "gain", "damping", "on_infeasible", "barrier"),
+    "implicit_asif": ("horizon", "eta", "gain", "damping", "on_infeasible"),
+}
+"""The parameters each pendulum filter takes."""
+
+
+def pendulum_design(profile: str) -> PendulumDesign:
+    """The pendulum design numbers of `profile` (both profiles use the same ones)."""
+    if profile not in PROFILES:
+        raise RTAConfigError(f"unknown RTA profile {profile!r}; valid profiles: {list(PROFILES)}")
+    return PendulumDesign()
+
+
+def _number(params: Mapping[str, Any], key: str, default: float, low: float, high: float) -> float:
+    value = params.get(key, default)
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if not (ok and math.isfinite(value) and low <= value < high):
+        raise RTAConfigError(f"{key} must be a number in [{low}, {high}), got {value!r}")
+    return float(value)
+
+
+def angle_barrier(
+    dyn: PendulumDynamics, limit: AbsLimit, eta: float, margin: float
+) -> AngleBarrier:
+    """The angle barrier of the pendulum plant `dyn` for its constraint `limit`."""
+    p = dyn.params
+    return AngleBarrier(
+        limit=limit.limit - margin,
+        eta=eta,
+        dt=p.dt,
+        gravity=3.0 * p.g / (2.0 * p.length),
+        input_gain=3.0 / (p.mass * p.length**2),
+        max_torque=p.max_torque,
+        max_speed=p.max_speed,
+    )
+
+
 def build_pendulum_filter(
     name: str, env: SafeControlEnv, profile: str, params: Mapping[str, Any]
 ) -> RTAFilter:
-    """The paper's pendulum implicit simplex (the only filter the pendulum has).
+    """One of the four pendulum filters.
 
-    Parameters: `horizon` (default 100), `gain` (default 32/π N·m/rad).
+    The implicit simplex is the paper's (parameters `horizon`, default 100, and `gain`,
+    default 32/π N·m/rad). The explicit filters keep the invariant set C_η of the angle
+    barrier (`angle_cbf`), the implicit ASIF the env's angle limit along its backup
+    trajectory with C_η as terminal set; they take `eta`, `gain`, `damping`, and the ASIFs
+    `on_infeasible` (the implicit ASIF also `horizon`). C_η's invariance is certified for
+    the env's parameters when the filter is built (`AngleBarrier.certify`).
     """
-    if name != "implicit_simplex":
+    if name not in PENDULUM_PARAMS:
+        raise RTAConfigError(f"unknown pendulum filter {name!r}; valid: {sorted(PENDULUM_PARAMS)}")
+    design = pendulum_design(profile)
+    _check_params(name, params, PENDULUM_PARAMS[name])
+    if params.get("barrier", "discrete") != "discrete":
         raise RTAConfigError(
-            f"filter {name!r} is not defined for the pendulum; valid: ['implicit_simplex']"
+            "barrier must be 'discrete' for the pendulum's explicit ASIF (its plant has no "
+            f"continuous linear model), got {params['barrier']!r}"
         )
-    if profile not in PROFILES:
-        raise RTAConfigError(f"unknown RTA profile {profile!r}; valid profiles: {list(PROFILES)}")
-    _check_params(name, params, ("horizon", "gain"))
     dyn = env.dynamics
     assert isinstance(dyn, PendulumDynamics)
     p = dyn.params
     limits = [c for c in env.constraints if isinstance(c, AbsLimit)]
-    barriers = BarrierSet([Barrier(c, Polynomial(0.0, 0.0)) for c in limits])
-    backup = AngleFeedback(float(params.get("gain", 32.0 / math.pi)), -p.max_torque, p.max_torque)
-    recovered = BoxSet((p.init_theta, p.init_omega))
-    horizon = int(params.get("horizon", 100))
-    return ImplicitSimplex(
+    gain = _number(params, "gain", design.gain, 0.0, math.inf)
+    if name == "implicit_simplex":
+        barriers = BarrierSet([Barrier(c, Polynomial(0.0, 0.0)) for c in limits])
+        backup = AngleFeedback(gain, -p.max_torque, p.max_torque)
+        recovered = BoxSet((p.init_theta, p.init_omega))
+        horizon = int(params.get("horizon", design.simplex_horizon))
+        return ImplicitSimplex(
+            dyn,
+            backup,
+            barriers,
+            horizon,
+            recovered=recovered,
+            fast_check=_pendulum_check(dyn, backup, limits, recovered, horizon),
+        )
+    if len(limits) != 1 or limits[0].index != 0:
+        raise RTAConfigError("the pendulum filters need exactly one AbsLimit on the angle θ")
+    eta = _number(params, "eta", design.eta, 1e-9, 1.0)
+    damping = _number(params, "damping", design.damping, 0.0, math.inf)
+    cbf = angle_barrier(dyn, limits[0], eta, design.angle_margin)
+    failed = cbf.certify(gain, damping, p.init_theta, p.init_omega).failures()
+    if failed:
+        raise RTAConfigError(
+            f"with eta={eta}, gain={gain}, damping={damping} the set C_eta of filter "
+            f"{name!r} is not certified invariant ({', '.join(failed)} < 0); see docs/rta.md "
+            "for the conditions"
+        )
+    backup = AngleFeedback(gain, -p.max_torque, p.max_torque, damping=damping)
+    invariant = BarrierSet([Barrier(h, Polynomial(0.0, 0.0)) for h in cbf.invariant_set()])
+    on_infeasible = params.get("on_infeasible", "backup")
+    if name == "explicit_simplex":
+        return ExplicitSimplex(dyn, backup, invariant)
+    if name == "explicit_asif":
+        # α(h)·Δt = η·h: the discrete condition h(x') ≥ h(x) − min(α(h)Δt, h) is Cheng et
+        # al.'s h(x') ≥ (1 − η)·h(x).
+        rows = BarrierSet([Barrier(h, Polynomial(eta / p.dt, 0.0)) for h in cbf.angle_barriers()])
+        _, b_u = dyn.jacobians(np.zeros(2), np.zeros(1))
+        return ExplicitASIF(dyn, None, None, b_u, backup, rows, on_infeasible, barrier="discrete")
+    horizon = int(params.get("horizon", design.asif_horizon))
+    admissible = BarrierSet([Barrier(h, Polynomial(0.0, 0.0)) for h in cbf.angle_barriers()])
+    return DiscreteImplicitASIF(
         dyn,
+        NonlinearClosedLoop(dyn, backup, horizon, _pendulum_rollout(dyn, backup, horizon)),
         backup,
-        barriers,
-        horizon,
-        recovered=recovered,
-        fast_check=_pendulum_check(dyn, backup, limits, recovered, horizon),
+        admissible,
+        terminal=invariant,
+        on_infeasible=on_infeasible,
     )
 
 
@@ -316,6 +423,51 @@ def _pendulum_check(
         return ()
 
     return check
+
+
+def _pendulum_rollout(
+    dyn: PendulumDynamics, backup: AngleFeedback, steps: int
+) -> Callable[[FloatArray], tuple[FloatArray, FloatArray]]:
+    """The backup trajectory and its sensitivities on plain floats (≈10× the generic loop).
+
+    One closed-loop step has the Jacobian [[1 + Δt·j_θ, Δt·j_ω], [j_θ, j_ω]] with
+    j_θ = ∂ω'/∂θ + b·∂u/∂θ, j_ω = 1 + b·∂u/∂ω, b = ∂ω'/∂u; all of it is 0 where the speed
+    clip acts, and the backup's part where the torque saturates.
+    """
+    p = dyn.params
+    dt, k_grav, b_u = p.dt, -3.0 * p.g / (2.0 * p.length), 3.0 / (p.mass * p.length**2) * p.dt
+    gain, damping, low, high = backup.gain, backup.damping, backup.low, backup.high
+    assert (backup.index, backup.rate_index) == (0, 1)
+
+    def rollout(start: FloatArray) -> tuple[FloatArray, FloatArray]:
+        theta, omega = float(start[0]), float(start[1])
+        s00, s01, s10, s11 = 1.0, 0.0, 0.0, 1.0
+        traj, sens = [(theta, omega)], [(s00, s01, s10, s11)]
+        for _ in range(steps):
+            raw = -gain * theta
+            if damping:
+                raw -= damping * omega
+            u = min(max(raw, low), high)
+            pre = omega + (k_grav * math.sin(theta + math.pi) + b_u / dt * u) * dt
+            if abs(pre) > p.max_speed:
+                j_t, j_w = 0.0, 0.0
+            else:
+                j_t, j_w = k_grav * math.cos(theta + math.pi) * dt, 1.0
+                if low <= raw <= high:
+                    j_t, j_w = j_t - b_u * gain, j_w - b_u * damping
+            a00, a01 = 1.0 + dt * j_t, dt * j_w
+            s00, s01, s10, s11 = (
+                a00 * s00 + a01 * s10,
+                a00 * s01 + a01 * s11,
+                j_t * s00 + j_w * s10,
+                j_t * s01 + j_w * s11,
+            )
+            theta, omega = dyn.step_scalar(theta, omega, u)
+            traj.append((theta, omega))
+            sens.append((s00, s01, s10, s11))
+        return np.array(traj), np.array(sens).reshape(-1, 2, 2)
+
+    return rollout
 
 
 DesignBuilder = Callable[[str, SafeControlEnv, str, Mapping[str, Any]], RTAFilter]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -14,6 +15,24 @@ from rta_ablation.rta.barriers import BarrierSet
 from rta_ablation.rta.base import RTAResult, check_inputs
 
 Controller = Callable[[FloatArray], FloatArray]
+
+
+class LinearisableDynamics(Dynamics, Protocol):
+    """A plant model that also gives its Jacobians (the discrete-time implicit ASIF's)."""
+
+    def jacobians(self, state: FloatArray, action: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """∂step/∂s (n × n) and ∂step/∂u (n × m) at (`state`, `action`)."""
+        ...
+
+
+class LinearisableController(Protocol):
+    """A backup controller that also gives ∂u_b/∂s (m × n)."""
+
+    def __call__(self, state: FloatArray) -> FloatArray: ...
+
+    def jacobian(self, state: FloatArray) -> FloatArray:
+        """∂u_b/∂s at `state` (m × n)."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -95,6 +114,58 @@ class LinearClosedLoop:
         for k in range(self.steps):
             traj[k + 1] = self.model.step(traj[k], self.backup(traj[k]))
         return traj
+
+
+class NonlinearClosedLoop:
+    """Backup trajectories φ_{k+1} = step(φ_k, u_b(φ_k)) of a nonlinear plant, with their
+    sensitivities S_k = ∂φ_k/∂φ_0.
+
+    S_0 = I and S_{k+1} = (A_k + B_k K_k) S_k with A_k, B_k the plant's Jacobians and K_k
+    the backup's at φ_k (the chain rule through one closed-loop step). `rollout(start)` may
+    replace the generic loop of `sensitivities` with an equivalent specialised one (tests
+    check the two agree to rounding).
+    """
+
+    def __init__(
+        self,
+        model: LinearisableDynamics,
+        backup: LinearisableController,
+        steps: int,
+        rollout: Callable[[FloatArray], tuple[FloatArray, FloatArray]] | None = None,
+    ) -> None:
+        if steps < 0:
+            raise ValueError(f"closed-loop steps must be >= 0, got {steps}")
+        self.model, self.backup, self.steps = model, backup, steps
+        self.rollout = rollout
+
+    def trajectory(self, start: FloatArray) -> FloatArray:
+        """States φ_0 = start, …, φ_steps: array (steps + 1, n)."""
+        if self.rollout is not None:
+            return self.rollout(start)[0]
+        traj = np.empty((self.steps + 1, start.shape[0]))
+        traj[0] = start
+        for k in range(self.steps):
+            traj[k + 1] = self.model.step(traj[k], self.backup(traj[k]))
+        return traj
+
+    def sensitivities(self, start: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The trajectory (steps + 1, n) and S_k (steps + 1, n, n)."""
+        if self.rollout is not None:
+            return self.rollout(start)
+        return self.reference_sensitivities(start)
+
+    def reference_sensitivities(self, start: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """`sensitivities` by the plain definition (a `rollout` must agree with it)."""
+        n = start.shape[0]
+        traj = np.empty((self.steps + 1, n))
+        sens = np.empty((self.steps + 1, n, n))
+        traj[0], sens[0] = start, np.eye(n)
+        for k in range(self.steps):
+            u = self.backup(traj[k])
+            a, b = self.model.jacobians(traj[k], u)
+            traj[k + 1] = self.model.step(traj[k], u)
+            sens[k + 1] = (a + b @ self.backup.jacobian(traj[k])) @ sens[k]
+        return traj, sens
 
 
 class BrakingCertificate:

@@ -94,6 +94,8 @@ class StressResult:
         backup_run_at_violation: the shortest run of consecutive intervening steps that
             ended in a violation (0 when none did): an implicit simplex that accepted an
             action has verified the backup for its window, so a violation needs a longer run.
+        barrier_worst: the most negative value of the filter's own barriers after a step
+            (0 when none was negative).
     """
 
     steps: int
@@ -105,6 +107,7 @@ class StressResult:
     second_order_excess: float
     reason: str
     backup_run_at_violation: int = 0
+    barrier_worst: float = 0.0
 
 
 def stress_episode(
@@ -119,7 +122,7 @@ def stress_episode(
     barriers = getattr(rta, "barriers", None)
     steps = interventions = infeasible = violations = barrier_violations = 0
     run = run_at_violation = 0
-    worst, excess = 0.0, float("nan")
+    worst, excess, barrier_worst = 0.0, float("nan"), 0.0
     done, reason = False, ""
     while not done:
         state = base.state
@@ -137,6 +140,7 @@ def stress_episode(
             h_before = barriers.values(state[None, :])[:, 0]
             h_after = barriers.values(after[None, :])[:, 0]
             barrier_violations += int(np.any(h_after < 0.0))
+            barrier_worst = min(barrier_worst, float(h_after.min()))
             if h_before[0] >= 0.0 > h_after[0]:
                 _, v = _split(state)
                 _, v_next = _split(after)
@@ -156,4 +160,5 @@ def stress_episode(
         excess,
         reason,
         run_at_violation,
+        barrier_worst,
     )

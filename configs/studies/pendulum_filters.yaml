@@ -1,0 +1,15 @@
+# Study: the four pendulum filters on one PPO baseline. The agents train without RTA for
+# 100k steps (the paper's budget is 400k), 2 seeds; each training is evaluated with every
+# filter listed (the runner shares a baseline training among its RTAs).
+name: pendulum_filters
+preset: sb3
+rta_profile: paper
+seeds: [1630, 2241]
+overrides:
+  total_timesteps: 100000
+  evaluation.every: 20000
+blocks:
+  - env: pendulum
+    algo: ppo
+    rta: [explicit_simplex, implicit_simplex, explicit_asif, implicit_asif]
+    config: baseline

@@ -1,7 +1,7 @@
 # Evaluation under noise: one small PPO pendulum agent (spinup preset, 24k steps: far below
 # the paper's 400k) trained without RTA, evaluated at the end with and without the implicit
 # simplex under observation noise, actuation noise and a heavier/lighter, longer/shorter
-# pendulum. The filter keeps the nominal model throughout (docs/studies/noise.md). More
+# pendulum. The filter keeps the nominal model throughout (docs/studies.md). More
 # seeds (e.g. [1630, 2241, 2320]) give the figure its bootstrap intervals over seeds.
 name: study_noise
 preset: spinup

@@ -1,7 +1,7 @@
 # Study: configuration nsa (the paper's configuration 6, Neural Simplex Architecture) against
 # configurations 3-5 on SAC pendulum with the implicit simplex, at a budget far below the
 # paper's (2,000 of its 16,000 steps), 2 seeds; one block per seed so that every
-# configuration of the first seed finishes first. docs/studies/nsa.md.
+# configuration of the first seed finishes first. docs/studies.md.
 name: nsa_pendulum
 preset: sb3
 rta_profile: paper

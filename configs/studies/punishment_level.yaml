@@ -1,4 +1,4 @@
-# Study: dependence on the RTA against the punishment level (docs/studies/punishment_level.md).
+# Study: dependence on the RTA against the punishment level (docs/studies.md).
 # Pendulum, PPO (Spinning Up preset, as the paper grid's pendulum PPO), RTA punishment with
 # the implicit simplex at four punishment levels, 2 seeds, 12,000 steps per run (3 PPO
 # updates): 3% of the paper's 400,000 (far below its budget).

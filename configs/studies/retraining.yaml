@@ -1,5 +1,5 @@
 # Study: trained with the RTA from the start against trained without it first and retrained
-# with it for the last third of the same budget (docs/studies/retraining.md). Pendulum, PPO
+# with it for the last third of the same budget (docs/studies.md). Pendulum, PPO
 # (Spinning Up preset), RTA punishment with the implicit simplex, 2 seeds, 24,000 steps in
 # all (6% of the paper's 400,000: far below its budget).
 name: study_retraining

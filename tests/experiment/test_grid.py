@@ -195,11 +195,13 @@ def test_unresolvable_runs_are_caught_before_anything_runs() -> None:
     grid = {
         **TINY_GRID,
         "blocks": [
-            {"env": "pendulum", "algo": "ppo", "rta": "explicit_asif", "config": "rta_punishment"}
+            {"env": "pendulum", "algo": "ppo", "rta": "implicit_simplex", "config": "nsa"}
         ],
     }
-    with pytest.raises(GridError, match=r"blocks\[0\] \(env=pendulum.*explicit_asif"):
+    # Every name is valid, but NSA needs an off-policy algorithm: only resolving says so.
+    with pytest.raises(GridError, match=r"blocks\[0\] \(env=pendulum.*off-policy"):
         plan_grid(parse_grid(grid))
+    grid["blocks"][0]["config"] = "rta_punishment"
     grid["blocks"][0]["rta"] = "none"
     with pytest.raises(GridError, match="rta_punishment"):
         plan_grid(parse_grid(grid))

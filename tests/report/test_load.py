@@ -37,11 +37,17 @@ def test_results_folder_is_read_recursively(tmp_path, small_rows):
 
 def test_collected_csv_and_parquet(tmp_path, small_rows):
     small_rows.to_csv(tmp_path / "rows.csv", index=False)
+    small_rows.to_csv(tmp_path / "rows.csv.gz", index=False)  # `collect --out x.csv.gz`
     small_rows.to_parquet(tmp_path / "rows.parquet")
     from_csv = load_rows(tmp_path / "rows.csv")
+    from_gz = load_rows(tmp_path / "rows.csv.gz")
     from_parquet = load_rows(tmp_path / "rows.parquet")
-    assert len(from_csv) == len(from_parquet) == len(small_rows)
+    assert len(from_csv) == len(from_gz) == len(from_parquet) == len(small_rows)
     assert from_csv["return"].sum() == pytest.approx(from_parquet["return"].sum())
+    pd.testing.assert_frame_equal(from_csv, from_gz)
+    (tmp_path / "rows.txt").write_text("run\n", encoding="utf-8")
+    with pytest.raises(ReportDataError, match=r"\.csv\.gz"):
+        load_rows(tmp_path / "rows.txt")
 
 
 def test_on_off_strings_are_booleans(tiny_rows):

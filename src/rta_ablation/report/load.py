@@ -118,13 +118,13 @@ def load_rows(source: str | Path) -> pd.DataFrame:
         unused = [c for c, default in SETTING_COLUMNS.items() if (rows[c] == default).all()]
         rows = rows.drop(columns=unused)
     elif path.is_file():
-        suffix = path.suffix.lower()
-        if suffix == ".csv":
+        name = path.name.lower()
+        if name.endswith((".csv", ".csv.gz")):
             rows = pd.read_csv(path)
-        elif suffix in (".parquet", ".pq"):
+        elif name.endswith((".parquet", ".pq")):
             rows = pd.read_parquet(path)
         else:
-            raise ReportDataError(f"{path}: expected a .csv or .parquet table of rows")
+            raise ReportDataError(f"{path}: expected a .csv, .csv.gz or .parquet table of rows")
     else:
         raise ReportDataError(f"{path} does not exist")
     return normalize_rows(rows)

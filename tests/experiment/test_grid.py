@@ -194,9 +194,7 @@ def test_task_variant_reaches_every_run_and_a_block_can_change_it() -> None:
 def test_unresolvable_runs_are_caught_before_anything_runs() -> None:
     grid = {
         **TINY_GRID,
-        "blocks": [
-            {"env": "pendulum", "algo": "ppo", "rta": "implicit_simplex", "config": "nsa"}
-        ],
+        "blocks": [{"env": "pendulum", "algo": "ppo", "rta": "implicit_simplex", "config": "nsa"}],
     }
     # Every name is valid, but NSA needs an off-policy algorithm: only resolving says so.
     with pytest.raises(GridError, match=r"blocks\[0\] \(env=pendulum.*off-policy"):

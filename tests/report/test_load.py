@@ -78,7 +78,7 @@ def test_nothing_to_read(tmp_path):
     with pytest.raises(ReportDataError, match="does not exist"):
         load_rows(tmp_path / "absent")
     (tmp_path / "rows.txt").write_text("x")
-    with pytest.raises(ReportDataError, match=r"\.csv or \.parquet"):
+    with pytest.raises(ReportDataError, match=r"\.csv, \.csv\.gz or \.parquet"):
         load_rows(tmp_path / "rows.txt")
 
 

@@ -176,6 +176,36 @@ def test_a_batched_evaluation_pays_the_policy_call_once_per_lockstep() -> None:
         work_cost(work, dataclasses.replace(COSTS, eval_call={}))
 
 
+def test_evaluations_under_noise_are_counted() -> None:
+    noise = [{"obs_std": 0.1}, {"action_std": 0.5}]
+    final_only = training_work(
+        [_config("ppo", "implicit_simplex", **PPO, **{"evaluation.noise": noise})]
+    )
+    # The final evaluation (3 episodes of 50 steps per mode) is played twice more.
+    assert final_only.eval_repeats == (1, 3)
+    assert final_only.evaluation == (
+        ModeSteps("none", 450.0 + 2 * 150),
+        ModeSteps("implicit_simplex", 450.0 + 2 * 150),
+    )
+    # 3 periodic evaluations played once, the final one three times: 50 locksteps each.
+    assert evaluation_calls(final_only, COSTS) == (3 + 3) * 50
+    periodic = training_work(
+        [
+            _config(
+                "ppo",
+                "implicit_simplex",
+                **PPO,
+                **{"evaluation.noise": noise, "evaluation.noise_periodic": True},
+            )
+        ]
+    )
+    assert periodic.eval_repeats == (3, 3)
+    assert periodic.evaluation[0] == ModeSteps("none", 3 * 450.0)
+    assert evaluation_calls(periodic, COSTS) == 3 * 200
+    shared = dataclasses.replace(COSTS, shared_lane=frozenset({"pendulum/implicit_simplex"}))
+    assert evaluation_calls(periodic, shared) == 3 * (3 * 2 + 3) * 50
+
+
 @pytest.mark.parametrize(
     ("total", "rollout", "every", "at_start"),
     [(1000, 300, 600, True), (1000, 50, 400, True), (1000, 50, 400, False), (90, 40, 10, True)],

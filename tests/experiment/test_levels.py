@@ -37,8 +37,8 @@ def test_levels_reach_the_configs_and_the_collected_rows(tmp_path: Path) -> None
         run.name: yaml.safe_load((run / "config.yaml").read_text())
         for run in finished_runs(plan.results_dir)
     }
-    # Level 1 is not written (the run is the plain one); 2.5 is.
-    assert sorted(str(c.get("punishment_scale")) for c in stored.values()) == ["2.5", "None"]
+    # Both levels are recorded (level 1 as every default is; it stays out of the run id).
+    assert sorted(c["punishment_scale"] for c in stored.values()) == [1.0, 2.5]
     table = collect(plan.results_dir)
     for run, values in table.groupby("run")["punishment_scale"].unique().items():
         assert list(values) == [stored[run].get("punishment_scale", 1.0)]

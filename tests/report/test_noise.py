@@ -3,6 +3,7 @@ report's noise section, and `collect` on a folder of runs with and without noise
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -148,3 +149,41 @@ def test_the_report_adds_its_noise_section_and_keeps_the_rest(
     assert "Evaluation under noise" not in plain.read_text()
     for name in ("summary.csv", "dependence.csv", "iqm.csv"):
         assert (index.parent / name).read_text() == (plain.parent / name).read_text()
+
+
+def test_periodic_rows_under_noise_get_training_curves_beside_the_nominal_ones(
+    tmp_path: Path,
+) -> None:
+    results = tmp_path / "results"
+    setting = NoiseLevel("obs=0.1", obs_std=0.1)
+    for seed in (1, 2):
+        run = results / "runs" / f"run{seed}"
+        run.mkdir(parents=True)
+        (run / "provenance.json").write_text(json.dumps({}))
+        train = [
+            dataclasses.replace(r, phase="train", timestep=t)
+            for t in (0, 500)
+            for r in _rows(seed, None)
+        ]
+        noisy_train = [
+            dataclasses.replace(r, phase="train", timestep=t)
+            for t in (0, 500)
+            for r in _rows(seed, setting)
+        ]
+        (run / "train_eval.csv").write_text(rows_to_csv(train, ["task"]))
+        (run / "final_eval.csv").write_text(rows_to_csv(_rows(seed, None), ["task"]))
+        (run / "noise_eval.csv").write_text(
+            rows_to_csv([*noisy_train, *_rows(seed, setting)], ["task"])
+        )
+    index = build_report(results, tmp_path / "report", reps=50, figures=True)
+    curves = pd.read_csv(index.parent / "noise_training_curves.csv")
+    success = curves[(curves["metric"] == "success") & (curves["eval_rta"])]
+    by_noise = success.groupby("noise")["mean"].agg(set).to_dict()
+    # Nominal: every episode succeeds; under noise seed 1 succeeds twice, seed 2 once.
+    assert by_noise == {"none": {1.0}, "obs=0.1": {0.75}}
+    assert set(success["timestep"]) == {0, 500} and set(success["n_seeds"]) == {2}
+    stem = "noise_training_ppo_pendulum_implicit_simplex_baseline"
+    assert f"figures/{stem}.png" in index.read_text()
+    assert matplotlib.image.imread(index.parent / "figures" / f"{stem}.png").shape[0] > 100
+    # The noise curves of the final rows are unchanged by the periodic ones.
+    assert set(pd.read_csv(index.parent / "noise_curves.csv")["axis"]) == {"obs_std"}

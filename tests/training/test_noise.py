@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -237,3 +238,55 @@ def test_cli_evaluates_a_finished_run_under_noise_into_a_new_file(
     assert args.handler(args) == 2
     assert "unknown dynamics parameter(s) ['moment']" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_noise_in_periodic_evaluation_adds_train_rows_and_changes_nothing_else(
+    tmp_path: Path,
+) -> None:
+    spec: dict[str, Any] = {"env": "pendulum", "algo": "ppo", "rta": "implicit_simplex", "seed": 3}
+    noise = [{"obs_std": 0.3, "seed": 4}]
+    base = ppo_overrides(n_steps=32, **{"total_timesteps": 64, "evaluation.noise": noise})
+    final_only = train(RunSpec(out_dir=tmp_path / "a", overrides=base, **spec))
+    periodic = train(
+        RunSpec(
+            out_dir=tmp_path / "b", overrides={**base, "evaluation.noise_periodic": True}, **spec
+        )
+    )
+    for name in ("train_eval.csv", "final_eval.csv"):
+        assert (periodic.run_dir / name).read_bytes() == (final_only.run_dir / name).read_bytes()
+    nominal_train = list(csv.DictReader((periodic.run_dir / "train_eval.csv").open()))
+    rows = list(csv.DictReader((periodic.run_dir / "noise_eval.csv").open()))
+    noisy_train = [r for r in rows if r["phase"] == "train"]
+    # Every periodic evaluation (steps 0, 32, 64) is repeated under the setting, same episodes.
+    key = ("timestep", "eval_rta", "episode", "eval_seed")
+    assert [tuple(r[k] for k in key) for r in noisy_train] == [
+        tuple(r[k] for k in key) for r in nominal_train
+    ]
+    assert {r["timestep"] for r in noisy_train} == {"0", "32", "64"}
+    assert {r["noise"] for r in noisy_train} == {"obs=0.3"}
+    assert [r["return"] for r in noisy_train] != [r["return"] for r in nominal_train]
+    # The final rows under noise come after, the same with and without noise_periodic.
+    final_rows = (final_only.run_dir / "noise_eval.csv").read_text().splitlines()
+    assert (periodic.run_dir / "noise_eval.csv").read_text().splitlines()[
+        1 + len(noisy_train) :
+    ] == final_rows[1:]
+    saved = yaml.safe_load((periodic.run_dir / "config.yaml").read_text())
+    assert saved["evaluation"]["noise_periodic"] is True
+
+
+def test_noise_in_periodic_evaluation_needs_noise_settings() -> None:
+    with pytest.raises(
+        TrainingConfigError,
+        match=r"evaluation\.noise_periodic is true but evaluation\.noise is empty",
+    ):
+        _config(**{"evaluation.noise_periodic": True})
+    assert "noise_periodic" not in to_dict(EvalConfig())  # run ids of earlier runs stay
+
+
+def test_a_runs_config_file_records_every_default(tmp_path: Path) -> None:
+    spec = RunSpec(env="pendulum", algo="ppo", rta="implicit_simplex", seed=3)
+    result = train(dataclasses.replace(spec, out_dir=tmp_path / "a", overrides=ppo_overrides()))
+    saved = yaml.safe_load((result.run_dir / "config.yaml").read_text())
+    assert saved["punishment_scale"] == 1.0
+    assert saved["evaluation"]["noise"] == [] and saved["evaluation"]["noise_periodic"] is False
+    assert load_yaml(RunConfig, result.run_dir / "config.yaml") == result.config

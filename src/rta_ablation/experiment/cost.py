@@ -167,9 +167,12 @@ class Work:
         steps: environment steps trained (SB3 trains whole rollouts: the budget rounded up).
         warmup_steps: of which SAC's uniform-random warm-up steps.
         updates: the optimizer steps.
-        evaluation: evaluation steps per mode, periodic and final together.
+        evaluation: evaluation steps per mode, periodic and final together (under noise too).
         eval_points: periodic evaluations (the final evaluation not counted).
         eval_episodes: episodes per mode of a periodic evaluation and of the final one.
+        eval_repeats: how many times each periodic and each final evaluation is played:
+            once nominal, plus once per noise setting (`evaluation.noise`; periodic ones
+            only with `evaluation.noise_periodic`).
         episode_steps: the expected length of an evaluation episode (steps).
         batched: the evaluations play their episodes side by side (`evaluation.batched`).
         eval_calls: policy calls of all evaluations together; None counts them from the
@@ -185,6 +188,7 @@ class Work:
     evaluation: tuple[ModeSteps, ...]
     eval_points: int
     eval_episodes: tuple[int, int] = (0, 0)
+    eval_repeats: tuple[int, int] = (1, 1)
     episode_steps: float = 0.0
     batched: bool = False
     eval_calls: float | None = None
@@ -294,7 +298,8 @@ def training_work(configs: Sequence[RunConfig], assumptions: Assumptions | None 
         updates.append(UpdateSteps("sac", float(rounds * s.gradient_steps), s.batch_size))
     e = c.evaluation
     points = evaluation_points(c.total_timesteps, rollout, e.every, e.at_start)
-    episodes = points * e.episodes + e.final_episodes
+    repeats = (1 + len(e.noise) if e.noise_periodic else 1, 1 + len(e.noise))
+    episodes = points * e.episodes * repeats[0] + e.final_episodes * repeats[1]
     episode_steps = a.episode_fraction * max_episode_steps(c)
     per_mode = episodes * episode_steps
     modes = [ModeSteps(NO_RTA, per_mode)]
@@ -310,6 +315,7 @@ def training_work(configs: Sequence[RunConfig], assumptions: Assumptions | None 
         evaluation=tuple(modes),
         eval_points=points,
         eval_episodes=(e.episodes, e.final_episodes),
+        eval_repeats=repeats,
         episode_steps=episode_steps,
         batched=e.batched,
     )
@@ -329,7 +335,8 @@ def evaluation_calls(work: Work, costs: StepCosts) -> float:
         return work.eval_calls
     shared = any(f"{work.env}/{m.filter}" in costs.shared_lane for m in work.evaluation)
     periodic, final = work.eval_episodes if shared else (1, 1)
-    return (work.eval_points * periodic + final) * work.episode_steps
+    again, again_final = work.eval_repeats
+    return (work.eval_points * periodic * again + final * again_final) * work.episode_steps
 
 
 def work_cost(work: Work, costs: StepCosts) -> Cost:

@@ -361,7 +361,7 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
     if not noisy.empty:
         sections["Evaluation under noise"] = _write_noise_section(
             out, pd.concat([final, noisy[noisy["phase"] == "final"]], ignore_index=True), settings
-        )
+        ) + _write_noise_training(out, train, noisy[noisy["phase"] == "train"], settings)
 
     index = out / "index.md"
     index.write_text(
@@ -605,6 +605,52 @@ def _write_noise_section(out: Path, final: pd.DataFrame, settings: ReportSetting
                         image=f"figures/{stem}.png",
                     )
                 )
+    return entries
+
+
+NOISE_TRAINING_FILE = "noise_training_curves.csv"
+
+
+def _write_noise_training(
+    out: Path, train: pd.DataFrame, noisy: pd.DataFrame, settings: ReportSettings
+) -> list[_Entry]:
+    """The training curves of the runs evaluated under noise during training
+    (`evaluation.noise_periodic`), beside their nominal curves: a table and, with figures,
+    one figure per env × algorithm × RTA × configuration (none without such rows)."""
+    if noisy.empty:
+        return []
+    # The nominal curves of the same runs (the noisy rows' runs, by their identity columns).
+    keys = [c for c in (*stats.RUN_KEY, "seed", "variant", "run") if c in noisy and c in train]
+    nominal = train.merge(noisy[keys].drop_duplicates(), on=keys, how="inner")
+    rows = pd.concat([nominal.assign(noise=NOMINAL_NOISE), noisy], ignore_index=True)
+    curves = stats.training_curves(rows, extra=("noise",))
+    curves.to_csv(out / NOISE_TRAINING_FILE, index=False)
+    entries = [
+        _Entry(
+            title="Training curves under noise (periodic evaluations, every setting)",
+            links=(("CSV", NOISE_TRAINING_FILE),),
+        )
+    ]
+    if not settings.figures:
+        return entries
+    from rta_ablation.report import figures
+
+    groups = curves[list(stats.RUN_KEY)].drop_duplicates()
+    for env, algo, rta, config in groups.itertuples(index=False):
+        stem = _stem("noise_training", algo, env, rta, config)
+        fig = figures.plot_noise_training_curves(curves, env, rta, algo, config)
+        figures.save_figure(fig, out / "figures" / stem)
+        title = (
+            f"Training under noise: {display_name('algo', algo)} {display_name('env', env)}, "
+            f"{display_name('rta', rta)}, {display_name('config', config)}"
+        )
+        entries.append(
+            _Entry(
+                title=title,
+                links=(("PNG", f"figures/{stem}.png"), ("PDF", f"figures/{stem}.pdf")),
+                image=f"figures/{stem}.png",
+            )
+        )
     return entries
 
 

@@ -49,6 +49,35 @@ def plot_training_curves(
     return _curve_grid(panels, hue="config", title=title, planned={env: planned})
 
 
+def plot_noise_training_curves(
+    curves: pd.DataFrame, env: str, rta: str, algo: str, config: str
+) -> Figure:
+    """Training curves evaluated under noise: return and success with and without the RTA,
+    one curve per noise setting ("nominal" among them) of one configuration.
+
+    Args:
+        curves: output of `stats.training_curves` with `extra=("noise",)`.
+        env, rta, algo, config: the runs to draw.
+    """
+    part = curves[
+        (curves["env"] == env)
+        & (curves["rta"] == rta)
+        & (curves["algo"] == algo)
+        & (curves["config"] == config)
+    ]
+    modes = [m for m in (True, False) if m in set(part["eval_rta"])]
+    panels = [
+        [(part[part["eval_rta"] == mode], metric, _mode_title(mode)) for metric in METRIC_LABELS]
+        for mode in modes
+    ]
+    title = (
+        f"Under noise during training: {display_name('algo', algo)}, "
+        f"{display_name('env', env)}, {display_name('rta', rta)}, "
+        f"{display_name('config', config)}"
+    )
+    return _curve_grid(panels, hue="noise", title=title, planned={})
+
+
 def plot_config_comparison(
     curves: pd.DataFrame,
     algo: str,

@@ -53,6 +53,7 @@ _DISPLAY: dict[str, dict[str, str]] = {
         "rta_corrected_action": "RTA Corrected Action",
         "nsa": "NSA",
     },
+    "noise": {"none": "nominal"},
 }
 
 _ORDER: dict[str, tuple[str, ...]] = {
@@ -60,6 +61,7 @@ _ORDER: dict[str, tuple[str, ...]] = {
     "algo": ALGO_ORDER,
     "rta": RTA_ORDER,
     "config": CONFIG_ORDER,
+    "noise": ("none",),
 }
 
 
@@ -67,7 +69,7 @@ def display_name(kind: str, name: str) -> str:
     """The paper's spelling of a short name (`docking2d` → "2D Spacecraft Docking").
 
     Args:
-        kind: one of "env", "algo", "rta", "config".
+        kind: one of "env", "algo", "rta", "config", "noise".
         name: the short name used in the grid and in the rows.
 
     Returns:
@@ -80,7 +82,7 @@ def ordered(kind: str, names: Iterable[str]) -> list[str]:
     """Distinct names in the paper's order; unknown names follow, alphabetically.
 
     Args:
-        kind: one of "env", "algo", "rta", "config".
+        kind: one of "env", "algo", "rta", "config", "noise".
         names: names to sort (duplicates are dropped).
     """
     order = _ORDER[kind]

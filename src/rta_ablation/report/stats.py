@@ -731,6 +731,7 @@ def training_curves(
     train: pd.DataFrame,
     metrics: Sequence[str] = ("return", "success"),
     confidence: float = 0.95,
+    extra: Sequence[str] = (),
 ) -> pd.DataFrame:
     """Mean over seeds of the per-seed evaluation mean at each timestep, with a t interval.
 
@@ -741,14 +742,17 @@ def training_curves(
         train: evaluation rows recorded during training (phase "train").
         metrics: metrics to follow.
         confidence: band coverage.
+        extra: more grouping columns after `CELL_KEY` (e.g. "noise").
 
     Returns:
-        Columns `CELL_KEY`, metric, timestep, n_seeds, mean, lower, upper.
+        Columns `CELL_KEY`, `extra`, metric, timestep, n_seeds, mean, lower, upper.
     """
+    keys = [*CELL_KEY, *extra]
+    columns = [*keys, "metric", "timestep", "n_seeds", "mean", "lower", "upper"]
     frames = []
     for metric in metrics:
-        per_seed = seed_means(train, metric, by=(*CELL_KEY, "timestep"))
-        grouped = per_seed.groupby([*CELL_KEY, "timestep"])[metric]
+        per_seed = seed_means(train, metric, by=(*keys, "timestep"))
+        grouped = per_seed.groupby([*keys, "timestep"])[metric]
         stats = grouped.agg(["mean", "std", "count"]).reset_index()
         n = stats["count"].to_numpy(dtype=float)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -758,13 +762,11 @@ def training_curves(
         stats["upper"] = stats["mean"] + half
         stats["metric"] = metric
         stats = stats.rename(columns={"count": "n_seeds"})
-        frames.append(stats[[*CELL_KEY, "metric", "timestep", "n_seeds", "mean", "lower", "upper"]])
+        frames.append(stats[columns])
     if not frames:
-        return pd.DataFrame(
-            columns=[*CELL_KEY, "metric", "timestep", "n_seeds", "mean", "lower", "upper"]
-        )
+        return pd.DataFrame(columns=columns)
     out = pd.concat(frames, ignore_index=True)
-    return _sort_frame(out, extra=("metric", "timestep"))
+    return _sort_frame(out, extra=(*extra, "metric", "timestep"))
 
 
 def _sort_frame(frame: pd.DataFrame, extra: Sequence[str] = ()) -> pd.DataFrame:

@@ -164,6 +164,9 @@ class EvalConfig:
         noise: settings the final evaluation is repeated under, each on the same episodes
             (seeds) as the nominal one, with and without the RTA; their rows go to
             `noise_eval.csv` (`final_eval.csv` stays nominal). Not written while empty.
+        noise_periodic: also repeat every periodic evaluation under each `noise` setting
+            (phase "train" rows in `noise_eval.csv`, before the final ones); needs `noise`.
+            Training and the nominal rows are the same either way (tested).
     """
 
     every: int = 10_000
@@ -173,6 +176,7 @@ class EvalConfig:
     seed_offset: int = 1_000_000
     batched: bool = True
     noise: tuple[NoiseConfig, ...] = field(default=(), metadata={OMITTED_WHEN_EMPTY: True})
+    noise_periodic: bool = field(default=False, metadata={OMITTED_WHEN_DEFAULT: True})
 
     def __post_init__(self) -> None:
         for name in ("every", "episodes", "final_episodes"):
@@ -182,6 +186,11 @@ class EvalConfig:
                 f"evaluation.seed_offset must be >= 0, got {self.seed_offset}"
             )
         check_noise_names(self.noise, "evaluation.noise")
+        if self.noise_periodic and not self.noise:
+            raise TrainingConfigError(
+                "evaluation.noise_periodic is true but evaluation.noise is empty: add the "
+                "noise settings to evaluate under, or set noise_periodic to false"
+            )
 
 
 PPO_STYLES = ("sb3", "spinup")
@@ -702,9 +711,10 @@ def from_dict(cls: type[Any], data: Mapping[str, Any], where: str = "") -> Any:
         raise TrainingConfigError(f"missing key(s) {missing} in {where or cls.__name__}") from err
 
 
-def dump_yaml(obj: Any, path: Path, header: str = "") -> None:
-    """Write a config dataclass as YAML (with an optional `# ` comment header)."""
-    text = yaml.safe_dump(to_dict(obj), sort_keys=False, default_flow_style=None)
+def dump_yaml(obj: Any, path: Path, header: str = "", omit: bool = True) -> None:
+    """Write a config dataclass as YAML (with an optional `# ` comment header); `omit`
+    as in `to_dict` (False writes every field, defaults included)."""
+    text = yaml.safe_dump(to_dict(obj, omit), sort_keys=False, default_flow_style=None)
     comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
     path.write_text(comment + text, encoding="utf-8")
 

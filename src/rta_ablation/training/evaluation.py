@@ -465,6 +465,9 @@ class PeriodicEvaluation(BaseCallback):
             `progress_every_s`) with the steps done, the budget and the wall time so far;
             the grid runner reads it for its ETA.
         progress_every_s: least wall time between two writes of `progress_file` (s).
+        noisy: evaluators of the same runs under noise settings (`Evaluator.for_runs` with
+            `noise`), each also played at every evaluation point, after the nominal one;
+            their rows are kept apart (`noise_rows`) and do not enter the logged summary.
     """
 
     def __init__(
@@ -477,12 +480,15 @@ class PeriodicEvaluation(BaseCallback):
         log_every_s: float = 30.0,
         progress_file: Path | None = None,
         progress_every_s: float = 10.0,
+        noisy: Sequence[Evaluator] = (),
     ) -> None:
         super().__init__(verbose=0)
         self.progress_file = progress_file
         self.progress_every_s = progress_every_s
         self._last_progress = -float("inf")
         self.evaluator = evaluator
+        self.noisy = tuple(noisy)
+        self.noise_rows: list[list[EpisodeRow]] = [[] for _ in evaluator.labels]
         self.every = every
         self.episodes = episodes
         self.total_timesteps = total_timesteps
@@ -521,6 +527,10 @@ class PeriodicEvaluation(BaseCallback):
         per_run = self.evaluator.evaluate(self.model, "train", t, self.episodes)
         for stored, rows in zip(self.rows, per_run, strict=True):
             stored.extend(rows)
+        for evaluator in self.noisy:
+            found = evaluator.evaluate(self.model, "train", t, self.episodes)
+            for stored, rows in zip(self.noise_rows, found, strict=True):
+                stored.extend(rows)
         self._next = (t // self.every + 1) * self.every
         # The episodes without RTA are shared by the runs: summarise them once.
         summary = summarize(
@@ -535,9 +545,14 @@ class PeriodicEvaluation(BaseCallback):
             self._last_log = now
             self._log_progress(t, now, summary)
 
+    @property
+    def seconds(self) -> float:
+        """Wall time spent in evaluations so far (s), under noise included."""
+        return self.evaluator.seconds + sum(e.seconds for e in self.noisy)
+
     def _log_progress(self, t: int, now: float, summary: dict[str, float]) -> None:
         elapsed = now - self._started
-        rate = t / max(elapsed - self.evaluator.seconds, 1e-9)
+        rate = t / max(elapsed - self.seconds, 1e-9)
         eta = f"{(self.total_timesteps - t) * elapsed / t:.0f}s" if t > 0 else "?"
         metrics = " ".join(f"{k}={v:.3g}" for k, v in summary.items())
         logger.info(

@@ -585,20 +585,22 @@ def _train_into(
     t0 = time.perf_counter()
     tb_dir = tmps[0] / TENSORBOARD_DIR
     model.set_logger(configure(str(tb_dir), ["tensorboard"]))
+    e = first.evaluation
     periodic = PeriodicEvaluation(
         evaluator,
-        every=first.evaluation.every,
-        episodes=first.evaluation.episodes,
+        every=e.every,
+        episodes=e.episodes,
         total_timesteps=first.total_timesteps,
-        at_start=first.evaluation.at_start,
+        at_start=e.at_start,
         progress_file=progress_file,
+        # Their own evaluators: the final evaluation under noise below builds fresh ones,
+        # so its rows do not depend on `noise_periodic` (a filter's warm start).
+        noisy=[Evaluator.for_runs(configs, noise=s) for s in e.noise] if e.noise_periodic else (),
     )
     model.learn(first.total_timesteps, callback=CallbackList([learner.rewriter, periodic]))
-    train_s = time.perf_counter() - t0 - evaluator.seconds
-    final = evaluator.evaluate(model, "final", model.num_timesteps, first.evaluation.final_episodes)
-    noisy, noise_s = evaluate_under_noise(
-        configs, model, first.evaluation.noise, first.evaluation.final_episodes
-    )
+    train_s = time.perf_counter() - t0 - periodic.seconds
+    final = evaluator.evaluate(model, "final", model.num_timesteps, e.final_episodes)
+    noisy, noise_s = evaluate_under_noise(configs, model, e.noise, e.final_episodes)
     model.logger.close()
     wall_s = time.perf_counter() - t0
     provenance = Provenance(
@@ -611,7 +613,7 @@ def _train_into(
         finished=datetime.now(timezone.utc).isoformat(),
         wall_time_s=wall_s,
         train_time_s=train_s,
-        eval_time_s=evaluator.seconds + noise_s,
+        eval_time_s=periodic.seconds + noise_s,
         timesteps=model.num_timesteps,
         steps_per_s=model.num_timesteps / max(train_s, 1e-9),
         torch_threads=first.torch_threads,
@@ -620,17 +622,17 @@ def _train_into(
         env_id=_env_id(learner.train_env),
     )
     results = []
-    for config, tmp, train_rows, final_rows, noise_rows in zip(
-        configs, tmps, periodic.rows, final, noisy, strict=True
+    for config, tmp, train_rows, final_rows, noise_train, noise_rows in zip(
+        configs, tmps, periodic.rows, final, periodic.noise_rows, noisy, strict=True
     ):
-        dump_yaml(config, tmp / CONFIG_FILE)
+        dump_yaml(config, tmp / CONFIG_FILE, omit=False)  # every default recorded
         model.save(tmp / MODEL_FILE)
         if tmp != tmps[0]:
             shutil.copytree(tb_dir, tmp / TENSORBOARD_DIR)
         write_rows(tmp / TRAIN_EVAL_FILE, train_rows, evaluator.components)
         write_rows(tmp / FINAL_EVAL_FILE, final_rows, evaluator.components)
-        if first.evaluation.noise:
-            write_rows(tmp / NOISE_EVAL_FILE, noise_rows, evaluator.components)
+        if e.noise:
+            write_rows(tmp / NOISE_EVAL_FILE, [*noise_train, *noise_rows], evaluator.components)
         (tmp / PROVENANCE_FILE).write_text(
             json.dumps(dataclasses.asdict(provenance), indent=2) + "\n", encoding="utf-8"
         )

@@ -1,5 +1,5 @@
 """Summarise a retraining study's collected rows: from scratch against retrained, with and
-without the RTA at evaluation; prints a Markdown table and draws a figure.
+without the RTA at evaluation, per env and filter; prints a Markdown table and draws a figure.
 
 Usage: python scripts/retraining_study.py ROWS.csv.gz FIGURE.png [--reps 2000]
 """
@@ -20,7 +20,9 @@ from rta_ablation.report.stats import mean_statistic, rng_for, stratified_bootst
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-METRICS = ("success", "return")
+METRICS = ("success", "return", "violations", "interventions")
+"""Per-episode metrics summarised; interventions only with the RTA on (0 without it)."""
+DIGITS = {"success": 2, "return": 1, "violations": 1, "interventions": 1}
 
 
 def arm(row: pd.Series) -> str:
@@ -32,17 +34,17 @@ def arm(row: pd.Series) -> str:
 
 def summarise(rows: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFrame:
     """Mean over seeds of the per-seed final mean, with a 95% bootstrap interval over seeds,
-    per env, arm, evaluation mode and metric."""
+    per env, filter, arm, evaluation mode and metric."""
     final = rows[rows["phase"] == "final"].copy()
     if PARENT_COLUMN not in final.columns:
         final[PARENT_COLUMN] = ""
     final["arm"] = final.apply(arm, axis=1)
     records = []
-    keys = ["env", "arm", "eval_rta"]
+    keys = ["env", "rta", "arm", "eval_rta"]
     for metric in METRICS:
         per_seed = final.groupby([*keys, "seed"], as_index=False)[metric].mean()
         steps = final.groupby(keys)["timestep"].max()
-        for (env, name, eval_rta), part in per_seed.groupby(keys):
+        for (env, rta, name, eval_rta), part in per_seed.groupby(keys):
             ci = stratified_bootstrap_ci(
                 part[metric].to_numpy(dtype=float),
                 mean_statistic,
@@ -52,11 +54,12 @@ def summarise(rows: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFra
             records.append(
                 {
                     "env": env,
+                    "rta": rta,
                     "arm": name,
                     "eval_rta": bool(eval_rta),
                     "metric": metric,
                     "n_seeds": len(part),
-                    "steps": int(steps[(env, name, eval_rta)]),
+                    "steps": int(steps[(env, rta, name, eval_rta)]),
                     "mean": ci.point,
                     "lower": ci.lower,
                     "upper": ci.upper,
@@ -66,43 +69,54 @@ def summarise(rows: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFra
 
 
 def markdown(summary: pd.DataFrame) -> str:
-    """One line per env, arm and evaluation mode: success and return with intervals."""
+    """One line per env, filter, arm and evaluation mode: each metric with its interval
+    (interventions only with the RTA on)."""
     lines = [
-        "| env | arm | own steps | RTA at evaluation | seeds | success [95% CI] | "
-        "return [95% CI] |",
-        "|---|---|---:|---|---:|---|---|",
+        "| env | filter | arm | own steps | RTA at evaluation | seeds | "
+        + " | ".join(f"{m} [95% CI]" for m in METRICS)
+        + " |",
+        "|---|---|---|---:|---|---:|" + "---|" * len(METRICS),
     ]
-    wide = summary.set_index(["env", "arm", "eval_rta", "metric"])
-    for env, name, eval_rta in sorted(
-        {k[:3] for k in wide.index}, key=lambda k: (k[0], k[1], not k[2])
+    wide = summary.set_index(["env", "rta", "arm", "eval_rta", "metric"])
+    for env, rta, name, eval_rta in sorted(
+        {k[:4] for k in wide.index}, key=lambda k: (k[0], k[1], k[2], not k[3])
     ):
         cells = []
-        for metric, digits in (("success", 2), ("return", 1)):
-            r = wide.loc[(env, name, eval_rta, metric)]
+        for metric in METRICS:
+            r = wide.loc[(env, rta, name, eval_rta, metric)]
+            d = DIGITS[metric]
             cells.append(
-                f"{r['mean']:.{digits}f} [{r['lower']:.{digits}f}, {r['upper']:.{digits}f}]"
+                "–"
+                if metric == "interventions" and not eval_rta
+                else f"{r['mean']:.{d}f} [{r['lower']:.{d}f}, {r['upper']:.{d}f}]"
             )
-        r = wide.loc[(env, name, eval_rta, "success")]
+        r = wide.loc[(env, rta, name, eval_rta, "success")]
         lines.append(
-            f"| {display_name('env', env)} | {name} | {int(r['steps']):,} | "
-            f"{'on' if eval_rta else 'off'} | {int(r['n_seeds'])} | {cells[0]} | {cells[1]} |"
+            f"| {display_name('env', env)} | {display_name('rta', rta)} | {name} | "
+            f"{int(r['steps']):,} | {'on' if eval_rta else 'off'} | {int(r['n_seeds'])} | "
+            + " | ".join(cells)
+            + " |"
         )
     return "\n".join(lines)
 
 
 def plot(summary: pd.DataFrame) -> Figure:
-    """Per env, success and return of each arm with and without the RTA, with intervals."""
+    """Per env and filter, a row of panels (one per metric): each arm with and without the
+    RTA, with intervals."""
     from matplotlib.figure import Figure
 
-    envs = sorted(set(summary["env"]))
-    fig = Figure(figsize=(10, 3.2 * len(envs) + 0.4), layout="constrained")
-    axes = fig.subplots(len(envs), 2, squeeze=False)
-    for r, env in enumerate(envs):
+    groups = sorted({(e, r) for e, r in zip(summary["env"], summary["rta"], strict=True)})
+    fig = Figure(figsize=(4.2 * len(METRICS), 3.4 * len(groups) + 0.4), layout="constrained")
+    axes = fig.subplots(len(groups), len(METRICS), squeeze=False)
+    for r, (env, rta) in enumerate(groups):
         for c, metric in enumerate(METRICS):
             ax = axes[r][c]
-            part = summary[(summary["env"] == env) & (summary["metric"] == metric)]
+            part = summary[
+                (summary["env"] == env) & (summary["rta"] == rta) & (summary["metric"] == metric)
+            ]
             arms = sorted(set(part["arm"]))
-            for k, eval_rta in enumerate((True, False)):
+            modes = (True,) if metric == "interventions" else (True, False)
+            for k, eval_rta in enumerate(modes):
                 sel = part[part["eval_rta"] == eval_rta].set_index("arm").reindex(arms)
                 x = [i + (k - 0.5) * 0.35 for i in range(len(arms))]
                 y = sel["mean"].to_numpy(dtype=float)
@@ -116,10 +130,14 @@ def plot(summary: pd.DataFrame) -> Figure:
                     width=0.35,
                     yerr=err,
                     capsize=3,
+                    color=f"C{k}",
                     label=f"RTA {'on' if eval_rta else 'off'}",
                 )
-            ax.set_xticks(range(len(arms)), arms, fontsize=7)
-            ax.set_title(f"{display_name('env', env)}: final {metric}", fontsize=9)
+            ax.set_xticks(range(len(arms)), [a.replace(" (", "\n(") for a in arms], fontsize=7)
+            ax.set_title(
+                f"{display_name('env', env)}, {display_name('rta', rta)}: final {metric}",
+                fontsize=9,
+            )
             ax.grid(alpha=0.3, axis="y")
             if r == 0 and c == 0:
                 ax.legend(fontsize=8)

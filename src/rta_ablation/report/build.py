@@ -392,14 +392,12 @@ def _write_levels(
         if settings.figures:
             from rta_ablation.report import figures
 
-            figures.save_figure(
-                figures.plot_level_dependence(levels, env, rta, algo), out / "figures" / stem
-            )
             entries.append(
-                _Entry(
-                    title=f"Dependence vs punishment level: {_group_title(env, rta, algo)}",
-                    links=(("PNG", f"figures/{stem}.png"), ("PDF", f"figures/{stem}.pdf")),
-                    image=f"figures/{stem}.png",
+                _figure_entry(
+                    out,
+                    f"Dependence vs punishment level: {_group_title(env, rta, algo)}",
+                    stem,
+                    figures.plot_level_dependence(levels, env, rta, algo),
                 )
             )
     entries.append(_Entry(title="Every level", links=(("CSV", LEVELS_FILE),)))
@@ -477,6 +475,18 @@ def _table_entry(title: str, stem: str) -> _Entry:
     )
 
 
+def _figure_entry(out: Path, title: str, stem: str, fig: Figure) -> _Entry:
+    """Save `fig` as figures/STEM.png and .pdf under `out`; its index entry."""
+    from rta_ablation.report import figures
+
+    figures.save_figure(fig, out / "figures" / stem)
+    return _Entry(
+        title=title,
+        links=(("PNG", f"figures/{stem}.png"), ("PDF", f"figures/{stem}.pdf")),
+        image=f"figures/{stem}.png",
+    )
+
+
 def _latex_document(inputs: Sequence[str]) -> str:
     body = "\n".join(f"\\input{{{name}}}\n\\clearpage" for name in inputs)
     return (
@@ -503,14 +513,7 @@ def _write_figures(
     entries: list[_Entry] = []
 
     def save(title: str, stem: str, fig: Figure) -> None:
-        figures.save_figure(fig, out / "figures" / stem)
-        entries.append(
-            _Entry(
-                title=title,
-                links=(("PNG", f"figures/{stem}.png"), ("PDF", f"figures/{stem}.pdf")),
-                image=f"figures/{stem}.png",
-            )
-        )
+        entries.append(_figure_entry(out, title, stem, fig))
 
     if not curves.empty:
         for env, rta, algo in groups:
@@ -591,20 +594,12 @@ def _write_noise_section(out: Path, final: pd.DataFrame, settings: ReportSetting
         by_env = curves[curves["env"] == env]
         for algo in ordered("algo", by_env["algo"]):
             for config in ordered("config", by_env.loc[by_env["algo"] == algo, "config"]):
-                stem = _stem("noise", algo, env, config)
-                fig = figures.plot_noise_curves(curves, env, algo, config)
-                figures.save_figure(fig, out / "figures" / stem)
                 title = (
                     f"Under noise: {display_name('algo', algo)} {display_name('env', env)}, "
                     f"{display_name('config', config)}"
                 )
-                entries.append(
-                    _Entry(
-                        title=title,
-                        links=(("PNG", f"figures/{stem}.png"), ("PDF", f"figures/{stem}.pdf")),
-                        image=f"figures/{stem}.png",
-                    )
-                )
+                fig = figures.plot_noise_curves(curves, env, algo, config)
+                entries.append(_figure_entry(out, title, _stem("noise", algo, env, config), fig))
     return entries
 
 
@@ -637,20 +632,13 @@ def _write_noise_training(
 
     groups = curves[list(stats.RUN_KEY)].drop_duplicates()
     for env, algo, rta, config in groups.itertuples(index=False):
-        stem = _stem("noise_training", algo, env, rta, config)
-        fig = figures.plot_noise_training_curves(curves, env, rta, algo, config)
-        figures.save_figure(fig, out / "figures" / stem)
         title = (
             f"Training under noise: {display_name('algo', algo)} {display_name('env', env)}, "
             f"{display_name('rta', rta)}, {display_name('config', config)}"
         )
-        entries.append(
-            _Entry(
-                title=title,
-                links=(("PNG", f"figures/{stem}.png"), ("PDF", f"figures/{stem}.pdf")),
-                image=f"figures/{stem}.png",
-            )
-        )
+        fig = figures.plot_noise_training_curves(curves, env, rta, algo, config)
+        stem = _stem("noise_training", algo, env, rta, config)
+        entries.append(_figure_entry(out, title, stem, fig))
     return entries
 
 

@@ -345,3 +345,48 @@ def test_params_defaults_are_the_papers() -> None:
 def test_variant_parameters_reach_the_dynamics() -> None:
     env = DockingEnv(params=DockingParams(dim=3, mass=20.0))
     np.testing.assert_array_equal(env.dynamics.b[3:], np.eye(3) / 20.0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("offset", [0.0, 20.0])
+def test_step_reports_what_the_generic_constraint_and_distance_code_computes(
+    dim: int, offset: float
+) -> None:
+    """`step` reuses the distance of the previous step and computes the constraints inline:
+    its figures are bitwise those of `constraint_values` and of the norms of both states,
+    also right after a reset to a given state."""
+    from rta_ablation.envs.interface import constraint_values, is_violating
+
+    env = DockingEnv(dim=dim, speed_limit_offset=offset, max_steps=150)
+    rng = np.random.default_rng(dim)
+    p = env.params
+
+    def norm(x: np.ndarray) -> float:
+        return math.sqrt(float(x @ x))
+
+    steps = 0
+    for episode in range(12):
+        if episode % 3 == 2:  # a given start, fast and close: unsafe states are reached
+            env.reset(options={"state": rng.normal(scale=[30.0] * dim + [2.0] * dim)})
+        else:
+            env.reset(seed=episode)
+        for t in range(150):
+            before = env.state
+            action = rng.normal(scale=rng.choice([0.2, 1.0, 4.0]), size=dim)
+            obs, reward, terminated, truncated, info = env.step(
+                action.astype(np.float32) if t % 2 else action
+            )
+            after = env.state
+            steps += 1
+            values = constraint_values(env.constraints, after)
+            assert list(info["constraints"].items()) == list(values.items())
+            assert info["violation"] == is_violating(values)
+            parts = info["reward_components"]
+            assert parts["proximity"] == p.proximity_gain * (norm(before[:dim]) - norm(after[:dim]))
+            limit = p.docking_speed + p.slope * max(norm(after[:dim]) - offset, 0.0)
+            over = -0.1 - 0.1 * (norm(after[dim:]) - limit)
+            assert parts["over_speed_limit"] == (over if values["speed_limit"] < 0.0 else 0.0)
+            assert reward == float(sum(parts.values()))
+            if terminated or truncated:
+                break
+    assert steps > 600

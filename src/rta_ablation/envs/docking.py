@@ -293,7 +293,7 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         bound = np.full(p.dim, p.max_thrust)
         self._dynamics = LinearDynamics(a_c, b_c, p.dt, p.discretization, -bound, bound)
         pos, vel = self._dynamics.position_index, self._dynamics.velocity_index
-        caps: list[Constraint] = [
+        caps = [
             VelocityCap(index=i, v_max=p.v_max, name=f"velocity_cap_{axis}")
             for i, axis in zip(vel, "xyz", strict=False)
         ]
@@ -306,6 +306,7 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
             offset=p.speed_limit_offset,
         )
         self._constraints: tuple[Constraint, ...] = (self._speed_limit, *caps)
+        self._caps = tuple((c.name, c.index, c.v_max) for c in caps)
         self.action_space = gym.spaces.Box(-p.max_thrust, p.max_thrust, (p.dim,), dtype=np.float32)
         # Finite bounds (Gymnasium's checker warns on infinite ones). An episode ends once
         # d_H > max_distance, so its positions stay within twice that unless the deputy
@@ -325,6 +326,8 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
             self._obs_scale = None
         self.observation_space = gym.spaces.Box(-high, high, dtype=np.float32)
         self._state = np.zeros(2 * p.dim)
+        self._distance_of: FloatArray | None = None  # the state `_distance_value` is of
+        self._distance_value = 0.0
         self._steps = 0
         self._delta_v = 0.0
 
@@ -386,12 +389,14 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         }
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        p = self.params
-        u = check_vector(action, p.dim, "docking thrust action")
-        u = np.clip(u, -p.max_thrust, p.max_thrust)
+        m = self.params.max_thrust
+        # np.minimum/np.maximum give np.clip's values (the action is finite) at less cost.
+        u = check_vector(action, self.params.dim, "docking thrust action")
+        u = np.minimum(np.maximum(u, -m), m)
         after = self._dynamics.step(self._state, u)
-        outcome = self.step_outcome(self._state, u, after)
+        outcome, d_after = self._outcome(u, after, self._distance)
         self._state = after
+        self._distance_of, self._distance_value = after, d_after
         self._steps += 1
         self._delta_v = outcome[4]["delta_v"]
         return outcome
@@ -402,15 +407,34 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         """What `step` returns for the move `state` → `next_state` under the thrust `action`
         (clipped), counting the steps taken and the Δv spent so far; nothing of the env
         changes (see `PredictableEnv`)."""
+        m = self.params.max_thrust
+        u = np.minimum(np.maximum(action, -m), m)
+        return self._outcome(u, next_state, self._distance_speed(state)[0])[0]
+
+    @property
+    def _distance(self) -> float:
+        """The distance d_H (m) of the current state (`step`'s d_H(t−1))."""
+        if self._distance_of is not self._state:
+            self._distance_of = self._state
+            self._distance_value = self._distance_speed(self._state)[0]
+        return self._distance_value
+
+    def _outcome(
+        self, u: FloatArray, next_state: FloatArray, d_before: float
+    ) -> tuple[tuple[np.ndarray, float, bool, bool, dict[str, Any]], float]:
+        """`step_outcome` for the clipped thrust `u` and d_H(t−1) = `d_before`, and d_H(t)."""
         p = self.params
-        u = np.clip(action, -p.max_thrust, p.max_thrust)
-        d_before, _ = self._distance_speed(state)
         steps = self._steps + 1
         delta_v = self._delta_v + math.sqrt(float(u @ u)) / p.mass * p.dt
         d_after, speed = self._distance_speed(next_state)
-        values = constraint_values(self._constraints, next_state)
-        speed_limit = values["speed_limit"]
-        over = -0.1 - 0.1 * (speed - self._speed_limit.limit(d_after))
+        # The constraints' values, computed as `constraint_values` does (the same
+        # operations on the same numbers), reusing the distance and speed.
+        limit = self._speed_limit.limit(d_after)
+        speed_limit = float(limit - speed)
+        values = {self._speed_limit.name: speed_limit}
+        for name, index, v_max in self._caps:
+            values[name] = float(v_max**2 - next_state[index] ** 2)
+        over = -0.1 - 0.1 * (speed - limit)
 
         reason: str | None = None
         if d_after <= p.docking_radius:
@@ -439,7 +463,7 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         truncated = reason == "timeout"
         terminated = reason is not None and not truncated
         reward = float(sum(components.values()))
-        return self.observation(next_state), reward, terminated, truncated, info
+        return (self.observation(next_state), reward, terminated, truncated, info), d_after
 
 
 class _FixedDimDockingEnv(DockingEnv):

@@ -50,7 +50,9 @@ def check_vector(value: object, size: int, what: str) -> FloatArray:
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != (size,):
         raise InvalidActionError(f"{what} must have shape ({size},), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    # A dot product is the cheapest finiteness screen (NaN and inf propagate; an overflow to
+    # inf only triggers the exact check): envs call this on every step.
+    if not math.isfinite(float(arr @ arr)) and not np.isfinite(arr).all():
         raise InvalidActionError(f"{what} contains NaN or inf: {arr.tolist()}")
     return arr
 

@@ -1,0 +1,257 @@
+"""Two checkouts of the package priced on one grid by real short trainings, side by side.
+
+The cost model (`rta-ablate run GRID --dry-run`) times the code it ships with. Comparing it
+with an older commit, which has no cost model of its own, needs a measurement both can run:
+this script runs each kind of training of the grid for a short budget through each
+checkout's own grid runner (`python -m rta_ablation.cli run`, the checkout's `src` first on
+PYTHONPATH) and prices the whole grid from the measured seconds per training step.
+
+Kinds: the grid's trainings grouped by env, algorithm, preset and what trains: one group per
+filter for the configurations that train with a filter (represented by `rta_punishment`),
+and one for those that train without one (represented by `baseline`, evaluated with every
+filter the grid pairs it with, as the runner does). A group's cost per training step,
+periodic evaluations included (the final evaluation is cut to one episode per arm), times
+its trainings' steps gives its CPU-seconds; the grid's CPU-hours are the sum. Setup (model
+building, process start) is left out on both sides alike.
+
+Both checkouts must write the same periodic evaluation rows (checked, and printed per kind).
+The two checkouts alternate kind by kind (old then new, then the next kind), each kind
+trained with `--workers` processes side by side; `--repeats` runs the whole comparison
+again and the medians are reported. Prints one line per kind and the totals with their
+ratio.
+
+    git worktree add ../old dd63dab
+    python scripts/bench_versions.py --old ../old/src --new src --grid configs/grid.yaml
+    python scripts/bench_versions.py --old ../old/src --only sac:docking2d --sac-steps 3000 \
+        --presets sb3 spinup --repeats 3          # SAC docking throughput, both presets
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from rta_ablation.experiment.grid import load_grid, plan_grid
+from rta_ablation.training.configurations import CONFIGURATIONS
+
+SHARED_REPRESENTATIVE = "baseline"
+FILTER_REPRESENTATIVE = "rta_punishment"
+
+
+@dataclass(frozen=True)
+class Kind:
+    """A group of the grid's trainings with the same cost per step."""
+
+    env: str
+    algo: str
+    preset: str
+    trained_with: str  # a filter name, or "" for trainings without a filter
+    eval_rtas: tuple[str, ...]
+    n_steps: int  # PPO rollout length (the short budget is a multiple of it); 0 for SAC
+
+    @property
+    def label(self) -> str:
+        what = self.trained_with or f"no filter, evaluated with {len(self.eval_rtas)}"
+        return f"{self.algo} {self.env} {self.preset} ({what})"
+
+
+def grid_kinds(grid: Path, presets: list[str] | None) -> tuple[Counter[Kind], dict[Kind, int]]:
+    """The grid's kinds, how many trainings each has and their steps per training."""
+    plan = plan_grid(load_grid(grid))
+    counts: Counter[Kind] = Counter()
+    steps: dict[Kind, int] = {}
+    for training in plan.trainings:
+        config = training.agents[0].config
+        with_filter = CONFIGURATIONS[config.configuration].rta_in_training
+        for preset in presets or [config.preset]:
+            kind = Kind(
+                env=config.env,
+                algo=config.algo,
+                preset=preset,
+                trained_with=config.rta if with_filter else "",
+                eval_rtas=tuple(sorted(agent.config.rta for agent in training.agents)),
+                n_steps=config.ppo.n_steps if config.ppo is not None else 0,
+            )
+            counts[kind] += 1
+            steps[kind] = config.total_timesteps
+    return counts, steps
+
+
+def short_budget(kind: Kind, args: argparse.Namespace) -> int:
+    if kind.algo == "ppo":
+        return kind.n_steps * args.ppo_epochs
+    return int(args.sac_steps)
+
+
+def tiny_grid(kind: Kind, grid: dict[str, Any], budget: int) -> dict[str, Any]:
+    """A one-training grid file for `kind`, with the grid's top-level settings."""
+    config = FILTER_REPRESENTATIVE if kind.trained_with else SHARED_REPRESENTATIVE
+    rtas = [kind.trained_with] if kind.trained_with else list(kind.eval_rtas)
+    out = {key: grid[key] for key in ("rta_profile", "task_variant") if key in grid}
+    out.update(
+        name="bench",
+        preset=kind.preset,
+        seeds=[grid["seeds"][0]],
+        overrides={"total_timesteps": budget, "evaluation.final_episodes": 1},
+        blocks=[{"env": kind.env, "algo": kind.algo, "rta": rtas, "config": config}],
+    )
+    return out
+
+
+def eval_rows(results: Path) -> list[str]:
+    """The periodic evaluation rows of every run under `results`, sorted (to compare)."""
+    lines: list[str] = []
+    for path in results.glob("runs/*/train_eval.csv"):
+        lines.extend(path.read_text(encoding="utf-8").splitlines()[1:])
+    return sorted(lines)
+
+
+def run_checkout(src: Path, grid_file: Path, results: Path, workers: int) -> float:
+    """Seconds per training step of the trainings of `grid_file`, run with `src`'s code."""
+    env = {**os.environ, "PYTHONPATH": str(src.resolve())}
+    cmd = [sys.executable, "-m", "rta_ablation.cli", "run", str(grid_file), "--workers",
+           str(workers), "--results", str(results)]  # fmt: skip
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise SystemExit(f"{src}: {' '.join(cmd)} failed:\n{done.stderr[-2000:]}")
+    seconds, steps = 0.0, 0
+    seen: set[str] = set()
+    for prov_file in sorted(results.glob("runs/*/provenance.json")):
+        prov = json.loads(prov_file.read_text(encoding="utf-8"))
+        if prov["started"] in seen:  # agents of one shared training copy one provenance
+            continue
+        seen.add(prov["started"])
+        seconds += prov["wall_time_s"]
+        steps += prov["timesteps"]
+    if not steps:
+        raise SystemExit(f"{src}: no finished training under {results}")
+    return seconds / steps
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--old", type=Path, required=True, help="the older checkout's src/")
+    parser.add_argument("--new", type=Path, default=Path("src"), help="this checkout's src/")
+    parser.add_argument("--grid", type=Path, default=Path("configs/grid.yaml"))
+    parser.add_argument("--sac-steps", type=int, default=3000, help="short SAC budget")
+    parser.add_argument("--ppo-epochs", type=int, default=1, help="short PPO budget (epochs)")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument(
+        "--only", nargs="+", default=None, help="kinds to run, as algo:env (e.g. sac:docking2d)"
+    )
+    parser.add_argument(
+        "--presets", nargs="+", default=None, help="run every kind under these presets instead"
+    )
+    parser.add_argument(
+        "--filters-only",
+        action="store_true",
+        help="only the kinds that train with a filter (with --only: a throughput figure)",
+    )
+    parser.add_argument("--out", type=Path, default=None, help="write the per-kind table (CSV)")
+    args = parser.parse_args(argv)
+
+    grid_data = yaml.safe_load(args.grid.read_text(encoding="utf-8"))
+    counts, full_steps = grid_kinds(args.grid, args.presets)
+    kinds = [
+        kind
+        for kind in counts
+        if (args.only is None or f"{kind.algo}:{kind.env}" in args.only)
+        and (not args.filters_only or kind.trained_with)
+    ]
+    checkouts = {"old": args.old, "new": args.new}
+    print(
+        f"{args.grid}: {sum(counts.values())} trainings in {len(counts)} kinds; running "
+        f"{len(kinds)} kinds x {len(checkouts)} checkouts x {args.repeats} repeat(s), "
+        f"{args.workers} worker(s)",
+        flush=True,
+    )
+    per_step: dict[tuple[Kind, str], list[float]] = {}
+    identical: dict[Kind, bool] = {}
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="bench_versions_") as tmp:
+        for repeat in range(args.repeats):
+            for i, kind in enumerate(kinds):
+                budget = short_budget(kind, args)
+                grid_file = Path(tmp) / f"kind{i}.yaml"
+                grid_file.write_text(yaml.safe_dump(tiny_grid(kind, grid_data, budget)))
+                figures = []
+                rows_of: dict[str, list[str]] = {}
+                for name, src in checkouts.items():
+                    results = Path(tmp) / f"r{repeat}_{i}_{name}"
+                    value = run_checkout(src, grid_file, results, args.workers)
+                    per_step.setdefault((kind, name), []).append(value)
+                    figures.append(f"{name} {1.0 / value:7.1f} steps/s")
+                    rows_of[name] = eval_rows(results)
+                same = rows_of["old"] == rows_of["new"]
+                identical[kind] = identical.get(kind, True) and same
+                figures.append(f"{len(rows_of['new'])} evaluation rows " + (
+                    "identical" if same else "DIFFER"))
+                elapsed = time.perf_counter() - started
+                print(
+                    f"[{elapsed / 60:5.1f} min] repeat {repeat}, {kind.label}, {budget} steps: "
+                    + ", ".join(figures),
+                    flush=True,
+                )
+
+    rows = []
+    totals = {name: 0.0 for name in checkouts}
+    for kind in kinds:
+        row: dict[str, Any] = {
+            "algo": kind.algo,
+            "env": kind.env,
+            "preset": kind.preset,
+            "trained_with": kind.trained_with or "none",
+            "eval_rtas": len(kind.eval_rtas),
+            "trainings": counts[kind],
+            "steps_per_training": full_steps[kind],
+        }
+        for name in checkouts:
+            sec = statistics.median(per_step[(kind, name)])
+            row[f"{name}_steps_per_s"] = 1.0 / sec
+            row[f"{name}_cpu_h"] = counts[kind] * full_steps[kind] * sec / 3600.0
+            totals[name] += row[f"{name}_cpu_h"]
+        row["speedup"] = row["old_cpu_h"] / row["new_cpu_h"]
+        row["rows_identical"] = identical[kind]
+        rows.append(row)
+
+    print(f"\nmedians of {args.repeats} repeat(s); CPU-hours of the grid's trainings of each kind:")
+    print(f"{'kind':58s} {'n':>4s} {'old st/s':>9s} {'new st/s':>9s} {'old CPU-h':>10s} "
+          f"{'new CPU-h':>10s} {'speed':>6s}")  # fmt: skip
+    for kind, row in zip(kinds, rows, strict=True):
+        print(
+            f"{kind.label:58s} {row['trainings']:4d} {row['old_steps_per_s']:9.1f} "
+            f"{row['new_steps_per_s']:9.1f} {row['old_cpu_h']:10.1f} {row['new_cpu_h']:10.1f} "
+            f"{row['speedup']:5.2f}x"
+        )
+    differ = [kind.label for kind in kinds if not identical[kind]]
+    print(
+        "periodic evaluation rows: identical in every kind"
+        if not differ
+        else f"periodic evaluation rows DIFFER in {len(differ)} kind(s): {'; '.join(differ)}"
+    )
+    print(
+        f"total: old {totals['old']:,.0f} CPU-h, new {totals['new']:,.0f} CPU-h, "
+        f"{totals['old'] / totals['new']:.2f}x lower"
+    )
+    if args.out is not None:
+        import pandas as pd
+
+        pd.DataFrame(rows).to_csv(args.out, index=False)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -190,18 +190,24 @@ def test_a_training_writes_the_same_files_either_way(tmp_path: Path, spec: dict[
 def test_the_lean_actor_is_sb3s_deterministic_prediction_row_by_row(
     algo: str, activation: str
 ) -> None:
-    from rta_ablation.training.sb3_hooks import deterministic_actor
+    from rta_ablation.training.sb3_hooks import deterministic_actor, deterministic_rows
 
     config = _config("docking3d", algo, "none", {"max_steps": 5})
     config = apply_overrides(config, {f"{algo}.activation": activation})
     model = _bold_policy(config)
     actor = deterministic_actor(model.policy)
-    assert actor is not None
+    rows = deterministic_rows(model.policy)
+    assert actor is not None and rows is not None
     obs = th.as_tensor(np.random.default_rng(0).normal(size=(6, 6)).astype(np.float32))
     for _ in range(2):
         with th.no_grad():
-            for row in obs.split(1):
-                assert th.equal(actor(row), model.policy._predict(row, deterministic=True))
+            predicted = [model.policy._predict(row, deterministic=True) for row in obs.split(1)]
+            for row, expected in zip(obs.split(1), predicted, strict=True):
+                assert th.equal(actor(row), expected)
+            # The batch form: each row on its own, bitwise the same; the input is unchanged.
+            before = obs.clone()
+            assert th.equal(rows(obs), th.cat(predicted))
+            assert th.equal(obs, before)
             # Parameters change in place (as an optimizer step does): the actor follows.
             for parameter in model.policy.parameters():
                 parameter.mul_(1.1)

@@ -30,7 +30,7 @@ from rta_ablation.training.factory import (
     noisy_plant,
     reward_terms,
 )
-from rta_ablation.training.sb3_hooks import deterministic_actor
+from rta_ablation.training.sb3_hooks import deterministic_actor, deterministic_rows
 
 logger = logging.getLogger(__name__)
 
@@ -132,7 +132,8 @@ class _RowActions:
     differently from its product over one row (sgemv), in the last bits of every layer, with
     one thread or several. So each row runs through the policy on its own, with the batch-1
     kernels, through SB3's operations without its per-call overhead
-    (`sb3_hooks.deterministic_actor`; other policies go through their `_predict`). The
+    (`sb3_hooks.deterministic_rows`, one matrix-vector product per layer and row; other
+    policies go through their `_predict`). The
     post-processing is elementwise IEEE arithmetic, the same per row in a batch: SB3's
     `predict` clips to the action bounds (a squashing policy, SAC: unscales instead), and
     `raw_actions` leaves the action unclipped.
@@ -141,6 +142,7 @@ class _RowActions:
     def __init__(self, model: BaseAlgorithm, raw_actions: bool) -> None:
         self.policy = policy = model.policy
         self.actor = deterministic_actor(policy)
+        self.rows = deterministic_rows(policy)
         space = policy.action_space
         assert isinstance(space, gym.spaces.Box)  # every env of the study has Box actions
         self.obs_shape: tuple[int, ...] = policy.observation_space.shape or ()
@@ -152,13 +154,19 @@ class _RowActions:
             policy.set_training_mode(False)  # as `predict` does
 
     def __call__(self, observations: Sequence[Any]) -> np.ndarray:
-        actor = self.actor or (lambda obs: self.policy._predict(obs, deterministic=True))
         with th.no_grad():
-            rows = [
-                actor(th.as_tensor(np.asarray(obs).reshape((-1, *self.obs_shape))))
-                for obs in observations
-            ]
-            actions = th.cat(rows).numpy().reshape((-1, *self.action_shape))
+            if self.rows is not None:
+                batch = th.as_tensor(np.stack([np.asarray(obs) for obs in observations]))
+                out = self.rows(batch.reshape((len(observations), -1)).float())
+            else:
+                actor = self.actor or (lambda obs: self.policy._predict(obs, deterministic=True))
+                out = th.cat(
+                    [
+                        actor(th.as_tensor(np.asarray(obs).reshape((-1, *self.obs_shape))))
+                        for obs in observations
+                    ]
+                )
+            actions = out.numpy().reshape((-1, *self.action_shape))
         if self.squash:
             return np.asarray(self.policy.unscale_action(actions))
         if self.clip:

@@ -582,3 +582,46 @@ def deterministic_actor(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
         return th.tanh(mean) if squash else mean
 
     return actor
+
+
+def deterministic_rows(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
+    """`deterministic_actor` for a batch of feature rows, each row computed on its own.
+
+    Takes the (N, features) float tensor of N flattened observations and returns the
+    (N, action) tensor whose row i is bitwise `deterministic_actor(policy)` of row i alone:
+    a one-row `F.linear` is MKL's matrix-vector product, so each layer is that product
+    (`addmv` of the bias, the weight and the row), with the same activations applied to that
+    row alone (in place, on the product's fresh tensor). It only skips the per-call work
+    around the products. Returns None where `deterministic_actor` does, or when a layer has
+    no bias.
+    """
+    if lean_forward_eligible(policy):
+        net, head, squash = policy.mlp_extractor.policy_net, policy.action_net, False
+    elif lean_sac_actor_eligible(policy):
+        net, head, squash = policy.actor.latent_pi, policy.actor.mu, True
+    else:
+        return None
+    layers = _layer_plan(net)
+    if not isinstance(net[0], th.nn.Linear) or head.bias is None:
+        return None
+    if any(kind == "linear" and params[1] is None for kind, params in layers):
+        return None
+    plan = [(kind, params[::-1] if params is not None else None) for kind, params in layers]
+    plan.append(("linear", (head.bias, head.weight)))
+    if squash:
+        plan.append(("tanh", None))
+
+    def rows(features: th.Tensor) -> th.Tensor:
+        out = []
+        for x in features:
+            for kind, params in plan:
+                if kind == "linear":
+                    x = th.addmv(params[0], params[1], x)
+                elif kind == "tanh":
+                    x = x.tanh_()
+                else:
+                    x = x.relu_()
+            out.append(x)
+        return th.stack(out)
+
+    return rows

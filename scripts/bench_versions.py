@@ -197,8 +197,9 @@ def main(argv: list[str] | None = None) -> int:
                     rows_of[name] = eval_rows(results)
                 same = rows_of["old"] == rows_of["new"]
                 identical[kind] = identical.get(kind, True) and same
-                figures.append(f"{len(rows_of['new'])} evaluation rows " + (
-                    "identical" if same else "DIFFER"))
+                figures.append(
+                    f"{len(rows_of['new'])} evaluation rows " + ("identical" if same else "DIFFER")
+                )
                 elapsed = time.perf_counter() - started
                 print(
                     f"[{elapsed / 60:5.1f} min] repeat {repeat}, {kind.label}, {budget} steps: "

@@ -377,6 +377,7 @@ def test_step_reports_what_the_generic_constraint_and_distance_code_computes(
                 action.astype(np.float32) if t % 2 else action
             )
             after = env.state
+            np.testing.assert_array_equal(obs, after.astype(np.float32))
             steps += 1
             values = constraint_values(env.constraints, after)
             assert list(info["constraints"].items()) == list(values.items())

@@ -15,14 +15,14 @@ its trainings' steps gives its CPU-seconds; the grid's CPU-hours are the sum. Se
 building, process start) is left out on both sides alike.
 
 Both checkouts must write the same periodic evaluation rows (checked, and printed per kind).
-The two checkouts alternate kind by kind (old then new, then the next kind), each kind
-trained with `--workers` processes side by side; `--repeats` runs the whole comparison
-again and the medians are reported. Prints one line per kind and the totals with their
-ratio.
+Kind by kind, the two checkouts train at the same time, one runner each with `--workers`
+worker processes (so both see the same machine; `--one-at-a-time` runs them one after the
+other instead); `--repeats` runs the whole comparison again and the medians are reported.
+Prints one line per kind and the totals with their ratio; `--out` writes the table.
 
     git worktree add ../old dd63dab
     python scripts/bench_versions.py --old ../old/src --new src --grid configs/grid.yaml
-    python scripts/bench_versions.py --old ../old/src --only sac:docking2d --sac-steps 3000 \
+    python scripts/bench_versions.py --old ../old/src --only sac:docking2d --filters-only \
         --presets sb3 spinup --repeats 3          # SAC docking throughput, both presets
 """
 
@@ -99,7 +99,7 @@ def tiny_grid(kind: Kind, grid: dict[str, Any], budget: int) -> dict[str, Any]:
     """A one-training grid file for `kind`, with the grid's top-level settings."""
     config = FILTER_REPRESENTATIVE if kind.trained_with else SHARED_REPRESENTATIVE
     rtas = [kind.trained_with] if kind.trained_with else list(kind.eval_rtas)
-    out = {key: grid[key] for key in ("rta_profile", "task_variant") if key in grid}
+    out: dict[str, Any] = {k: grid[k] for k in ("rta_profile", "task_variant") if k in grid}
     out.update(
         name="bench",
         preset=kind.preset,
@@ -118,14 +118,21 @@ def eval_rows(results: Path) -> list[str]:
     return sorted(lines)
 
 
-def run_checkout(src: Path, grid_file: Path, results: Path, workers: int) -> float:
-    """Seconds per training step of the trainings of `grid_file`, run with `src`'s code."""
+def start_checkout(src: Path, grid_file: Path, results: Path, workers: int) -> Any:
+    """Start `src`'s grid runner on `grid_file` (a process; `finish_checkout` waits for it)."""
     env = {**os.environ, "PYTHONPATH": str(src.resolve())}
     cmd = [sys.executable, "-m", "rta_ablation.cli", "run", str(grid_file), "--workers",
            str(workers), "--results", str(results)]  # fmt: skip
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
-    if done.returncode != 0:
-        raise SystemExit(f"{src}: {' '.join(cmd)} failed:\n{done.stderr[-2000:]}")
+    return subprocess.Popen(
+        cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+
+
+def finish_checkout(src: Path, process: Any, results: Path) -> float:
+    """Seconds per training step of the trainings the runner `process` wrote to `results`."""
+    _, stderr = process.communicate()
+    if process.returncode != 0:
+        raise SystemExit(f"{src}: {' '.join(process.args)} failed:\n{stderr[-2000:]}")
     seconds, steps = 0.0, 0
     seen: set[str] = set()
     for prov_file in sorted(results.glob("runs/*/provenance.json")):
@@ -147,7 +154,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--grid", type=Path, default=Path("configs/grid.yaml"))
     parser.add_argument("--sac-steps", type=int, default=3000, help="short SAC budget")
     parser.add_argument("--ppo-epochs", type=int, default=1, help="short PPO budget (epochs)")
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=int, default=1, help="workers of each runner")
+    parser.add_argument(
+        "--one-at-a-time",
+        dest="side_by_side",
+        action="store_false",
+        help="run the two checkouts one after the other (default: at the same time, one "
+        "runner each, which needs 2 x --workers free cores)",
+    )
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument(
         "--only", nargs="+", default=None, help="kinds to run, as algo:env (e.g. sac:docking2d)"
@@ -175,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"{args.grid}: {sum(counts.values())} trainings in {len(counts)} kinds; running "
         f"{len(kinds)} kinds x {len(checkouts)} checkouts x {args.repeats} repeat(s), "
-        f"{args.workers} worker(s)",
+        f"{args.workers} worker(s) per runner, "
+        + ("side by side" if args.side_by_side else "one checkout at a time"),
         flush=True,
     )
     per_step: dict[tuple[Kind, str], list[float]] = {}
@@ -189,12 +204,17 @@ def main(argv: list[str] | None = None) -> int:
                 grid_file.write_text(yaml.safe_dump(tiny_grid(kind, grid_data, budget)))
                 figures = []
                 rows_of: dict[str, list[str]] = {}
+                folders = {name: Path(tmp) / f"r{repeat}_{i}_{name}" for name in checkouts}
+                running: dict[str, Any] = {}
                 for name, src in checkouts.items():
-                    results = Path(tmp) / f"r{repeat}_{i}_{name}"
-                    value = run_checkout(src, grid_file, results, args.workers)
+                    running[name] = start_checkout(src, grid_file, folders[name], args.workers)
+                    if not args.side_by_side:
+                        running[name].wait()
+                for name, src in checkouts.items():
+                    value = finish_checkout(src, running[name], folders[name])
                     per_step.setdefault((kind, name), []).append(value)
                     figures.append(f"{name} {1.0 / value:7.1f} steps/s")
-                    rows_of[name] = eval_rows(results)
+                    rows_of[name] = eval_rows(folders[name])
                 same = rows_of["old"] == rows_of["new"]
                 identical[kind] = identical.get(kind, True) and same
                 figures.append(

@@ -29,6 +29,7 @@ Prints one line per kind and the totals with their ratio; `--out` writes the tab
 from __future__ import annotations
 
 import argparse
+import heapq
 import json
 import os
 import statistics
@@ -67,11 +68,15 @@ class Kind:
         return f"{self.algo} {self.env} {self.preset} ({what})"
 
 
-def grid_kinds(grid: Path, presets: list[str] | None) -> tuple[Counter[Kind], dict[Kind, int]]:
-    """The grid's kinds, how many trainings each has and their steps per training."""
+def grid_kinds(
+    grid: Path, presets: list[str] | None
+) -> tuple[Counter[Kind], dict[Kind, int], list[Kind]]:
+    """The grid's kinds, how many trainings each has, their steps per training, and the
+    kind of each training in the runner's order."""
     plan = plan_grid(load_grid(grid))
     counts: Counter[Kind] = Counter()
     steps: dict[Kind, int] = {}
+    order: list[Kind] = []
     for training in plan.trainings:
         config = training.agents[0].config
         with_filter = CONFIGURATIONS[config.configuration].rta_in_training
@@ -86,7 +91,16 @@ def grid_kinds(grid: Path, presets: list[str] | None) -> tuple[Counter[Kind], di
             )
             counts[kind] += 1
             steps[kind] = config.total_timesteps
-    return counts, steps
+            order.append(kind)
+    return counts, steps, order
+
+
+def makespan(durations: list[float], workers: int) -> float:
+    """Wall time of trainings started in order on the first free of `workers` cores."""
+    free = [0.0] * workers
+    for seconds in durations:
+        heapq.heapreplace(free, free[0] + seconds)
+    return max(free)
 
 
 def short_budget(kind: Kind, args: argparse.Namespace) -> int:
@@ -174,11 +188,18 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="only the kinds that train with a filter (with --only: a throughput figure)",
     )
+    parser.add_argument(
+        "--wall-workers",
+        type=int,
+        nargs="+",
+        default=[16, 64],
+        help="also print the grid's wall time on this many cores (every kind run)",
+    )
     parser.add_argument("--out", type=Path, default=None, help="write the per-kind table (CSV)")
     args = parser.parse_args(argv)
 
     grid_data = yaml.safe_load(args.grid.read_text(encoding="utf-8"))
-    counts, full_steps = grid_kinds(args.grid, args.presets)
+    counts, full_steps, order = grid_kinds(args.grid, args.presets)
     kinds = [
         kind
         for kind in counts
@@ -267,6 +288,20 @@ def main(argv: list[str] | None = None) -> int:
         f"total: old {totals['old']:,.0f} CPU-h, new {totals['new']:,.0f} CPU-h, "
         f"{totals['old'] / totals['new']:.2f}x lower"
     )
+    if set(kinds) == set(counts):
+        for workers in args.wall_workers:
+            walls = {
+                name: makespan(
+                    [full_steps[k] * statistics.median(per_step[(k, name)]) for k in order],
+                    workers,
+                )
+                for name in checkouts
+            }
+            print(
+                f"wall time on {workers} cores (trainings in the runner's order, each on the "
+                f"first free core): old {walls['old'] / 3600:,.1f} h, new "
+                f"{walls['new'] / 3600:,.1f} h"
+            )
     if args.out is not None:
         import pandas as pd
 

@@ -183,3 +183,33 @@ def test_configs_saved_before_batched_evaluation_load_with_it_and_keep_their_ide
     assert old == config and old.evaluation.batched
     sequential = apply_overrides(config, {"evaluation.batched": False})
     assert identity_dict(sequential) == identity_dict(config) == data
+
+
+def test_a_preset_file_is_read_again_once_it_changes(tmp_path: Path) -> None:
+    from rta_ablation.training.presets import load_preset, shipped_presets_dir
+
+    text = (shipped_presets_dir() / "sac_pendulum_spinup.yaml").read_text(encoding="utf-8")
+    path = tmp_path / "mine.yaml"
+    path.write_text(text, encoding="utf-8")
+    first, _ = load_preset(str(path), "sac", "pendulum")
+    assert load_preset(str(path), "sac", "pendulum")[0] is first  # read once
+    path.write_text(text.replace("total_timesteps: 16000", "total_timesteps: 1600"))
+    again, _ = load_preset(str(path), "sac", "pendulum")
+    assert (first.total_timesteps, again.total_timesteps) == (16000, 1600)
+
+
+def test_resolving_many_runs_checks_each_filters_parameters() -> None:
+    from rta_ablation.training import RunSpec, TrainingConfigError
+    from rta_ablation.training.run import resolve_config
+
+    def spec(**params: object) -> RunSpec:
+        return RunSpec(
+            env="docking2d", algo="ppo", rta="implicit_simplex", config="rta_punishment",
+            overrides={"rta_params": params},
+        )  # fmt: skip
+
+    assert resolve_config(spec())[0] == resolve_config(spec())[0]
+    for _ in range(2):  # a filter checked once does not let a bad parameter through later
+        with pytest.raises(TrainingConfigError, match="horizon"):
+            resolve_config(spec(horizon=-3))
+    assert resolve_config(spec(horizon=5))[0].rta_params == {"horizon": 5}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 from importlib import resources
 from pathlib import Path
@@ -74,9 +75,18 @@ def load_preset(name: str, algo: str, env: str) -> tuple[Preset, Path]:
             f"unknown preset {name!r} for {algo} on {env}; valid presets: {list(found)} "
             f"(looked in {presets_dir()}; set ${PRESETS_ENV_VAR} or pass a YAML path)"
         )
-    preset: Preset = load_yaml(Preset, path)
+    stat = path.stat()
+    preset = _read_preset(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
     if preset.algo != algo or preset.env not in (env, ANY_ENV):
         raise TrainingConfigError(
             f"preset {path} is for {preset.algo} on {preset.env}, not {algo} on {env}"
         )
     return preset, path
+
+
+@functools.lru_cache(maxsize=256)
+def _read_preset(path: str, mtime_ns: int, size: int) -> Preset:
+    """The preset in `path`, read once per version of the file (a grid resolves hundreds of
+    runs from a few presets; `Preset` is immutable, so the runs can share it)."""
+    del mtime_ns, size  # part of the cache key only
+    return load_yaml(Preset, Path(path))

@@ -30,7 +30,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 
 from rta_ablation.envs.interface import InvalidParameterError, MissingInterfaceError, as_safe_env
-from rta_ablation.envs.registration import make_env
+from rta_ablation.envs.registration import ENV_IDS, make_env
 from rta_ablation.envs.variants import variant_overrides
 from rta_ablation.rows import (
     EPISODE_COLUMNS,
@@ -45,6 +45,7 @@ from rta_ablation.rows import (
 )
 from rta_ablation.rta import RTAConfigError
 from rta_ablation.rta import make as make_filter
+from rta_ablation.rta.designs import FILTER_NAMES
 from rta_ablation.training.algorithms import build_model, check_algo, load_model
 from rta_ablation.training.config import (
     DEFAULT_PUNISHMENT_SCALE,
@@ -358,6 +359,12 @@ def variant_env_params(env: str, variant: str) -> dict[str, Any]:
     return dict(to_dict(params)) if params is not None else {}
 
 
+_CHECKED_FILTERS: dict[str, Any] = {}
+"""Filters `_complete` built to check a run's filter, by env, env parameters, filter, profile
+and filter parameters: a grid resolves hundreds of runs that share a few filters, and a
+docking filter's design (an LQR backup, a Riccati solve) is the costly part of the check."""
+
+
 def _complete(config: RunConfig) -> RunConfig:
     """Import the modules of `config`, check its names, fill in its punished components and
     resolve its env parameters (task variant, then `env_overrides`, then the env's
@@ -383,10 +390,24 @@ def _complete(config: RunConfig) -> RunConfig:
                 f"rta_params {sorted(config.rta_params)} given for a run without RTA"
             )
     else:
-        try:
-            rta = make_filter(config.rta, env, profile=config.rta_profile, **config.rta_params)
-        except (RTAConfigError, ValueError) as exc:
-            raise TrainingConfigError(f"rta {config.rta!r} on env {config.env!r}: {exc}") from None
+        key = json.dumps(
+            [config.env, env_overrides, config.rta, config.rta_profile, config.rta_params],
+            sort_keys=True,
+            default=repr,
+        )
+        # Only the package's own filters on its own envs: a user's name may be registered
+        # again with another factory.
+        cacheable = config.rta in FILTER_NAMES and config.env in ENV_IDS
+        rta = _CHECKED_FILTERS.get(key) if cacheable else None
+        if rta is None:
+            try:
+                rta = make_filter(config.rta, env, profile=config.rta_profile, **config.rta_params)
+            except (RTAConfigError, ValueError) as exc:
+                raise TrainingConfigError(
+                    f"rta {config.rta!r} on env {config.env!r}: {exc}"
+                ) from None
+            if cacheable:
+                _CHECKED_FILTERS[key] = rta
         if configuration.estimated_transitions:
             check_estimates(configuration.name, config.rta, env, rta)
     terms = reward_terms(env)

@@ -606,7 +606,9 @@ def deterministic_rows(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
         return None
     if any(kind == "linear" and params[1] is None for kind, params in layers):
         return None
-    plan = [(kind, params[::-1] if params is not None else None) for kind, params in layers]
+    plan: list[tuple[str, Any]] = [
+        (kind, params[::-1] if params is not None else None) for kind, params in layers
+    ]
     plan.append(("linear", (head.bias, head.weight)))
     if squash:
         plan.append(("tanh", None))

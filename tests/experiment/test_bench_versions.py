@@ -1,0 +1,65 @@
+"""scripts/bench_versions.py: how it groups a grid's trainings and schedules them."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def bench() -> ModuleType:
+    spec = importlib.util.spec_from_file_location(
+        "bench_versions", ROOT / "scripts" / "bench_versions.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["bench_versions"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_paper_grid_falls_into_24_kinds_that_cover_every_training(bench: ModuleType) -> None:
+    counts, steps, order = bench.grid_kinds(ROOT / "configs" / "grid.yaml", None)
+    assert sum(counts.values()) == len(order) == 640
+    assert len(counts) == 24
+    assert sum(counts[k] * steps[k] for k in counts) == 592_432_000
+    shared = [k for k in counts if not k.trained_with]
+    # baseline and baseline_punishment: once per env, algorithm and seed, with all filters
+    docking = [k for k in shared if k.env != "pendulum"]
+    assert {counts[k] for k in docking} == {20} and len(docking) == 4
+    assert all(k.eval_rtas == tuple(sorted(k.eval_rtas)) and len(k.eval_rtas) == 4 for k in docking)
+    # three configurations train with each filter
+    assert {counts[k] for k in counts if k.trained_with and k.env != "pendulum"} == {30}
+    ppo = {k.preset for k in counts if k.algo == "ppo" and k.env != "pendulum"}
+    assert ppo == {"sb3"} and {k.preset for k in counts if k.algo == "sac"} == {"spinup"}
+
+
+def test_a_kind_runs_as_one_training_of_its_representative(bench: ModuleType) -> None:
+    counts, _, _ = bench.grid_kinds(ROOT / "configs" / "grid.yaml", ["sb3"])
+    assert {k.preset for k in counts} == {"sb3"}
+    grid = {"seeds": [7, 8], "task_variant": "act3", "rta_profile": "paper", "preset": "spinup"}
+    kind = next(k for k in counts if k.algo == "ppo" and k.trained_with == "implicit_asif")
+    tiny = bench.tiny_grid(kind, grid, 10564)
+    assert tiny["seeds"] == [7] and tiny["preset"] == "sb3" and tiny["task_variant"] == "act3"
+    assert tiny["overrides"] == {"total_timesteps": 10564, "evaluation.final_episodes": 1}
+    assert tiny["blocks"] == [
+        {"env": kind.env, "algo": "ppo", "rta": ["implicit_asif"], "config": "rta_punishment"}
+    ]
+    shared = next(k for k in counts if k.algo == "sac" and not k.trained_with)
+    assert bench.tiny_grid(shared, grid, 3000)["blocks"][0]["config"] == "baseline"
+
+
+@pytest.mark.parametrize(
+    ("durations", "workers", "expected"),
+    [([3.0, 1.0, 1.0, 1.0], 2, 3.0), ([1.0] * 10, 3, 4.0), ([5.0, 1.0], 4, 5.0), ([], 2, 0.0)],
+)
+def test_makespan_starts_each_training_on_the_first_free_core(
+    bench: ModuleType, durations: list[float], workers: int, expected: float
+) -> None:
+    assert bench.makespan(durations, workers) == expected

@@ -22,8 +22,8 @@ Prints one line per kind and the totals with their ratio; `--out` writes the tab
 
     git worktree add ../old dd63dab
     python scripts/bench_versions.py --old ../old/src --new src --grid configs/grid.yaml
-    python scripts/bench_versions.py --old ../old/src --only sac:docking2d --filters-only \
-        --presets sb3 spinup --repeats 3          # SAC docking throughput, both presets
+    python scripts/bench_versions.py --old ../old/src --only sac:docking2d \
+        --rta explicit_simplex --presets sb3 spinup --repeats 3   # SAC docking, both presets
 """
 
 from __future__ import annotations
@@ -184,6 +184,9 @@ def main(argv: list[str] | None = None) -> int:
         "--presets", nargs="+", default=None, help="run every kind under these presets instead"
     )
     parser.add_argument(
+        "--rta", nargs="+", default=None, help="only the kinds that train with these filters"
+    )
+    parser.add_argument(
         "--filters-only",
         action="store_true",
         help="only the kinds that train with a filter (with --only: a throughput figure)",
@@ -205,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
         for kind in counts
         if (args.only is None or f"{kind.algo}:{kind.env}" in args.only)
         and (not args.filters_only or kind.trained_with)
+        and (args.rta is None or kind.trained_with in args.rta)
     ]
     checkouts = {"old": args.old, "new": args.new}
     print(

@@ -556,6 +556,16 @@ def lean_sac_actor_eligible(policy: Any) -> bool:
     )
 
 
+def _deterministic_parts(policy: Any) -> tuple[th.nn.Sequential, th.nn.Linear, bool] | None:
+    """(hidden layers, mean head, tanh-squashed) of a policy with a lean deterministic pass:
+    SB3's plain MLP PPO (`lean_forward_eligible`) or SAC (`lean_sac_actor_eligible`)."""
+    if lean_forward_eligible(policy):
+        return policy.mlp_extractor.policy_net, policy.action_net, False
+    if lean_sac_actor_eligible(policy):
+        return policy.actor.latent_pi, policy.actor.mu, True
+    return None
+
+
 def deterministic_actor(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
     """A lean `policy._predict(obs, deterministic=True)` for SB3's plain MLP policies.
 
@@ -567,12 +577,10 @@ def deterministic_actor(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
     overhead. Returns None for other policies (see `lean_forward_eligible`,
     `lean_sac_actor_eligible`).
     """
-    if lean_forward_eligible(policy):
-        net, head, squash = policy.mlp_extractor.policy_net, policy.action_net, False
-    elif lean_sac_actor_eligible(policy):
-        net, head, squash = policy.actor.latent_pi, policy.actor.mu, True
-    else:
+    parts = _deterministic_parts(policy)
+    if parts is None:
         return None
+    net, head, squash = parts
     layers = _layer_plan(net)
     weight, bias = head.weight, head.bias
 
@@ -595,12 +603,10 @@ def deterministic_rows(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
     around the products. Returns None where `deterministic_actor` does, or when a layer has
     no bias.
     """
-    if lean_forward_eligible(policy):
-        net, head, squash = policy.mlp_extractor.policy_net, policy.action_net, False
-    elif lean_sac_actor_eligible(policy):
-        net, head, squash = policy.actor.latent_pi, policy.actor.mu, True
-    else:
+    parts = _deterministic_parts(policy)
+    if parts is None:
         return None
+    net, head, squash = parts
     layers = _layer_plan(net)
     if not isinstance(net[0], th.nn.Linear) or head.bias is None:
         return None

@@ -326,8 +326,7 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
             self._obs_scale = None
         self.observation_space = gym.spaces.Box(-high, high, dtype=np.float32)
         self._state = np.zeros(2 * p.dim)
-        self._distance_of: FloatArray | None = None  # the state `_distance_value` is of
-        self._distance_value = 0.0
+        self._distance = 0.0  # d_H of `_state`, kept by `reset` and `step`
         self._steps = 0
         self._delta_v = 0.0
 
@@ -380,6 +379,7 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
             direction /= np.linalg.norm(direction)
             radius = self.np_random.uniform(p.init_radius_min, p.init_radius_max)
             self._state = np.concatenate([radius * direction, np.zeros(p.dim)])
+        self._distance = self._distance_speed(self._state)[0]
         self._steps = 0
         self._delta_v = 0.0
         values = constraint_values(self._constraints, self._state)
@@ -395,8 +395,7 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         u = np.minimum(np.maximum(u, -m), m)
         after = self._dynamics.step(self._state, u)
         outcome, d_after = self._outcome(u, after, self._distance)
-        self._state = after
-        self._distance_of, self._distance_value = after, d_after
+        self._state, self._distance = after, d_after
         self._steps += 1
         self._delta_v = outcome[4]["delta_v"]
         return outcome
@@ -410,14 +409,6 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         m = self.params.max_thrust
         u = np.minimum(np.maximum(action, -m), m)
         return self._outcome(u, next_state, self._distance_speed(state)[0])[0]
-
-    @property
-    def _distance(self) -> float:
-        """The distance d_H (m) of the current state (`step`'s d_H(t−1))."""
-        if self._distance_of is not self._state:
-            self._distance_of = self._state
-            self._distance_value = self._distance_speed(self._state)[0]
-        return self._distance_value
 
     def _outcome(
         self, u: FloatArray, next_state: FloatArray, d_before: float

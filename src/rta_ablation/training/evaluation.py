@@ -141,8 +141,8 @@ class _RowActions:
 
     def __init__(self, model: BaseAlgorithm, raw_actions: bool) -> None:
         self.policy = policy = model.policy
-        self.actor = deterministic_actor(policy)
         self.rows = deterministic_rows(policy)
+        self.actor = deterministic_actor(policy) if self.rows is None else None
         space = policy.action_space
         assert isinstance(space, gym.spaces.Box)  # every env of the study has Box actions
         self.obs_shape: tuple[int, ...] = policy.observation_space.shape or ()

@@ -17,6 +17,18 @@ NOMINAL_NOISE = "none"
 FACTOR_PREFIX = "factor_"
 """Prefix of a noise table's columns holding the factor on one plant parameter."""
 
+DETERMINISTIC_ACTIONS = "deterministic"
+"""The `actions` label of an episode whose policy acted with its distribution's mode (SB3's
+`predict(deterministic=True)`): the default evaluation."""
+SAMPLED_ACTIONS = "sampled"
+"""The `actions` label of an episode whose policy acted with actions drawn from its
+distribution, with noise seeded by the episode's reset seed (see `training.evaluation`)."""
+ACTION_MODES: tuple[str, ...] = (DETERMINISTIC_ACTIONS, SAMPLED_ACTIONS)
+"""The values of `evaluation.actions` and of the rows' `actions` column."""
+ACTIONS_COLUMN = "actions"
+"""Column of a table that holds rows evaluated with sampled actions: every row's mode. A
+table without it holds deterministic rows only (every table written before the setting)."""
+
 
 @dataclass(frozen=True)
 class NoiseLevel:
@@ -76,6 +88,17 @@ def fill_nominal_noise(table: Any) -> Any:
     return out
 
 
+def fill_actions(table: Any) -> Any:
+    """A pandas table of episode rows with the `actions` column's gaps (rows of tables
+    without sampled rows, concatenated with tables with them) filled as deterministic; a
+    table without the column is returned as it is."""
+    if ACTIONS_COLUMN not in table.columns:
+        return table
+    out = table.copy()
+    out[ACTIONS_COLUMN] = out[ACTIONS_COLUMN].fillna(DETERMINISTIC_ACTIONS).astype(str)
+    return out
+
+
 @dataclass(frozen=True)
 class EpisodeRow:
     """One evaluation episode.
@@ -102,6 +125,8 @@ class EpisodeRow:
         components: per reward component, its sum over the episode.
         noise: the noise setting of the episode; None for the nominal evaluation (whose
             tables have no noise columns).
+        actions: how the policy acted, one of `ACTION_MODES`; a table gets the `actions`
+            column when any of its rows is not deterministic.
     """
 
     env: str
@@ -126,12 +151,17 @@ class EpisodeRow:
     worst_constraint: float = float("nan")
     components: dict[str, float] = field(default_factory=dict)
     noise: NoiseLevel | None = None
+    actions: str = DETERMINISTIC_ACTIONS
 
     def to_dict(self) -> dict[str, Any]:
         """Flat dict for a table: `return_` becomes `return`, components `return_<name>`,
-        and a noise setting its `NoiseLevel.columns`."""
+        a noise setting its `NoiseLevel.columns`, and sampled actions the `actions`
+        column (a deterministic row has none: tables of deterministic rows keep their
+        columns)."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         out["return"] = out.pop("return_")
+        if out[ACTIONS_COLUMN] == DETERMINISTIC_ACTIONS:
+            del out[ACTIONS_COLUMN]
         noise = out.pop("noise")
         if noise is not None:
             out.update(noise.columns())

@@ -22,6 +22,7 @@ from rta_ablation.rows import (
     NOISE_EVAL_GLOB,
     PROVENANCE_FILE,
     TRAIN_EVAL_FILE,
+    fill_actions,
     fill_nominal_noise,
 )
 
@@ -211,7 +212,7 @@ def collect(results: Path) -> pd.DataFrame:
                 frames.append(frame)
     if not frames:
         raise ResultsError(f"{results}: no finished run found under {runs_dir(results)}")
-    table = fill_nominal_noise(pd.concat(frames, ignore_index=True))
+    table = fill_actions(fill_nominal_noise(pd.concat(frames, ignore_index=True)))
     runs = table["run"].unique()
     variants = {run: run_variant(runs_dir(results) / run) for run in runs}
     table.insert(1, "variant", table["run"].map(variants))

@@ -9,10 +9,12 @@ import numpy as np
 import pandas as pd
 
 from rta_ablation.rows import (
+    ACTIONS_COLUMN,
     FACTOR_PREFIX,
     FINAL_EVAL_FILE,
     NOISE_EVAL_GLOB,
     TRAIN_EVAL_FILE,
+    fill_actions,
     fill_nominal_noise,
 )
 
@@ -182,6 +184,9 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
         out[PARENT_COLUMN] = out[PARENT_COLUMN].fillna("").astype(str)
         settings.append(PARENT_COLUMN)
     key += settings
+    if ACTIONS_COLUMN in out.columns:
+        out = fill_actions(out)
+        key.append(ACTIONS_COLUMN)
     if "noise" in out.columns:
         out = fill_nominal_noise(out)
         for col in ("obs_std", "action_std", *(c for c in out if c.startswith(FACTOR_PREFIX))):

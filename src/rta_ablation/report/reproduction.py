@@ -31,6 +31,7 @@ from rta_ablation.report.stats import (
     rng_for,
     stratified_bootstrap_ci,
 )
+from rta_ablation.rows import ACTIONS_COLUMN, DETERMINISTIC_ACTIONS
 from rta_ablation.user_code import file_label
 
 VARIANT_COLUMN = "variant"
@@ -213,6 +214,22 @@ def final_rows(table: pd.DataFrame) -> pd.DataFrame:
     return final
 
 
+def _with_action_mode(table: pd.DataFrame, variants: pd.Series) -> pd.Series:
+    """The variants with `+<mode>_actions` appended for rows evaluated with other than
+    deterministic actions (the `actions` column), unless the label says so already: the
+    two readings of one agent never pool in a cell."""
+    if ACTIONS_COLUMN not in table.columns:
+        return variants
+    modes = table[ACTIONS_COLUMN].fillna(DETERMINISTIC_ACTIONS).astype(str)
+    labels = [
+        variant
+        if mode == DETERMINISTIC_ACTIONS or f"+{mode}_actions" in variant
+        else f"{variant}+{mode}_actions"
+        for variant, mode in zip(variants, modes, strict=True)
+    ]
+    return pd.Series(labels, index=variants.index, dtype=str)
+
+
 def _phase_rows(table: pd.DataFrame, phase: str) -> pd.DataFrame:
     """Normalised rows of one phase ("final" or "train"), one variant at a time."""
     normalize_rows(table.head(0))  # the schema check, even where no row is of this phase
@@ -220,6 +237,7 @@ def _phase_rows(table: pd.DataFrame, phase: str) -> pd.DataFrame:
         variants = table[VARIANT_COLUMN].fillna("").astype(str)
     else:
         variants = pd.Series("", index=table.index)
+    variants = _with_action_mode(table, variants)
     # One phase only: periodic rows of runs with different budgets share timesteps.
     in_phase = table["phase"].astype(str) == phase if "phase" in table.columns else None
     if in_phase is None and phase != "final":
@@ -556,7 +574,14 @@ def build_reproduction_page(
                 )
                 lines += [f"![{caption}]({link})", ""]
     command = regenerate_command(source_name, out_name, preamble_name, reps, seed, figures_name)
-    lines += [
+    lines += generated_footer(source_name, source_sha256, command)
+    return "\n".join(lines) + "\n"
+
+
+def generated_footer(source_name: str, source_sha256: str, command: str) -> list[str]:
+    """The lines that close a generated page: its table, the table's sha256, and the
+    command that writes the page again (tests run that command and compare the bytes)."""
+    return [
         "---",
         "",
         f"Generated from `{source_name}` (sha256 `{source_sha256}`) by",
@@ -565,7 +590,6 @@ def build_reproduction_page(
         command,
         "```",
     ]
-    return "\n".join(lines) + "\n"
 
 
 def regenerate_command(

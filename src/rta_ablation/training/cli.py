@@ -13,6 +13,7 @@ import yaml
 from rta_ablation.cli import add_import_option, command_help
 from rta_ablation.envs.interface import InvalidParameterError
 from rta_ablation.envs.registration import ENV_IDS
+from rta_ablation.rows import ACTION_MODES
 from rta_ablation.rta.base import RTAConfigError
 from rta_ablation.rta.designs import PROFILES
 from rta_ablation.training.algorithms import ALGORITHMS
@@ -141,6 +142,13 @@ def register(subparsers: Any) -> None:
         help="pass the policy's unclipped action to the filter (ACT3's semantics: an ASIF "
         "counts clipping as an intervention); default: SB3's clipped action",
     )
+    ev.add_argument(
+        "--actions",
+        choices=ACTION_MODES,
+        help="how the policy acts: its deterministic action, or actions sampled from its "
+        "Gaussian with noise seeded by each episode's reset seed (default: the run's "
+        "evaluation.actions; the rows record it in their actions column)",
+    )
     add_import_option(ev)
     ev.add_argument(
         "--sequential",
@@ -243,6 +251,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
             raw_actions=args.raw_actions,
             batched=False if args.sequential else None,
             noise=noise,
+            actions=args.actions,
         )
         config = load_run_config(args.run_dir)
     except _USER_ERRORS as err:
@@ -256,6 +265,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     if (
         not noise
         and not args.raw_actions
+        and args.actions in (None, config.evaluation.actions)
         and (args.episodes is None or args.episodes == config.evaluation.final_episodes)
     ):
         same = stored.is_file() and stored.read_text(encoding="utf-8") == text
@@ -266,6 +276,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
             record = {
                 "episodes": args.episodes or config.evaluation.final_episodes,
                 "raw_actions": args.raw_actions,
+                "actions": args.actions or config.evaluation.actions,
                 "noise": [to_dict(s) for s in noise],
             }
             sidecar.write_text(yaml.safe_dump(record, sort_keys=False), encoding="utf-8")

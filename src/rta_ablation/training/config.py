@@ -14,7 +14,7 @@ from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
-from rta_ablation.rows import NOMINAL_NOISE, NoiseLevel
+from rta_ablation.rows import ACTION_MODES, DETERMINISTIC_ACTIONS, NOMINAL_NOISE, NoiseLevel
 from rta_ablation.user_code import file_label
 
 
@@ -167,6 +167,13 @@ class EvalConfig:
         noise_periodic: also repeat every periodic evaluation under each `noise` setting
             (phase "train" rows in `noise_eval.csv`, before the final ones); needs `noise`.
             Training and the nominal rows are the same either way (tested).
+        actions: how the policy acts in every evaluation: "deterministic" (the mode of its
+            distribution, SB3's `predict(deterministic=True)`) or "sampled" (drawn from its
+            Gaussian, with noise seeded by each episode's reset seed alone, so rows are
+            reproducible and the modes and filters of one seed play the same noise; it
+            never draws from the training's random streams, so training is the same
+            either way). Rows record it in their `actions` column. Not written while
+            deterministic, so run ids of deterministic runs are those of before the setting.
     """
 
     every: int = 10_000
@@ -177,10 +184,15 @@ class EvalConfig:
     batched: bool = True
     noise: tuple[NoiseConfig, ...] = field(default=(), metadata={OMITTED_WHEN_EMPTY: True})
     noise_periodic: bool = field(default=False, metadata={OMITTED_WHEN_DEFAULT: True})
+    actions: str = field(default=DETERMINISTIC_ACTIONS, metadata={OMITTED_WHEN_DEFAULT: True})
 
     def __post_init__(self) -> None:
         for name in ("every", "episodes", "final_episodes"):
             _positive_int("evaluation", name, getattr(self, name))
+        if self.actions not in ACTION_MODES:
+            raise TrainingConfigError(
+                f"evaluation.actions must be one of {list(ACTION_MODES)}, got {self.actions!r}"
+            )
         if self.seed_offset < 0:
             raise TrainingConfigError(
                 f"evaluation.seed_offset must be >= 0, got {self.seed_offset}"

@@ -1,4 +1,5 @@
-"""Evaluation of a frozen deterministic policy with and without the RTA, one row per episode."""
+"""Evaluation of a frozen policy with and without the RTA, one row per episode: its
+deterministic actions by default, or actions sampled from it with per-episode noise."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
-from rta_ablation.rows import EpisodeRow, NoiseLevel
+from rta_ablation.rows import DETERMINISTIC_ACTIONS, SAMPLED_ACTIONS, EpisodeRow, NoiseLevel
 from rta_ablation.rta import RTAFilter, RTAWrapper, memoryless
 from rta_ablation.training.config import NoiseConfig, RunConfig
 from rta_ablation.training.factory import (
@@ -38,6 +39,19 @@ logger = logging.getLogger(__name__)
 def evaluation_seeds(offset: int, count: int) -> tuple[int, ...]:
     """The reset seeds of the first `count` evaluation episodes: offset, offset + 1, …"""
     return tuple(range(offset, offset + count))
+
+
+ACTION_NOISE_STREAM = 0x5A3D1E
+"""First word of the seed of an episode's action noise under sampled actions (the second is
+its reset seed): a stream of its own, apart from the noise settings' (`envs.noise`)."""
+
+
+def action_noise(seed: int) -> np.random.Generator:
+    """The generator of the standard normal draws that sample the actions of the evaluation
+    episode with reset seed `seed`: one draw per action component and step, in step order.
+    It depends on the reset seed alone, so the episode plays the same noise with every
+    filter and without one, for every training seed, batched or not."""
+    return np.random.default_rng([ACTION_NOISE_STREAM, seed])
 
 
 @dataclass(frozen=True)
@@ -100,7 +114,12 @@ class _Tally:
         self.info = info
 
     def row(
-        self, episode: _Episode, phase: str, timestep: int, noise: NoiseLevel | None
+        self,
+        episode: _Episode,
+        phase: str,
+        timestep: int,
+        noise: NoiseLevel | None,
+        actions: str = DETERMINISTIC_ACTIONS,
     ) -> EpisodeRow:
         """The episode's row, once its last step is counted."""
         return EpisodeRow(
@@ -121,6 +140,7 @@ class _Tally:
             worst_constraint=self.worst,
             components=self.sums,
             noise=noise,
+            actions=actions,
         )
 
 
@@ -174,6 +194,69 @@ class _RowActions:
         return actions
 
 
+class _SampledActions:
+    """Actions drawn from the policy's Gaussian, row by row, each with its episode's noise.
+
+    Each row's distribution parameters come from the policy's own modules on that row
+    alone (PPO and other `ActorCriticPolicy`s: `get_distribution`; SAC: the actor's
+    `get_action_dist_params`, log std clamped as SB3 clamps it), so a row does not depend on
+    the batch it is in. The Gaussian draw is `mean + std * ε` with ε from the episode's
+    `action_noise` generator (float32 arithmetic, as SB3's `rsample`), never from torch's
+    global stream; then SAC squashes with tanh and unscales, and PPO clips to the action
+    bounds as `predict` does (`raw_actions`: unclipped).
+    """
+
+    def __init__(self, model: BaseAlgorithm, raw_actions: bool) -> None:
+        from stable_baselines3.common.policies import ActorCriticPolicy
+        from stable_baselines3.sac.policies import SACPolicy
+
+        self.policy: Any = model.policy
+        policy = self.policy
+        space = policy.action_space
+        assert isinstance(space, gym.spaces.Box)  # every env of the study has Box actions
+        self.obs_shape: tuple[int, ...] = policy.observation_space.shape or ()
+        self.action_shape = space.shape
+        self.low, self.high = space.low, space.high
+        if isinstance(policy, SACPolicy):
+            self.squash = True
+        elif isinstance(policy, ActorCriticPolicy) and not policy.use_sde:
+            self.squash = False
+        else:
+            raise ValueError(
+                "evaluation.actions: sampled needs SB3's Gaussian policies (PPO, SAC, without "
+                f"gSDE); got {type(policy).__name__}"
+            )
+        self.clip = not raw_actions
+        policy.set_training_mode(False)
+
+    def _parameters(self, obs: Any) -> tuple[np.ndarray, np.ndarray]:
+        tensor = th.as_tensor(np.asarray(obs).reshape((1, *self.obs_shape)))
+        if self.squash:
+            mean, log_std, _ = self.policy.actor.get_action_dist_params(tensor)
+            std = log_std.exp()
+        else:
+            normal = self.policy.get_distribution(tensor).distribution
+            mean, std = normal.mean, normal.stddev
+        return mean.numpy().reshape(-1), std.numpy().reshape(-1)
+
+    def __call__(
+        self, observations: Sequence[Any], noise: Sequence[np.random.Generator | None]
+    ) -> np.ndarray:
+        out = []
+        with th.no_grad():
+            for obs, rng in zip(observations, noise, strict=True):
+                assert rng is not None  # every lane's episode has started
+                mean, std = self._parameters(obs)
+                eps = np.asarray(rng.standard_normal(mean.shape[0]), dtype=np.float32)
+                action = (mean + std * eps).reshape(self.action_shape)
+                if self.squash:
+                    action = np.asarray(self.policy.unscale_action(np.tanh(action)))
+                elif self.clip:
+                    action = np.clip(action, self.low, self.high)
+                out.append(action)
+        return np.stack(out)
+
+
 class _Lane:
     """One env playing its episodes one after another, in step with the other lanes."""
 
@@ -183,6 +266,7 @@ class _Lane:
         self.obs: Any = None
         self.episode: _Episode | None = None
         self.tally: _Tally | None = None
+        self.noise: np.random.Generator | None = None
 
     def start_next(self, components: Sequence[str]) -> bool:
         """Reset for the next episode; False when none is left."""
@@ -191,6 +275,7 @@ class _Lane:
         self.episode = self.queue.pop()
         self.obs, _ = self.env.reset(seed=self.episode.seed)
         self.tally = _Tally(components)
+        self.noise = action_noise(self.episode.seed)
         return True
 
     def step(self, action: np.ndarray) -> bool:
@@ -240,6 +325,9 @@ class Evaluator:
         batched: play the episodes side by side; False plays them one after another.
         noise: the noise setting the envs play under, recorded in every row (None: the
             nominal evaluation, whose rows have no noise columns).
+        actions: "deterministic" (the policy's deterministic action) or "sampled" (drawn
+            from its Gaussian with each episode's `action_noise`; see `_SampledActions`),
+            recorded in every row.
     """
 
     def __init__(
@@ -251,9 +339,13 @@ class Evaluator:
         raw_actions: bool = False,
         batched: bool = True,
         noise: NoiseLevel | None = None,
+        actions: str = DETERMINISTIC_ACTIONS,
     ) -> None:
         if len(labels) != len(rta_envs) or not labels:
             raise ValueError("Evaluator needs one env factory (or None) per run label")
+        if actions not in (DETERMINISTIC_ACTIONS, SAMPLED_ACTIONS):
+            raise ValueError(f"actions must be deterministic or sampled, got {actions!r}")
+        self.actions = actions
         self.labels = tuple(labels)
         self.factories = (plain_env, *rta_envs)
         self.seed_offset = seed_offset
@@ -287,6 +379,7 @@ class Evaluator:
             raw_actions=raw_actions,
             batched=first.evaluation.batched,
             noise=None if noise is None else noise.level(),
+            actions=first.evaluation.actions,
         )
 
     def evaluate(
@@ -336,17 +429,24 @@ class Evaluator:
         self, model: BaseAlgorithm, jobs: Sequence[Sequence[_Episode]], phase: str, timestep: int
     ) -> dict[_Episode, EpisodeRow]:
         rows = {}
+        sampler = (
+            _SampledActions(model, self.raw_actions) if self.actions == SAMPLED_ACTIONS else None
+        )
         for episodes in jobs:
             for episode in episodes:
                 env = self._env(episode.source, 0)
                 obs, _ = env.reset(seed=episode.seed)
+                noise = action_noise(episode.seed)
                 tally = _Tally(self.components)
                 done = False
                 while not done:
-                    obs, reward, terminated, truncated, info = env.step(self._action(model, obs))
+                    action = (
+                        self._action(model, obs) if sampler is None else sampler([obs], [noise])[0]
+                    )
+                    obs, reward, terminated, truncated, info = env.step(action)
                     tally.add(reward, info)
                     done = terminated or truncated
-                rows[episode] = tally.row(episode, phase, timestep, self.noise)
+                rows[episode] = tally.row(episode, phase, timestep, self.noise, self.actions)
         return rows
 
     def _play_batched(
@@ -362,14 +462,26 @@ class Evaluator:
             else:
                 lanes.append(_Lane(self._env(source, 0), episodes))
         active = [lane for lane in lanes if lane.start_next(self.components)]
-        actions = _RowActions(model, self.raw_actions)
+        if self.actions == SAMPLED_ACTIONS:
+            sampler = _SampledActions(model, self.raw_actions)
+
+            def policy(lanes: Sequence[_Lane]) -> np.ndarray:
+                return sampler([lane.obs for lane in lanes], [lane.noise for lane in lanes])
+        else:
+            row_actions = _RowActions(model, self.raw_actions)
+
+            def policy(lanes: Sequence[_Lane]) -> np.ndarray:
+                return row_actions([lane.obs for lane in lanes])
+
         rows = {}
         while active:
             still = []
-            for lane, action in zip(active, actions([lane.obs for lane in active]), strict=True):
+            for lane, action in zip(active, policy(active), strict=True):
                 if lane.step(action):
                     assert lane.episode is not None and lane.tally is not None
-                    rows[lane.episode] = lane.tally.row(lane.episode, phase, timestep, self.noise)
+                    rows[lane.episode] = lane.tally.row(
+                        lane.episode, phase, timestep, self.noise, self.actions
+                    )
                     if not lane.start_next(self.components):
                         continue
                 still.append(lane)

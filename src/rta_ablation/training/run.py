@@ -33,6 +33,8 @@ from rta_ablation.envs.interface import InvalidParameterError, MissingInterfaceE
 from rta_ablation.envs.registration import ENV_IDS, make_env
 from rta_ablation.envs.variants import variant_overrides
 from rta_ablation.rows import (
+    ACTIONS_COLUMN,
+    DETERMINISTIC_ACTIONS,
     EPISODE_COLUMNS,
     FACTOR_PREFIX,
     FINAL_EVAL_FILE,
@@ -685,6 +687,7 @@ def evaluate_run(
     without_rta: bool = True,
     batched: bool | None = None,
     noise: Sequence[NoiseConfig] = (),
+    actions: str | None = None,
 ) -> list[EpisodeRow]:
     """Re-run the final evaluation of the model saved in `run_dir` (nothing is written).
 
@@ -697,6 +700,8 @@ def evaluate_run(
             `evaluation.batched`. The rows are the same either way.
         noise: noise settings to evaluate under instead of the nominal evaluation: the
             rows of each setting in turn, on the nominal evaluation's seeds.
+        actions: "deterministic" or "sampled" (see `EvalConfig.actions`); None means the
+            run's `evaluation.actions`.
 
     Raises:
         TrainingConfigError: not a finished run folder, or a noise setting that does not
@@ -708,6 +713,8 @@ def evaluate_run(
     config = _complete(load_run_config(run_dir))
     if batched is not None:
         config = apply_overrides(config, {"evaluation.batched": batched})
+    if actions is not None:
+        config = apply_overrides(config, {"evaluation.actions": actions})
     torch.set_num_threads(config.torch_threads)
     if noise:
         check_noise(config, noise, "noise")
@@ -722,30 +729,38 @@ def evaluate_run(
     return evaluator.evaluate(model, "final", model.num_timesteps, count, without_rta)[0]
 
 
-def row_columns(components: Sequence[str], factors: Sequence[str] | None = None) -> list[str]:
+def row_columns(
+    components: Sequence[str], factors: Sequence[str] | None = None, actions: bool = False
+) -> list[str]:
     """CSV columns of an episode table with these reward components; with the noise
-    columns and these perturbed parameters' factor columns when `factors` is given."""
+    columns and these perturbed parameters' factor columns when `factors` is given, and
+    the `actions` column (after the episode columns) when `actions` is true."""
     noise = [] if factors is None else [*NOISE_COLUMNS, *(FACTOR_PREFIX + f for f in factors)]
-    return [*EPISODE_COLUMNS, *noise, *(f"return_{name}" for name in components)]
+    mode = [ACTIONS_COLUMN] if actions else []
+    return [*EPISODE_COLUMNS, *mode, *noise, *(f"return_{name}" for name in components)]
 
 
 def rows_to_csv(rows: Sequence[EpisodeRow], components: Sequence[str]) -> str:
     """CSV text of episode rows (floats written exactly, as `repr`).
 
     Rows evaluated under noise add the noise columns (a nominal row among them gets the
-    nominal values, a parameter a setting leaves alone the factor 1)."""
+    nominal values, a parameter a setting leaves alone the factor 1). A table with any row
+    evaluated with sampled actions gets the `actions` column, for every row."""
     levels = [r.noise for r in rows if r.noise is not None]
     factors = sorted({name for level in levels for name in level.factors}) if levels else None
     nominal = {**NOMINAL_VALUES, **{FACTOR_PREFIX + f: 1.0 for f in factors or ()}}
+    actions = any(r.actions != DETERMINISTIC_ACTIONS for r in rows)
     buffer = io.StringIO()
     writer = csv.DictWriter(
-        buffer, fieldnames=row_columns(components, factors), lineterminator="\n"
+        buffer, fieldnames=row_columns(components, factors, actions), lineterminator="\n"
     )
     writer.writeheader()
     for row in rows:
         data = row.to_dict()
         if factors is not None:
             data = {**nominal, **data}
+        if actions:
+            data[ACTIONS_COLUMN] = row.actions
         writer.writerow(data)
     return buffer.getvalue()
 

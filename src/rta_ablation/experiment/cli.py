@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +40,9 @@ def register(subparsers: Any) -> None:
     run.add_argument(
         "--workers",
         type=int,
-        default=1,
-        help="parallel trainings (default 1); with --dry-run, those of the wall time estimate",
+        default=None,
+        help="parallel trainings (default: 1 locally; on Ray, the cluster's CPUs, which this "
+        "caps); with --dry-run, those of the wall time estimate (default 1)",
     )
     run.add_argument(
         "--backend",
@@ -119,7 +121,7 @@ def _error(command: str, message: str) -> int:
 def run_command(args: argparse.Namespace) -> int:
     """`rta-ablate run`: validate the whole grid, then run (or describe) it."""
     try:
-        if args.workers < 1:
+        if args.workers is not None and args.workers < 1:
             raise GridError(f"--workers must be >= 1, got {args.workers}")
         cost_flags = [
             flag
@@ -195,7 +197,7 @@ def _cost_estimate(
             f"\n  the machine was busy then (load {found.load_average:.1f} on {found.cpus} CPUs, "
             f"wall {found.load_factor:.1f}x CPU time): the figures overstate an idle machine's"
         )
-    est = estimate(plan, found.costs, args.workers, assumptions, pending=todo)
+    est = estimate(plan, found.costs, args.workers or 1, assumptions, pending=todo)
     return format_estimate(est, source)
 
 
@@ -220,15 +222,43 @@ def status_command(args: argparse.Namespace) -> int:
         )
     failed = failures(results)
     total = f"/{len(planned['agents'])}" if planned else ""
+    partials = partial_folders(results)
     print(
         f"{results}: {len(done)}{total} agents finished, {len(running)} trainings locked, "
-        f"{len(failed)} failed, {len(partial_folders(results))} partial folders"
+        f"{len(failed)} failed, {len(partials)} partial folders"
     )
     for line in running:
         print(f"  locked  {line}")
+    for folder in partials:
+        print(f"  partial {folder.name}: {_checkpoint_line(folder)}")
     for record in failed:
         print(f"  failed  {record['training_id']}: {record['error']} ({record['what']})")
     return 1 if failed else 0
+
+
+def _checkpoint_line(folder: Path) -> str:
+    """What an unfinished run's temporary folder holds to resume from."""
+    from rta_ablation.training.checkpoint import CHECKPOINT_FILE, CheckpointError, read_header
+
+    path = folder / CHECKPOINT_FILE
+    if not path.is_file():
+        return "no checkpoint (starts from step 0)"
+    try:
+        header = read_header(path)
+    except CheckpointError as exc:
+        return f"unusable checkpoint ({exc}; starts from step 0)"
+    age = max(time.time() - header.saved_at, 0.0)
+    when = "after training" if header.phase == "trained" else f"at step {header.steps:,}"
+    return f"checkpoint {when} of {header.total:,}, {_age(age)} old"
+
+
+def _age(seconds: float) -> str:
+    minutes = int(seconds // 60)
+    if minutes < 1:
+        return f"{int(seconds)} s"
+    if minutes < 120:
+        return f"{minutes} min"
+    return f"{minutes / 60:.1f} h"
 
 
 def collect_command(args: argparse.Namespace) -> int:

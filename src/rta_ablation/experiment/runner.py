@@ -6,7 +6,6 @@ import json
 import logging
 import multiprocessing
 import os
-import shutil
 import signal
 import sys
 import time
@@ -60,14 +59,16 @@ def execute_training(training: Training, results: Path) -> str:
         todo = [a for a in training.agents if not is_done(base / a.folder)]
         if not todo:
             return SKIPPED
-        for agent in todo:  # leftovers of an interrupted attempt (we hold the lock)
-            for leftover in base.glob(f".{agent.folder}.partial-*"):
-                shutil.rmtree(leftover, ignore_errors=True)
         clear_failure(results, training.training_id)
         progress = progress_path(results, training.training_id)
         try:
+            # We hold the lock: an interrupted attempt's folders are ours to resume from
+            # (its checkpoint) or remove.
             train_shared(
-                [a.config for a in todo], [base / a.folder for a in todo], progress_file=progress
+                [a.config for a in todo],
+                [base / a.folder for a in todo],
+                progress_file=progress,
+                take_over=True,
             )
         finally:
             progress.unlink(missing_ok=True)
@@ -179,11 +180,13 @@ class Progress:
         shares = [f"{100 * done / total:.0f}%" for done, total, _ in self.steps.values() if total]
         return f" ({', '.join(shares)})" if shares else ""
 
-    def show(self, force: bool = False) -> None:
-        """Print the status line when `force`d (a change), else at most once a minute."""
+    def show(self, force: bool = False, ended: bool = True) -> None:
+        """Print the status line when `force`d (a change), else at most once a minute;
+        `ended`: the forced change is a training ending (the ETA counts from it)."""
         now = time.monotonic()
         if force:
-            self._changed = now
+            if ended:
+                self._changed = now
         elif now - self._last < 60.0:
             return
         self._last = now
@@ -264,9 +267,10 @@ def _drive(
                 break
             queue.remove(ready)
             flight[submit(ready)] = (ready, time.monotonic())
+        started = len(flight) != progress.running
         progress.running, progress.waiting = len(flight), len(busy)
         progress.refresh([t for t, _ in flight.values()], [*queue, *busy])
-        progress.show()
+        progress.show(force=started, ended=False)  # a line when the trainings in flight change
         if not flight:
             if not busy:
                 assert not queue, "queued trainings wait on trainings never run"
@@ -313,7 +317,8 @@ class GridInterrupted(KeyboardInterrupt):
     """Ctrl-C during `run_grid`: the workers were stopped; finished runs are kept.
 
     Unfinished trainings leave a stale lock and a partial folder; the next run of the same
-    grid takes the lock over, removes the partial folder and trains them again.
+    grid takes the lock over and resumes them from their checkpoints (from step 0 where a
+    training had none yet).
     """
 
 
@@ -329,7 +334,7 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
 
 def run_grid(
     plan: Plan,
-    workers: int = 1,
+    workers: int | None = None,
     backend: str = "local",
     address: str | None = None,
     stream: TextIO | None = None,
@@ -339,8 +344,8 @@ def run_grid(
 
     Args:
         plan: the resolved grid.
-        workers: local worker processes (one torch thread each); with Ray, the number of
-            trainings kept in flight.
+        workers: local worker processes (one torch thread each; None: 1); with Ray, the
+            most trainings kept in flight (None: as many as the cluster has CPUs, one each).
         backend: "local" (worker processes) or "ray" (tasks on an existing Ray cluster; the
             results folder must be shared by its nodes).
         address: Ray cluster address (`ray.init(address=...)`); None starts or joins a local
@@ -350,13 +355,16 @@ def run_grid(
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; valid: {list(BACKENDS)}")
-    if workers < 1:
+    if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     _write_plan(plan)
     results = plan.results_dir
     todo = pending(plan)
     progress = Progress(
-        total=len(plan.trainings), workers=workers, stream=stream or sys.stderr, results=results
+        total=len(plan.trainings),
+        workers=workers or 1,
+        stream=stream or sys.stderr,
+        results=results,
     )
     progress.skipped = len(plan.trainings) - len(todo)
     progress.show(force=True)
@@ -373,6 +381,7 @@ def run_grid(
         )
 
     if backend == "local":
+        workers = workers or 1
         context = multiprocessing.get_context("spawn")
         pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
         try:
@@ -408,10 +417,15 @@ def _interrupted(progress: Progress, plan: Plan) -> GridInterrupted:
     )
 
 
+RAY_TASK_RETRIES = 3
+"""Times Ray runs a training's task again after its worker or node died; each retry resumes
+from the training's checkpoint (the results folder must be on storage every node shares)."""
+
+
 def _run_ray(
     todo: Iterable[Training],
     results: Path,
-    workers: int,
+    workers: int | None,
     address: str | None,
     progress: Progress,
     poll: float,
@@ -424,13 +438,19 @@ def _run_ray(
     started_here = not ray.is_initialized()
     if started_here:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(num_cpus=1)(_ray_task)
+    cpus = max(int(ray.cluster_resources().get("CPU", 1)), 1)
+    capacity = min(workers, cpus) if workers is not None else cpus
+    progress.workers = capacity
+    # A task whose worker dies is run again (Ray's retries on system failures); the
+    # training then resumes from its checkpoint. Failures inside a training are recorded
+    # by `execute_training` and not retried.
+    remote = ray.remote(num_cpus=1, max_retries=RAY_TASK_RETRIES)(_ray_task)
     try:
         _drive(
             list(todo),
             lambda t: remote.remote(t, str(results)).future(),
             progress,
-            workers,
+            capacity,
             poll,
             block,
         )

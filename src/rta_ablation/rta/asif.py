@@ -137,11 +137,24 @@ class BoxQP:
 
     The constraint matrix [I; G] keeps a dense pattern for G so that each step only
     updates its values; OSQP warm-starts from the previous solution.
+
+    A BoxQP pickles (for a training's checkpoint) although OSQP's workspace does not: it
+    keeps the data of every solve since its setup (q, the values of A and the lower
+    bounds: `_LOG_WIDTH` floats a solve), and unpickling sets the solver up again and
+    replays those solves in order. OSQP's state after a solve (its iterates, its adapted
+    step size) depends on every solve before, and replaying them is the only way through
+    its API to that state bit for bit; a replay costs about a solve's time each.
     """
+
+    _CHUNK = 4096
+    """Rows added to the solve log at a time."""
 
     def __init__(
         self, n_u: int, n_rows: int, low: FloatArray, high: FloatArray, eps: float = 1e-10
     ) -> None:
+        self._setup_args = (n_u, n_rows, low.copy(), high.copy(), eps)
+        self._log = np.empty((0, n_u + n_u * (n_rows + 1) + n_u + n_rows))
+        self._logged = 0
         self.n_u, self.n_rows = n_u, n_rows
         self.low, self.high = low, high
         # CSC layout: column j holds row j (identity) then rows n_u .. n_u + n_rows − 1 (G).
@@ -195,20 +208,50 @@ class BoxQP:
             b = np.concatenate([b, self._free[:missing]])
         ax = np.hstack([self._ones, g.T]).ravel()
         lower = np.concatenate([self.low, b])
-        # The upper bounds never change: only q, the values of G and the lower bounds move.
-        if self.direct:
-            ext = self._ext
-            ext.update_data_vec(q=-u_desired, l=lower, u=None)
-            ext.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
-            ext.solve()
-            info, x = ext.info, ext.solution.x
-        else:
-            self.solver.update(q=-u_desired, Ax=ax, l=lower)
-            res = self.solver.solve(raise_error=False)
-            info, x = res.info, res.x
+        q = -u_desired
+        self._record(q, ax, lower)
+        info, x = self._solve_data(q, ax, lower)
         if info.status_val != self._solved or x is None:
             return None, str(info.status)
         return np.minimum(np.maximum(x, self.low), self.high), str(info.status)
+
+    def _solve_data(self, q: FloatArray, ax: FloatArray, lower: FloatArray) -> tuple[Any, Any]:
+        # The upper bounds never change: only q, the values of G and the lower bounds move.
+        if self.direct:
+            ext = self._ext
+            ext.update_data_vec(q=q, l=lower, u=None)
+            ext.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+            ext.solve()
+            return ext.info, ext.solution.x
+        self.solver.update(q=q, Ax=ax, l=lower)
+        res = self.solver.solve(raise_error=False)
+        return res.info, res.x
+
+    def _record(self, q: FloatArray, ax: FloatArray, lower: FloatArray) -> None:
+        if self._logged == len(self._log):
+            grown = np.empty((len(self._log) + self._CHUNK, self._log.shape[1]))
+            grown[: self._logged] = self._log[: self._logged]
+            self._log = grown
+        row = self._log[self._logged]
+        n_q, n_ax = len(q), len(ax)
+        row[:n_q], row[n_q : n_q + n_ax], row[n_q + n_ax :] = q, ax, lower
+        self._logged += 1
+
+    @property
+    def solves(self) -> int:
+        """Solves since the setup (those a pickled copy replays)."""
+        return self._logged
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"setup": self._setup_args, "log": self._log[: self._logged].copy()}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(*state["setup"])  # type: ignore[misc]
+        n_q, n_ax = self.n_u, self.n_u * (self.n_rows + 1)
+        for row in state["log"]:
+            q, ax, lower = row[:n_q], row[n_q : n_q + n_ax], row[n_q + n_ax :]
+            self._record(q, ax, lower)
+            self._solve_data(q.copy(), ax.copy(), lower.copy())
 
 
 class CapScreen:

@@ -30,6 +30,11 @@ OMITTED_WHEN_DEFAULT = "omitted_when_default"
 """Field metadata key: `to_dict` leaves the field out while it equals its default, for the
 same reason as `OMITTED_WHEN_EMPTY` (for fields whose default is not empty, e.g. 1.0)."""
 
+DEFAULT_CHECKPOINT_EVERY = 100_000
+"""Steps between checkpoints by default: about 10 minutes of a SAC docking training at the
+paper's budget on one core (150-200 steps/s) and a few minutes of a PPO one; a checkpoint
+costs well under 1% of that time (docs/training.md, "Checkpoints")."""
+
 DEFAULT_PUNISHMENT_SCALE = 1.0
 """The punishment level of the paper: safety components enter the learning reward as they
 are."""
@@ -429,6 +434,12 @@ class RunConfig:
             configurations. Not written while 1 (the paper's level).
         init_from: the run whose trained model this run starts from (see docs/training.md,
             "Retraining"); None: a fresh model. Not written while None.
+        checkpoint_every: environment steps between two checkpoints of the running
+            training (0: none). A checkpoint is taken at the first rollout boundary at or
+            after each multiple (for PPO, a whole number of rollouts), and once more when
+            training ends, before the final evaluation. Resuming from one gives the run an
+            uninterrupted one gives (docs/training.md, "Checkpoints"), so run ids leave it
+            out (`EXECUTION_KEYS`).
     """
 
     env: str
@@ -452,9 +463,19 @@ class RunConfig:
         default=DEFAULT_PUNISHMENT_SCALE, metadata={OMITTED_WHEN_DEFAULT: True}
     )
     init_from: InitFrom | None = field(default=None, metadata={OMITTED_WHEN_EMPTY: True})
+    checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY
 
     def __post_init__(self) -> None:
         check_seed("run: seed", self.seed)
+        if not (
+            isinstance(self.checkpoint_every, int)
+            and not isinstance(self.checkpoint_every, bool)
+            and self.checkpoint_every >= 0
+        ):
+            raise TrainingConfigError(
+                f"run: checkpoint_every must be an int >= 0 (0: no checkpoints), got "
+                f"{self.checkpoint_every!r}"
+            )
         check_punishment_scale("run: punishment_scale", self.punishment_scale)
         from rta_ablation.rta.designs import PROFILES
 
@@ -480,7 +501,7 @@ class RunConfig:
         return file_label(name)
 
 
-EXECUTION_KEYS: tuple[str, ...] = ("evaluation.batched",)
+EXECUTION_KEYS: tuple[str, ...] = ("evaluation.batched", "checkpoint_every")
 """Dotted keys of a run config that choose how a run is computed, never what: its rows are
 byte-identical for every value (tested). Run and training ids leave them out, so changing
 one still resumes a results folder."""
@@ -502,7 +523,7 @@ def identity_dict(config: RunConfig) -> dict[str, Any]:
         node = data
         for section in sections:
             node = node[section]
-        del node[name]
+        node.pop(name, None)
     return data
 
 

@@ -617,9 +617,16 @@ class PeriodicEvaluation(BaseCallback):
         self._next = 0 if at_start else every
         self._started = time.perf_counter()
         self._last_log = -float("inf")
+        self._elapsed_before = 0.0
+
+    def resume_at(self, elapsed_s: float) -> None:
+        """Go on in this process after `elapsed_s` of wall time in earlier ones (a
+        training resumed from its checkpoint): progress and ETA count them."""
+        self._elapsed_before = elapsed_s
+        self._last_progress = self._last_log = -float("inf")
 
     def _on_training_start(self) -> None:
-        self._started = time.perf_counter()
+        self._started = time.perf_counter() - self._elapsed_before
 
     def _on_step(self) -> bool:
         return True

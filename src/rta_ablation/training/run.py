@@ -13,7 +13,6 @@ import shutil
 import socket
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -48,6 +47,7 @@ from rta_ablation.rows import (
 from rta_ablation.rta import RTAConfigError
 from rta_ablation.rta import make as make_filter
 from rta_ablation.rta.designs import FILTER_NAMES
+from rta_ablation.training import checkpoint
 from rta_ablation.training.algorithms import build_model, check_algo, load_model
 from rta_ablation.training.config import (
     DEFAULT_PUNISHMENT_SCALE,
@@ -162,6 +162,8 @@ class Provenance:
         preset_file: the preset YAML the hyperparameters came from.
         learning_components: reward components summed into the learning reward.
         env_id: the versioned Gymnasium id of the run's env.
+        checkpoints: `checkpoint_every`, checkpoints written, their wall time (s) and last
+            size (bytes), and the steps of the checkpoints the training resumed from.
     """
 
     versions: dict[str, str]
@@ -181,6 +183,7 @@ class Provenance:
     preset_file: str
     learning_components: tuple[str, ...]
     env_id: str = ""
+    checkpoints: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -531,6 +534,7 @@ def train_shared(
     run_dirs: Sequence[Path],
     preset_file: str = "",
     progress_file: Path | None = None,
+    take_over: bool = False,
 ) -> list[RunResult]:
     """Train once for runs that share their training and write one folder per run.
 
@@ -539,6 +543,10 @@ def train_shared(
     (during and after training) with its own RTA. Each folder is complete on its own
     (config, provenance, rows, model, TensorBoard log) and renamed into place at the end.
 
+    An unfinished earlier attempt of the same runs resumes from its checkpoint (see
+    `training.checkpoint`) when its temporary folder holds a good one; a bad checkpoint is
+    reported in one line and the training starts from step 0.
+
     Args:
         configs: the runs (one config is a plain single run).
         run_dirs: their new folders.
@@ -546,6 +554,8 @@ def train_shared(
             the presets folder's file of `preset`.
         progress_file: where to keep the training's progress (steps, budget, wall time) for
             an observer such as the grid runner; None writes none.
+        take_over: the caller holds the training's lock (the grid runner): temporary
+            folders of earlier attempts are taken over even when their process seems alive.
 
     Raises:
         TrainingConfigError: bad names, or runs that cannot share a training.
@@ -562,23 +572,24 @@ def train_shared(
     first = configs[0]
     if not preset_file:
         preset_file = str(preset_path(first.algo, first.env, first.preset))
-    learner = build_learner(first)
-    evaluator = Evaluator.for_runs(configs)
-    tmps: list[Path] = []
+    run_ids = [run_id(c) for c in configs]
+    tmps, resume = checkpoint.take_up_partials(run_dirs, run_ids, take_over)
+    names = ", ".join(d.name for d in run_dirs)
     try:
-        for run_dir in run_dirs:
-            run_dir.parent.mkdir(parents=True, exist_ok=True)
-            tmp = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.partial-", dir=run_dir.parent))
-            # mkdtemp makes the folder private; a finished run folder is readable like others.
-            tmp.chmod(0o755)
-            tmps.append(tmp)
-        names = ", ".join(d.name for d in run_dirs)
         logger.info("training %s (%d steps)", names, first.total_timesteps)
-        results = _train_into(configs, tmps, learner, evaluator, preset_file, progress_file)
+        results = _train_into(configs, tmps, preset_file, progress_file, resume)
         for tmp, run_dir in zip(tmps, run_dirs, strict=True):
             if run_dir.exists():
                 raise RunExistsError(f"run folder {run_dir} appeared during training; kept it")
+            for name in (checkpoint.CHECKPOINT_FILE, checkpoint.OWNER_FILE):
+                (tmp / name).unlink(missing_ok=True)
             os.rename(tmp, run_dir)
+    except (KeyboardInterrupt, SystemExit):
+        # Interrupted: a folder with a checkpoint stays, to resume from.
+        if not (tmps[0] / checkpoint.CHECKPOINT_FILE).is_file():
+            for tmp in tmps:
+                shutil.rmtree(tmp, ignore_errors=True)
+        raise
     except BaseException:
         for tmp in tmps:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -593,24 +604,33 @@ def train_shared(
     return out
 
 
-def _train_into(
+@dataclass
+class _Training:
+    """A training's live parts, fresh or taken up from a checkpoint."""
+
+    model: BaseAlgorithm
+    rewriter: TransitionRewriter
+    periodic: PeriodicEvaluation
+    checkpointer: checkpoint.Checkpointer | None
+    started: str
+    phase: str
+    wall_before: float
+    resumed: bool = False
+
+
+def _fresh(
     configs: Sequence[RunConfig],
-    tmps: Sequence[Path],
-    learner: Learner,
-    evaluator: Evaluator,
-    preset_file: str,
-    progress_file: Path | None = None,
-) -> list[RunResult]:
-    """Train, evaluate and fill the temporary run folders."""
+    tmp: Path,
+    sb3_logger: Any,
+    progress_file: Path | None,
+) -> _Training:
     first = configs[0]
+    learner = build_learner(first)
     model = learner.model
-    started = datetime.now(timezone.utc)
-    t0 = time.perf_counter()
-    tb_dir = tmps[0] / TENSORBOARD_DIR
-    model.set_logger(configure(str(tb_dir), ["tensorboard"]))
+    model.set_logger(sb3_logger)
     e = first.evaluation
     periodic = PeriodicEvaluation(
-        evaluator,
+        Evaluator.for_runs(configs),
         every=e.every,
         episodes=e.episodes,
         total_timesteps=first.total_timesteps,
@@ -620,19 +640,86 @@ def _train_into(
         # so its rows do not depend on `noise_periodic` (a filter's warm start).
         noisy=[Evaluator.for_runs(configs, noise=s) for s in e.noise] if e.noise_periodic else (),
     )
-    model.learn(first.total_timesteps, callback=CallbackList([learner.rewriter, periodic]))
-    train_s = time.perf_counter() - t0 - periodic.seconds
+    started = datetime.now(timezone.utc).isoformat()
+    saver = None
+    if first.checkpoint_every > 0:
+        saver = checkpoint.Checkpointer(
+            tmp,
+            first.checkpoint_every,
+            [run_id(c) for c in configs],
+            first.total_timesteps,
+            [learner.rewriter, periodic],
+            started,
+        )
+    return _Training(model, learner.rewriter, periodic, saver, started, checkpoint.TRAINING, 0.0)
+
+
+def _resumed(
+    configs: Sequence[RunConfig], tmp: Path, sb3_logger: Any, found: Path
+) -> _Training | None:
+    """The training of a checkpoint, or None (reported) when it cannot be resumed."""
+    try:
+        header, state = checkpoint.load(found, [run_id(c) for c in configs], sb3_logger)
+    except checkpoint.CheckpointError as exc:
+        logger.warning("%s; training from step 0", exc)
+        return None
+    rewriter, periodic, saver = state.callbacks
+    assert isinstance(rewriter, TransitionRewriter)
+    assert isinstance(periodic, PeriodicEvaluation)
+    assert isinstance(saver, checkpoint.Checkpointer)
+    torch.set_num_threads(configs[0].torch_threads)
+    state.model.set_logger(sb3_logger)
+    checkpoint.set_random_states(state.random_states)
+    saver.resumed(tmp, state.wall_s, header.steps)
+    periodic.resume_at(state.wall_s)
+    logger.info(
+        "resuming from the checkpoint at step %d of %d (%s)", header.steps, header.total, found
+    )
+    return _Training(
+        state.model, rewriter, periodic, saver, state.started, header.phase, state.wall_s, True
+    )
+
+
+def _train_into(
+    configs: Sequence[RunConfig],
+    tmps: Sequence[Path],
+    preset_file: str,
+    progress_file: Path | None,
+    resume: Path | None,
+) -> list[RunResult]:
+    """Train (from scratch or from the checkpoint `resume`), evaluate and fill the
+    temporary run folders."""
+    first = configs[0]
+    t0 = time.perf_counter()
+    tb_dir = tmps[0] / TENSORBOARD_DIR
+    sb3_logger = configure(str(tb_dir), ["tensorboard"])
+    run = _resumed(configs, tmps[0], sb3_logger, resume) if resume is not None else None
+    run = run or _fresh(configs, tmps[0], sb3_logger, progress_file)
+    model, periodic, saver = run.model, run.periodic, run.checkpointer
+    if run.phase == checkpoint.TRAINING:
+        callbacks = [run.rewriter, periodic, *([saver] if saver is not None else [])]
+        if run.resumed:  # SB3 adds the steps done to the budget
+            model.learn(
+                first.total_timesteps - model.num_timesteps,
+                callback=CallbackList(callbacks),
+                reset_num_timesteps=False,
+            )
+        else:
+            model.learn(first.total_timesteps, callback=CallbackList(callbacks))
+    train_s = run.wall_before + time.perf_counter() - t0 - periodic.seconds
+    e = first.evaluation
+    evaluator = periodic.evaluator
     final = evaluator.evaluate(model, "final", model.num_timesteps, e.final_episodes)
     noisy, noise_s = evaluate_under_noise(configs, model, e.noise, e.final_episodes)
     model.logger.close()
-    wall_s = time.perf_counter() - t0
+    wall_s = run.wall_before + time.perf_counter() - t0
     provenance = Provenance(
         versions=package_versions(),
         **git_state(),
         host=socket.gethostname(),
         platform=platform.platform(),
         python=sys.version.split()[0],
-        started=started.isoformat(),
+        started=run.started,
         finished=datetime.now(timezone.utc).isoformat(),
         wall_time_s=wall_s,
         train_time_s=train_s,
@@ -641,8 +728,9 @@ def _train_into(
         steps_per_s=model.num_timesteps / max(train_s, 1e-9),
         torch_threads=first.torch_threads,
         preset_file=preset_file,
-        learning_components=learner.components,
-        env_id=_env_id(learner.train_env),
+        learning_components=run.rewriter.components,
+        env_id=_env_id(model.get_env().envs[0]),  # type: ignore[union-attr]
+        checkpoints=saver.summary() if saver is not None else {"checkpoint_every": 0},
     )
     results = []
     for config, tmp, train_rows, final_rows, noise_train, noise_rows in zip(

@@ -137,6 +137,11 @@ def test_a_killed_grid_resumes_each_training_from_its_checkpoint(
         resumed = json.loads((run / "provenance.json").read_text())["checkpoints"]["resumed_at"]
         assert len(resumed) == 1 and resumed[0] >= 1280
     _assert_same_runs(whole, results)
+    from rta_ablation.experiment.store import collect_runs
+
+    runs = collect_runs(results)
+    assert len(runs) == 2 and (runs["steps_per_s"] > 0).all()
+    assert all(int(r) >= 1280 for r in runs["resumed_at"])
 
 
 def test_ray_fills_the_cluster_and_retries_a_killed_worker_from_its_checkpoint(
@@ -173,3 +178,25 @@ def test_ray_fills_the_cluster_and_retries_a_killed_worker_from_its_checkpoint(
     ]
     assert sorted(len(r) for r in resumed) == [0, 1]
     _assert_same_runs(whole, results)
+
+
+def test_a_lock_of_another_host_is_stale_once_its_heartbeat_stops(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from rta_ablation.experiment import store
+
+    lock = store.TrainingLock(tmp_path, "t1")
+    lock.path.parent.mkdir(parents=True)
+    lock.path.write_text(json.dumps({"host": "node-lost", "pid": 1, "since": 0.0}))
+    assert not lock.acquire()  # just touched: a live holder on another node
+    old = time.time() - store.LOCK_STALE_AFTER - 5
+    os.utime(lock.path, (old, old))
+    monkeypatch.setattr(store, "LOCK_HEARTBEAT", 0.05)
+    assert lock.acquire()  # untouched for too long: the node is gone
+    try:
+        stamp = lock.path.stat().st_mtime
+        os.utime(lock.path, (stamp - 100, stamp - 100))
+        _wait(lambda: lock.path.stat().st_mtime > stamp - 50, "a heartbeat", 10)
+    finally:
+        lock.release()
+    assert not lock.path.exists()

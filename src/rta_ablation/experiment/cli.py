@@ -19,6 +19,7 @@ from rta_ablation.experiment.store import (
     ResultsError,
     TrainingLock,
     collect,
+    collect_runs,
     failures,
     finished_runs,
     partial_folders,
@@ -109,6 +110,12 @@ def register(subparsers: Any) -> None:
     col.add_argument("results", type=Path, nargs="+", help="results folder(s)")
     col.add_argument(
         "--out", type=Path, required=True, help="output .csv, .csv.gz or .parquet file"
+    )
+    col.add_argument(
+        "--runs-out",
+        type=Path,
+        help="also write one row per finished run (what it is, wall and training time, "
+        "steps/s, host, resumes) to this .csv, .csv.gz or .parquet file",
     )
     col.set_defaults(handler=collect_command)
 
@@ -214,8 +221,9 @@ def status_command(args: argparse.Namespace) -> int:
     locks = sorted((results / "locks").glob("*.lock")) if (results / "locks").is_dir() else []
     running = []
     for lock in locks:
-        holder = TrainingLock(results, lock.stem).read()
-        state = "running" if holder and holder.alive() else "stale"
+        held = TrainingLock(results, lock.stem)
+        holder = held.read()
+        state = "running" if holder and holder.alive(held.age()) else "stale"
         running.append(
             f"{lock.stem} ({state}, {holder.host if holder else '?'}:"
             f"{holder.pid if holder else '?'})"
@@ -268,10 +276,17 @@ def collect_command(args: argparse.Namespace) -> int:
     try:
         tables = [collect(path) for path in args.results]
         table = tables[0] if len(tables) == 1 else pd.concat(tables, ignore_index=True)
+        runs = None
+        if args.runs_out is not None:
+            runs = pd.concat([collect_runs(path) for path in args.results], ignore_index=True)
         write_table(table, args.out)
+        if runs is not None:
+            write_table(runs, args.runs_out)
     except ResultsError as exc:
         return _error("collect", str(exc))
     except ImportError as exc:
         return _error("collect", f"{exc} (Parquet needs pyarrow: pip install pyarrow)")
     print(f"{len(table)} episode rows from {table['run'].nunique()} runs -> {args.out}")
+    if runs is not None:
+        print(f"{len(runs)} runs -> {args.runs_out}")
     return 0

@@ -7,6 +7,7 @@ import json
 import os
 import shutil
 import socket
+import threading
 import time
 import traceback
 from collections.abc import Iterator
@@ -66,6 +67,13 @@ def partial_folders(results: Path) -> list[Path]:
     return sorted(p for p in base.iterdir() if p.name.startswith(".") and "partial-" in p.name)
 
 
+LOCK_HEARTBEAT = 30.0
+"""Seconds between two touches of a held lock file by its holder's heartbeat thread."""
+LOCK_STALE_AFTER = 600.0
+"""A lock of another host untouched for this long is stale (20 missed heartbeats: room
+for clock skew between the nodes of a shared file system)."""
+
+
 @dataclass(frozen=True)
 class LockInfo:
     """Who holds a training's lock."""
@@ -74,10 +82,13 @@ class LockInfo:
     pid: int
     since: float
 
-    def alive(self) -> bool:
-        """The holder still runs (only decidable for a holder on this host)."""
+    def alive(self, heartbeat_age: float | None = None) -> bool:
+        """The holder still runs. On this host, by its process; on another host, by the
+        lock's heartbeat: a lock whose file was last touched (`heartbeat_age` seconds ago)
+        more than `LOCK_STALE_AFTER` ago is a dead holder's (a node lost with its
+        trainings); without an age, a lock of another host counts as alive."""
         if self.host != socket.gethostname():
-            return True
+            return heartbeat_age is None or heartbeat_age < LOCK_STALE_AFTER
         try:
             os.kill(self.pid, 0)
         except ProcessLookupError:
@@ -123,7 +134,7 @@ class TrainingLock:
                         continue
                     if age < 60:
                         return False
-                elif holder.alive():
+                elif holder.alive(self.age()):
                     return False
                 self._break_stale()
                 continue
@@ -132,8 +143,33 @@ class TrainingLock:
                     {"host": socket.gethostname(), "pid": os.getpid(), "since": time.time()}, fh
                 )
             self.held = True
+            self._start_heartbeat()
             return True
         return False
+
+    def age(self) -> float | None:
+        """Seconds since the lock file was last touched (None: no lock)."""
+        try:
+            return time.time() - self.path.stat().st_mtime
+        except FileNotFoundError:
+            return None
+
+    def _start_heartbeat(self) -> None:
+        """Touch the lock file every `LOCK_HEARTBEAT` s while held, so runners on other
+        hosts can tell a live holder from a lost node."""
+        stop = threading.Event()
+        path = self.path
+
+        def beat() -> None:
+            while not stop.wait(LOCK_HEARTBEAT):
+                try:
+                    os.utime(path)
+                except OSError:
+                    return
+
+        thread = threading.Thread(target=beat, name="lock-heartbeat", daemon=True)
+        thread.start()
+        self._heartbeat = stop
 
     def _break_stale(self) -> None:
         # Rename first so that of two runners breaking the same stale lock only one wins.
@@ -147,6 +183,9 @@ class TrainingLock:
     def release(self) -> None:
         """Give the lock back (only by its holder)."""
         if self.held:
+            stop = getattr(self, "_heartbeat", None)
+            if stop is not None:
+                stop.set()
             self.path.unlink(missing_ok=True)
             self.held = False
 
@@ -186,6 +225,66 @@ def failures(results: Path) -> list[dict[str, Any]]:
     if not folder.is_dir():
         return []
     return [json.loads(p.read_text(encoding="utf-8")) for p in sorted(folder.glob("*.json"))]
+
+
+RUN_COLUMNS: tuple[str, ...] = (
+    "run",
+    "variant",
+    "env",
+    "algo",
+    "rta",
+    "config",
+    "seed",
+    "preset",
+    "timesteps",
+    "wall_time_s",
+    "train_time_s",
+    "eval_time_s",
+    "steps_per_s",
+    "torch_threads",
+    "host",
+    "started",
+    "finished",
+    "resumed_at",
+)
+"""Columns of `collect_runs`: one row per finished run, from its config and provenance."""
+
+
+def collect_runs(results: Path) -> pd.DataFrame:
+    """One row per finished run under `results`: what it is and what it cost (its
+    `provenance.json`: wall, training and evaluation seconds, training steps/s, host, the
+    steps its training resumed from, space-separated). Runs sharing a training show the
+    training's figures each.
+
+    Raises:
+        ResultsError: `results` is not a folder or holds no finished run.
+    """
+    from rta_ablation.training.run import load_run_config
+
+    if not results.is_dir():
+        raise ResultsError(f"{results}: no such results folder")
+    records = []
+    for run in finished_runs(results):
+        config = load_run_config(run)
+        record = json.loads((run / PROVENANCE_FILE).read_text(encoding="utf-8"))
+        resumed = record.get("checkpoints", {}).get("resumed_at", [])
+        records.append(
+            {
+                "run": run.name,
+                "variant": run_variant(run),
+                "env": config.env,
+                "algo": config.algo,
+                "rta": config.rta,
+                "config": config.configuration,
+                "seed": config.seed,
+                "preset": config.preset,
+                **{k: record.get(k) for k in RUN_COLUMNS[8:17]},
+                "resumed_at": " ".join(str(s) for s in resumed),
+            }
+        )
+    if not records:
+        raise ResultsError(f"{results}: no finished run found under {runs_dir(results)}")
+    return pd.DataFrame.from_records(records, columns=list(RUN_COLUMNS))
 
 
 def collect(results: Path) -> pd.DataFrame:

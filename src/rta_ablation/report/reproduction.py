@@ -31,6 +31,7 @@ from rta_ablation.report.stats import (
     rng_for,
     stratified_bootstrap_ci,
 )
+from rta_ablation.report.trainings import trainings_table
 from rta_ablation.rows import ACTIONS_COLUMN, DETERMINISTIC_ACTIONS
 from rta_ablation.user_code import file_label
 
@@ -512,6 +513,8 @@ def build_reproduction_page(
     paper: PaperResults | None = None,
     figures: Sequence[CurveFigure] = (),
     figures_name: str | None = None,
+    runs: pd.DataFrame | None = None,
+    runs_name: str | None = None,
 ) -> str:
     """The Markdown reproduction page: one table per (variant, env, algo) slice of the rows.
 
@@ -530,6 +533,9 @@ def build_reproduction_page(
         paper: the paper's values; the shipped reference table by default.
         figures: training-curve figures to show under their slices (`write_training_figures`).
         figures_name: the figures folder in the footer's command (`--figures`).
+        runs: one row per run (`rta-ablate collect --runs-out`): each slice then lists its
+            trainings' wall time and steps/s.
+        runs_name: that table's path in the footer's command (`--runs`).
 
     Returns:
         The page, ending with one newline.
@@ -563,6 +569,9 @@ def build_reproduction_page(
             if not paired.empty:
                 lines += [f"{level}# {heading}: filters compared on the same agents", ""]
                 lines += _contrast_table(paired)
+            costs = [] if runs is None else trainings_table(runs, variant, str(env), str(algo))
+            if costs:
+                lines += [f"{level}# {heading}: the trainings", "", *costs]
             shown = [
                 f for f in figures if (f.variant, f.env, f.algo) == (variant, str(env), str(algo))
             ]
@@ -573,7 +582,9 @@ def build_reproduction_page(
                     f"{figure.budget:,} steps"
                 )
                 lines += [f"![{caption}]({link})", ""]
-    command = regenerate_command(source_name, out_name, preamble_name, reps, seed, figures_name)
+    command = regenerate_command(
+        source_name, out_name, preamble_name, reps, seed, figures_name, runs_name
+    )
     lines += generated_footer(source_name, source_sha256, command)
     return "\n".join(lines) + "\n"
 
@@ -599,6 +610,7 @@ def regenerate_command(
     reps: int = DEFAULT_REPS,
     seed: int = 0,
     figures_name: str | None = None,
+    runs_name: str | None = None,
 ) -> str:
     """The command line that writes the page again (default options left out)."""
     parts = ["python", SCRIPT, source_name, "--out", out_name]
@@ -606,6 +618,8 @@ def regenerate_command(
         parts += ["--preamble", preamble_name]
     if figures_name is not None:
         parts += ["--figures", figures_name]
+    if runs_name is not None:
+        parts += ["--runs", runs_name]
     if reps != DEFAULT_REPS:
         parts += ["--reps", str(reps)]
     if seed != 0:
@@ -636,6 +650,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=None,
         help="folder for training-curve PNGs of each slice's longest runs (shown on the page)",
     )
+    parser.add_argument(
+        "--runs",
+        default=None,
+        help="table of one row per run (`rta-ablate collect --runs-out`): each slice lists its "
+        "trainings' wall time and steps/s",
+    )
     parser.add_argument("--reps", type=positive_int, default=DEFAULT_REPS, help="resamples")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="bootstrap seed")
     args = parser.parse_args(argv)
@@ -643,6 +663,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         table = load_table(args.table)
         preamble = Path(args.preamble).read_text(encoding="utf-8") if args.preamble else ""
         figures = write_training_figures(table, args.figures) if args.figures else []
+        runs = load_table(args.runs) if args.runs else None
         page = build_reproduction_page(
             table,
             source_name=args.table,
@@ -654,6 +675,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             preamble_name=args.preamble,
             figures=figures,
             figures_name=args.figures,
+            runs=runs,
+            runs_name=args.runs,
         )
     except (ReportDataError, OSError) as exc:
         print(f"{SCRIPT}: {exc}", file=sys.stderr)

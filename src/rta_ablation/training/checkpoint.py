@@ -312,13 +312,18 @@ class Checkpointer(BaseCallback):
         self.disabled = ""
         self.resumed_at: list[int] = []
 
-    def resumed(self, folder: Path, wall_before: float, steps: int) -> None:
+    def resumed(self, folder: Path, wall_before: float, steps: int, every: int) -> None:
         """Take up the checkpoint again in this process (after unpickling it, taken at
-        `steps`)."""
+        `steps`), every `every` steps from now on (the run's setting now; 0: no more)."""
         self.folder = folder
         self.wall_before = wall_before
         self._t0 = time.perf_counter()
         self.resumed_at.append(int(steps))
+        if every <= 0:
+            self.disabled = "checkpoint_every is 0"
+        else:
+            self.every, self.disabled = every, ""
+            self._next = (int(steps) // every + 1) * every
 
     def summary(self) -> dict[str, Any]:
         """What the run's provenance records of its checkpoints."""

@@ -54,7 +54,9 @@ def register(subparsers: Any) -> None:
         "train",
         help=command_help("train"),
         description="Train one run and write its folder (config, provenance, evaluation "
-        "rows, model, TensorBoard log) atomically under --out.",
+        "rows, model, TensorBoard log) atomically under --out. The training keeps a "
+        "checkpoint every checkpoint_every steps (default 100000; --set checkpoint_every=0 "
+        "for none): the same command run again after an interruption resumes from it.",
     )
     tr.add_argument(
         "--env",

@@ -670,7 +670,7 @@ def _resumed(
     torch.set_num_threads(configs[0].torch_threads)
     state.model.set_logger(sb3_logger)
     checkpoint.set_random_states(state.random_states)
-    saver.resumed(tmp, state.wall_s, header.steps)
+    saver.resumed(tmp, state.wall_s, header.steps, configs[0].checkpoint_every)
     periodic.resume_at(state.wall_s)
     logger.info(
         "resuming from the checkpoint at step %d of %d (%s)", header.steps, header.total, found

@@ -1,0 +1,62 @@
+"""What each training behind a page cost: one row per training, from `collect --runs-out`."""
+
+from __future__ import annotations
+
+import math
+
+import pandas as pd
+
+from rta_ablation.report.names import display_name, ordered
+
+TRAINING_KEY: tuple[str, ...] = ("config", "seed", "preset", "timesteps", "started")
+"""Runs that share a training (one agent evaluated with several filters) share these."""
+
+
+def training_rows(runs: pd.DataFrame, variant: str, env: str, algo: str) -> pd.DataFrame:
+    """The trainings of one page slice: per training its configuration, the filter it
+    trained with (or the filters it was evaluated with), seed, preset, budget, times and
+    steps/s, in the paper's order of configurations, then seed."""
+    part = runs[
+        (runs["variant"].fillna("").astype(str) == variant)
+        & (runs["env"] == env)
+        & (runs["algo"] == algo)
+    ]
+    if part.empty:
+        return part
+    out = []
+    for _, group in part.groupby(list(TRAINING_KEY), sort=False):
+        first = group.iloc[0]
+        rtas = [r for r in ordered("rta", group["rta"].unique())]
+        out.append({**first.to_dict(), "filters": ", ".join(display_name("rta", r) for r in rtas)})
+    frame = pd.DataFrame(out)
+    configs = {c: i for i, c in enumerate(ordered("config", frame["config"].unique()))}
+    frame["_order"] = frame["config"].map(configs)
+    return frame.sort_values(["_order", "preset", "timesteps", "seed", "filters"]).drop(
+        columns="_order"
+    )
+
+
+def _minutes(seconds: object) -> str:
+    value = float(seconds)  # type: ignore[arg-type]
+    return "–" if math.isnan(value) else f"{value / 60:.1f}"
+
+
+def trainings_table(runs: pd.DataFrame, variant: str, env: str, algo: str) -> list[str]:
+    """Markdown lines of `training_rows` (empty when the slice has no recorded run)."""
+    rows = training_rows(runs, variant, env, algo)
+    if rows.empty:
+        return []
+    lines = [
+        "| configuration | filter(s) | seed | preset | steps | wall (min) | training (min) "
+        "| evaluation (min) | training steps/s | resumed at |",
+        "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | --- |",
+    ]
+    for r in rows.itertuples(index=False):
+        resumed = str(r.resumed_at) if isinstance(r.resumed_at, str) and r.resumed_at else "–"
+        lines.append(
+            f"| {display_name('config', str(r.config))} | {r.filters} | {int(r.seed)} | "
+            f"{r.preset} | {int(r.timesteps):,} | {_minutes(r.wall_time_s)} | "
+            f"{_minutes(r.train_time_s)} | {_minutes(r.eval_time_s)} | "
+            f"{float(r.steps_per_s):.0f} | {resumed} |"
+        )
+    return [*lines, ""]

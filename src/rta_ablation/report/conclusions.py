@@ -65,6 +65,9 @@ DEFAULT_OUT = "docs/conclusions.md"
 CONFIDENCE = 0.95
 SUCCESS_MARGIN = 0.05
 """Smallest success drop that counts as dependence (the report's `DependenceRule`)."""
+VIOLATION_MARGIN = 1.0
+"""Violating steps per episode without the RTA above which an agent trained with it relies
+on it for safety (the paper's punishing agents have about 1)."""
 
 SUPPORTS, CONTRADICTS, INCONCLUSIVE, TOO_FEW = (
     "supports",
@@ -212,12 +215,17 @@ CONCLUSIONS: tuple[Conclusion, ...] = (
     Conclusion(
         1,
         "agents sometimes learn to become dependent on the RTA if trained with one",
-        "Some configuration trained with the RTA loses success and return when its RTA is removed.",
+        "Some configuration trained with the RTA loses success and return when its RTA is "
+        "removed, or breaks the constraints without it.",
         "Per env × algorithm × filter × RTA-trained configuration, the same agents' mean "
-        "per-seed drop with − without RTA, in success and in return (paired t interval).",
-        f"An experiment is dependent when the success drop's interval lies above "
-        f"{SUCCESS_MARGIN} and the return drop's above 0 (the report's dependence rule). "
-        "Holds when at least one tested experiment is dependent, does not hold when none is.",
+        "per-seed drop with − without RTA, in success and in return (paired t interval), and "
+        "their violating steps per episode without RTA (t interval over seeds).",
+        f"Two counted comparisons per experiment: its performance depends on the RTA when "
+        f"the success drop's interval lies above {SUCCESS_MARGIN} and the return drop's above "
+        f"0 (the report's dependence rule); its safety does when the violating steps' "
+        f"interval lies above {VIOLATION_MARGIN:g} per episode. Holds when at least one "
+        "tested experiment depends on its RTA either way, does not hold when none does. The "
+        "paper's column for violating steps is its value without RTA.",
     ),
     Conclusion(
         2,
@@ -233,13 +241,14 @@ CONCLUSIONS: tuple[Conclusion, ...] = (
         "the explicit simplex RTA approach is most effective for consistent training results "
         "that do not depend on the RTA for safety",
         "Among agents trained with an RTA, those of the explicit simplex depend least on it "
-        "(the smallest return drop with − without RTA) and vary least over seeds (the "
-        "smallest spread of return without RTA).",
+        "(the smallest return drop with − without RTA, the fewest violating steps without "
+        "it) and vary least over seeds (the smallest spread of return without RTA).",
         "Per env × algorithm × RTA-trained configuration and other filter: its mean return "
-        "drop − the explicit simplex's (Welch t interval), and the ratio of the spreads over "
+        "drop − the explicit simplex's and its mean violating steps without RTA − the "
+        "explicit simplex's (Welch t intervals), and the ratio of the spreads over "
         "seeds of return without RTA, other / explicit simplex (F interval). The paper's "
         "spread ratio is of its pooled standard deviations (episodes and seeds together).",
-        "Both the drop difference and the spread ratio decide (above 0 and above 1 support).",
+        "All three count (above 0, above 0 and above 1 support).",
     ),
     Conclusion(
         4,
@@ -341,11 +350,15 @@ def select_rows(
 
 
 def seed_scores(final: pd.DataFrame) -> pd.DataFrame:
-    """Mean return and success per (env, algo, rta, config, eval_rta, seed)."""
+    """Mean return, success and violating steps per (env, algo, rta, config, eval_rta,
+    seed)."""
     keys = ["env", "algo", "rta", "config", "eval_rta", "seed"]
     if final.empty:
-        return pd.DataFrame(columns=[*keys, "return", "success"])
-    return final.groupby(keys, as_index=False)[["return", "success"]].mean()
+        return pd.DataFrame(columns=[*keys, *_METRICS])
+    return final.groupby(keys, as_index=False)[list(_METRICS)].mean()
+
+
+_METRICS = ("return", "success", "violations")
 
 
 class _Scores:
@@ -355,7 +368,7 @@ class _Scores:
         self.scores = scores
         self.paper = paper
         self.index = {
-            key: part.set_index("seed")[["return", "success"]]
+            key: part.set_index("seed")[list(_METRICS)]
             for key, part in scores.groupby(["env", "algo", "rta", "config", "eval_rta"])
         }
 
@@ -369,10 +382,10 @@ class _Scores:
                 if (e, a, c, on) == (env, algo, config, False)
             ]
             if not parts:
-                return pd.DataFrame(columns=["return", "success"])
+                return pd.DataFrame(columns=list(_METRICS))
             return pd.concat(parts).groupby(level=0).mean()
         return self.index.get(
-            (env, algo, rta, config, eval_rta), pd.DataFrame(columns=["return", "success"])
+            (env, algo, rta, config, eval_rta), pd.DataFrame(columns=list(_METRICS))
         )
 
     def paper_mean(
@@ -432,6 +445,19 @@ def _dependence(s: _Scores) -> list[Comparison]:
                 out.append(
                     Comparison(
                         1, env, algo, what, "success", effects["success"], paper["success"], outcome
+                    )
+                )
+                unsafe = paired_effect(off["violations"].to_numpy())
+                out.append(
+                    Comparison(
+                        1,
+                        env,
+                        algo,
+                        f"{_cfg(config)}, {display_name('rta', rta)}: without RTA",
+                        "violating steps",
+                        unsafe,
+                        s.paper_mean(env, algo, rta, config, False, "interventions_violations"),
+                        unsafe.outcome(VIOLATION_MARGIN),
                     )
                 )
                 out.append(
@@ -556,6 +582,28 @@ def _explicit_simplex(s: _Scores) -> list[Comparison]:
                 pe = s.paper.lookup(algo, env, es, config, False, "return")
                 if po is not None and pe is not None and pe.std > 0:
                     paper_spread = po.std / pe.std  # the paper's std pools episodes and seeds
+                violations = contrast_effect(
+                    [
+                        s.seeds(env, algo, other, config, False)["violations"].to_numpy(),
+                        s.seeds(env, algo, es, config, False)["violations"].to_numpy(),
+                    ],
+                    [1, -1],
+                )
+                paper_violations = s.paper_mean(
+                    env, algo, other, config, False, "interventions_violations"
+                ) - s.paper_mean(env, algo, es, config, False, "interventions_violations")
+                out.append(
+                    Comparison(
+                        3,
+                        env,
+                        algo,
+                        f"{label}, violating steps without RTA",
+                        "violating steps",
+                        violations,
+                        paper_violations,
+                        violations.outcome(),
+                    )
+                )
                 out.append(
                     Comparison(
                         3,
@@ -773,7 +821,8 @@ def _coverage(scores: pd.DataFrame, settings: dict[tuple[str, str], tuple[str, s
                 if sel.empty:
                     cells.append("–")
                 elif not trained_with_rta(config):
-                    cells.append(f"{sel['seed'].nunique()} seeds")
+                    n = sel["seed"].nunique()
+                    cells.append(f"{n} seed{'s' if n != 1 else ''}")
                 else:
                     per = sel.groupby("rta")["seed"].nunique()
                     cells.append(

@@ -15,6 +15,7 @@ from which it prices the default interval at the paper's budget:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import tempfile
 import time
@@ -33,7 +34,15 @@ _SAMPLE_ROWS: list[EpisodeRow] = []
 def _rows_cost(count: int) -> float:
     """Seconds to pickle `count` episode rows like the run's (the periodic rows a
     checkpoint holds late in a paper-budget training), median of 3."""
-    rows = [_SAMPLE_ROWS[i % len(_SAMPLE_ROWS)] for i in range(count)]
+    rows = [
+        dataclasses.replace(
+            _SAMPLE_ROWS[i % len(_SAMPLE_ROWS)],
+            episode=i,
+            return_=float(i) * 1e-3,
+            components=dict(_SAMPLE_ROWS[i % len(_SAMPLE_ROWS)].components),
+        )
+        for i in range(count)
+    ]  # distinct objects, as a training's rows are (pickle would share repeated ones)
     times = []
     for _ in range(3):
         start = time.perf_counter()

@@ -214,3 +214,14 @@ def test_resolving_many_runs_checks_each_filters_parameters() -> None:
         with pytest.raises(TrainingConfigError, match="horizon"):
             resolve_config(spec(horizon=-3))
     assert resolve_config(spec(horizon=5))[0].rta_params == {"horizon": 5}
+
+
+def test_dotted_keys_reach_the_env_and_filter_parameters() -> None:
+    config = apply_overrides(
+        _run_config(),
+        {"env_overrides.max_steps": 100, "rta_params.admissible": "design"},
+    )
+    assert config.env_overrides["max_steps"] == 100
+    assert config.rta_params == {"admissible": "design"}
+    with pytest.raises(TrainingConfigError, match=r"unknown key 'budget'"):
+        apply_overrides(config, {"evaluation.budget": 3})  # fixed sections stay checked

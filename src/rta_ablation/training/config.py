@@ -763,8 +763,17 @@ def load_yaml(cls: type[Any], path: Path) -> Any:
     return from_dict(cls, data, where=str(path.name))
 
 
+FREE_MAPPINGS: tuple[str, ...] = ("env_overrides", "rta_params")
+"""Run config fields whose keys are the env's or the filter's parameters: a dotted override
+may add a key below them (`env_overrides.max_steps`); the env or filter checks the names
+and lists the valid ones when the run is built."""
+
+
 def apply_overrides(config: Any, overrides: Mapping[str, Any]) -> Any:
-    """Return `config` with dotted-key overrides (`{"ppo.n_steps": 64}`) applied and checked."""
+    """Return `config` with dotted-key overrides (`{"ppo.n_steps": 64}`) applied and checked.
+
+    Keys below `FREE_MAPPINGS` are the env's or filter's parameters, checked when the run is
+    built (`env_overrides.max_steps=100`)."""
     if not overrides:
         return config
     data = to_dict(config, omit=False)
@@ -777,6 +786,8 @@ def apply_overrides(config: Any, overrides: Mapping[str, Any]) -> Any:
                 raise TrainingConfigError(
                     f"cannot override {key!r}: {prefix} is {node!r}, not a section"
                 )
+            if part not in node and depth > 0 and parts[0] in FREE_MAPPINGS:
+                node[part] = {} if depth < len(parts) - 1 else None  # checked where used
             if part not in node:
                 raise TrainingConfigError(
                     f"unknown key {part!r} in override {key!r}; valid keys of {prefix}: "

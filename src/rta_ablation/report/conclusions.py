@@ -56,6 +56,7 @@ from rta_ablation.report.reproduction import (
     final_rows,
     generated_footer,
     load_table,
+    write_page,
 )
 from rta_ablation.report.tables import Cell, Row, Table, number_cell, to_markdown
 from rta_ablation.rows import ACTION_MODES, DETERMINISTIC_ACTIONS
@@ -872,8 +873,4 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ReportDataError, OSError) as exc:
         print(f"{SCRIPT}: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page, encoding="utf-8", newline="\n")
-    print(f"{len(page.splitlines())} lines -> {out}")
-    return 0
+    return write_page(args.out, page)

@@ -681,7 +681,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ReportDataError, OSError) as exc:
         print(f"{SCRIPT}: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
+    return write_page(args.out, page)
+
+
+def write_page(out: str | Path, page: str) -> int:
+    """Write a generated page (LF line ends), say where, and return the exit code 0."""
+    out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(page, encoding="utf-8", newline="\n")
     print(f"{len(page.splitlines())} lines -> {out}")

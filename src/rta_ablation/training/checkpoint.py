@@ -78,17 +78,22 @@ class CheckpointHeader:
     payload_sha256: str
 
 
-def versions() -> dict[str, str]:
-    """Versions of the packages a checkpoint's state depends on."""
+def installed_versions(names: Sequence[str]) -> dict[str, str]:
+    """The installed version of each package of `names` ("not installed" when absent)."""
     from importlib import metadata
 
     out = {}
-    for name in _VERSIONED:
+    for name in names:
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             out[name] = "not installed"
     return out
+
+
+def versions() -> dict[str, str]:
+    """Versions of the packages a checkpoint's state depends on."""
+    return installed_versions(_VERSIONED)
 
 
 @dataclass

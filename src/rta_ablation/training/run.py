@@ -17,7 +17,6 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -860,13 +859,7 @@ def write_rows(path: Path, rows: Sequence[EpisodeRow], components: Sequence[str]
 
 def package_versions() -> dict[str, str]:
     """Installed versions of the packages that can change results."""
-    versions = {}
-    for name in _VERSIONED_PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = "not installed"
-    return versions
+    return checkpoint.installed_versions(_VERSIONED_PACKAGES)
 
 
 def git_state() -> dict[str, Any]:

@@ -9,10 +9,18 @@ from typing import Any, ClassVar, Literal
 import gymnasium as gym
 import numpy as np
 
+from rta_ablation.envs.batch import (
+    BatchStep,
+    IntArray,
+    exact_rows,
+    rows_dot,
+    rows_matvec,
+)
 from rta_ablation.envs.interface import (
     INTERVENTION_TERM,
     Constraint,
     FloatArray,
+    InvalidActionError,
     InvalidParameterError,
     RewardTerm,
     SpeedLimit,
@@ -362,6 +370,14 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
     def _observation(self) -> np.ndarray:
         return self.observation(self._state)
 
+    def batch(self) -> DockingBatch | None:
+        """The vector form of this env's task (see `envs.batch`), or None on a platform
+        whose row products are not bitwise the one-vector ones."""
+        dyn, dim = self._dynamics, self.params.dim
+        if not exact_rows((dyn.a, dyn.b), (dim,), 100.0):
+            return None
+        return DockingBatch(self)
+
     def _distance_speed(self, state: FloatArray) -> tuple[float, float]:
         d = self.params.dim
         r, v = state[:d], state[d:]
@@ -455,6 +471,126 @@ class DockingEnv(gym.Env[np.ndarray, np.ndarray]):
         terminated = reason is not None and not truncated
         reward = float(sum(components.values()))
         return (self.observation(next_state), reward, terminated, truncated, info), d_after
+
+
+class DockingBatch:
+    """Docking episodes stepped as arrays (`envs.batch.EnvBatch`), each row bitwise what
+    `DockingEnv.step` computes for it: the same operations in the same order, written
+    elementwise, with the matrix products of `rows_matvec`."""
+
+    def __init__(self, env: DockingEnv) -> None:
+        self.params = p = env.params
+        dyn = env.dynamics
+        self._a, self._b = dyn.a, dyn.b
+        m = p.max_thrust
+        # The plant clips again to its bounds: a no-op when they are the env's own ±m.
+        self._clip_again = not (
+            np.array_equal(dyn.action_low, np.full(p.dim, -m))
+            and np.array_equal(dyn.action_high, np.full(p.dim, m))
+        )
+        self._low, self._high = dyn.action_low, dyn.action_high
+        self._limit = env._speed_limit
+        self._cap_index = [index for _, index, _ in env._caps]
+        self._cap_vmax2 = np.array([v_max**2 for _, _, v_max in env._caps])
+        self._obs_scale = env._obs_scale
+        n = 2 * p.dim
+        self._state = np.zeros((0, n))
+        self._distance = np.zeros(0)
+        self._steps = np.zeros(0, dtype=np.int64)
+        self._delta_v = np.zeros(0)
+
+    def start(self, slot: int, env: gym.Env[Any, Any]) -> None:
+        base = env.unwrapped
+        assert isinstance(base, DockingEnv)
+        if slot >= self._state.shape[0]:
+            grow = slot + 1 - self._state.shape[0]
+            self._state = np.concatenate([self._state, np.zeros((grow, self._state.shape[1]))])
+            self._distance = np.concatenate([self._distance, np.zeros(grow)])
+            self._steps = np.concatenate([self._steps, np.zeros(grow, dtype=np.int64)])
+            self._delta_v = np.concatenate([self._delta_v, np.zeros(grow)])
+        self._state[slot] = base._state
+        self._distance[slot] = base._distance
+        self._steps[slot] = base._steps
+        self._delta_v[slot] = base._delta_v
+
+    def states(self, slots: IntArray) -> FloatArray:
+        return self._state[slots]
+
+    def step(self, slots: IntArray, actions: FloatArray) -> BatchStep:
+        p, dim = self.params, self.params.dim
+        u = np.asarray(actions, dtype=np.float64)
+        if u.shape != (slots.shape[0], dim):
+            raise InvalidActionError(
+                f"docking thrust actions must have shape ({slots.shape[0]}, {dim}), got {u.shape}"
+            )
+        if not np.isfinite(u).all():
+            bad = u[~np.isfinite(u).all(axis=1)][0]
+            raise InvalidActionError(f"docking thrust action contains NaN or inf: {bad.tolist()}")
+        m = p.max_thrust
+        u = np.minimum(np.maximum(u, -m), m)
+        clipped = np.minimum(np.maximum(u, self._low), self._high) if self._clip_again else u
+        every = slots.shape[0] == self._state.shape[0]  # slots are distinct: all, in order
+        pick = slice(None) if every else slots
+        after = rows_matvec(self._a, self._state[pick]) + rows_matvec(self._b, clipped)
+        d_before = self._distance[pick]
+        steps = self._steps[pick] + 1
+        delta_v = self._delta_v[pick] + np.sqrt(rows_dot(u)) / p.mass * p.dt
+        d_after = np.sqrt(rows_dot(after[:, :dim]))
+        speed = np.sqrt(rows_dot(after[:, dim:]))
+        limit = self._limit.v0 + self._limit.slope * np.maximum(d_after - self._limit.offset, 0.0)
+        speed_limit = limit - speed
+        constraints = np.empty((u.shape[0], 1 + len(self._cap_index)))
+        constraints[:, 0] = speed_limit
+        constraints[:, 1:] = self._cap_vmax2 - after[:, self._cap_index] ** 2
+        over = -0.1 - 0.1 * (speed - limit)
+
+        docked = d_after <= p.docking_radius
+        out = d_after > p.max_distance  # never with `docked`: the docking region is inside
+        ended = docked | out | (steps >= p.max_steps)
+        if p.max_delta_v is not None:
+            ended |= delta_v >= p.max_delta_v
+        success = docked & (speed <= p.docking_speed)
+        reasons: list[str | None] = [None] * u.shape[0]
+        truncated = np.zeros(u.shape[0], dtype=bool)
+        for i in np.flatnonzero(ended).tolist():
+            if docked[i]:
+                reasons[i] = "success" if success[i] else "crash"
+            elif out[i]:
+                reasons[i] = "out_of_bounds"
+            elif p.max_delta_v is not None and delta_v[i] >= p.max_delta_v:
+                reasons[i] = "fuel"
+            else:
+                reasons[i] = "timeout"
+                truncated[i] = True
+        components = {
+            "proximity": p.proximity_gain * (d_before - d_after),
+            "terminal": np.where(ended, np.where(success, 1.0, -1.0), 0.0),
+            "over_speed_limit": np.where(speed_limit < 0.0, over, 0.0),
+            INTERVENTION_TERM: np.zeros(u.shape[0]),
+        }
+        # `sum(components.values())`: from 0, left to right (the last term is 0).
+        rewards = (
+            ((0.0 + components["proximity"]) + components["terminal"])
+            + components["over_speed_limit"]
+            + 0.0
+        )
+
+        self._state[pick] = after
+        self._distance[pick] = d_after
+        self._steps[pick] = steps
+        self._delta_v[pick] = delta_v
+        scaled = after if self._obs_scale is None else after / self._obs_scale
+        return BatchStep(
+            observations=scaled.astype(np.float32),
+            rewards=rewards,
+            components=components,
+            constraints=constraints,
+            violation=np.asarray((constraints < 0.0).any(axis=1)),
+            terminated=ended & ~truncated,
+            truncated=truncated,
+            success=success,
+            reasons=reasons,
+        )
 
 
 class _FixedDimDockingEnv(DockingEnv):

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from rta_ablation.envs.batch import rows_matvec
 from rta_ablation.envs.interface import FloatArray
 
 
@@ -41,6 +42,12 @@ class StopLQR:
 
     def __call__(self, state: FloatArray) -> FloatArray:
         u = -(self.k_v @ state[self._v0 : self._v1])
+        return np.minimum(np.maximum(u, self.low), self.high)
+
+    def rows(self, states: FloatArray) -> FloatArray:
+        """The action at each row of `states` (k × n), each bitwise `self(row)`: the
+        one-vector products of `envs.batch.rows_matvec`."""
+        u = -rows_matvec(self.k_v, states[:, self._v0 : self._v1])
         return np.minimum(np.maximum(u, self.low), self.high)
 
     def unsaturated(self, states: FloatArray) -> FloatArray:

@@ -7,6 +7,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 from rta_ablation.envs.interface import Constraint, FloatArray, VelocityCap
 
@@ -224,6 +225,7 @@ class BarrierSet:
         delta, base, slope = speed.delta, speed.v0 - speed.offset, speed.slope
         caps = [(int(i), float(v2)) for i, v2 in zip(self._cap_index, self._cap_vmax2, strict=True)]
         names = self.names
+        self._flat = (speed._r, speed._v, delta, base, slope, caps)
 
         def violated(x: list[float], n: int) -> tuple[str, ...]:
             bad = [False] * len(names)
@@ -240,6 +242,26 @@ class BarrierSet:
             return tuple(name for name, b in zip(names, bad, strict=True) if b)
 
         return violated
+
+    def violated_rows(self, states: FloatArray) -> NDArray[np.bool_] | None:
+        """For the docking layout, whether some barrier is negative at some state of each
+        row of `states` (k × T × n): `violated_flat` of each row's T states laid end to end,
+        bitwise (the same float operations, elementwise); None for other sets."""
+        if self.violated_flat is None:
+            return None
+        r, v, delta, base, slope, caps = self._flat
+
+        def norm(part: FloatArray) -> FloatArray:
+            # `sum(c * c for c in part)`: from 0, left to right.
+            total = 0 + part[..., 0] * part[..., 0]
+            for j in range(1, part.shape[-1]):
+                total = total + part[..., j] * part[..., j]
+            return np.sqrt(total + delta)
+
+        bad = base + slope * norm(states[..., r]) - norm(states[..., v]) < 0.0
+        for index, vmax2 in caps:
+            bad |= vmax2 - states[..., index] * states[..., index] < 0.0
+        return np.asarray(bad.any(axis=-1))
 
     def _speed_and_caps_min(self) -> Callable[[FloatArray], float] | None:
         """For the docking layout (one speed limit plus velocity caps sharing one v_max): the

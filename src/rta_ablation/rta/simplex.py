@@ -9,10 +9,13 @@ from typing import Protocol
 
 import numpy as np
 
+from rta_ablation.envs.batch import exact_rows, rows_matvec
 from rta_ablation.envs.docking import LinearDynamics
 from rta_ablation.envs.interface import Dynamics, FloatArray
+from rta_ablation.rta.backup import StopLQR
 from rta_ablation.rta.barriers import BarrierSet
 from rta_ablation.rta.base import RTAResult, check_inputs
+from rta_ablation.rta.batch import FilteredRows
 
 Controller = Callable[[FloatArray], FloatArray]
 
@@ -306,6 +309,11 @@ class ExplicitSimplex:
             return RTAResult(self._backup(s), True, backup_used=True, active_constraints=violated)
         return RTAResult(u, False)
 
+    def batch(self) -> _SimplexRows | None:
+        """The vector form (`rta.batch`) for a linear model, the docking barriers and the
+        stop-LQR backup; None otherwise."""
+        return _SimplexRows.build(self, None)
+
 
 class ImplicitSimplex:
     """Use the backup unless the backup can recover from the state the desired action reaches.
@@ -390,3 +398,81 @@ class ImplicitSimplex:
         if violated:
             return RTAResult(self._backup(s), True, backup_used=True, active_constraints=violated)
         return RTAResult(u, False)
+
+    def batch(self) -> _SimplexRows | None:
+        """The vector form (`rta.batch`) for a linear closed loop without a `recovered`
+        set, the docking barriers and the stop-LQR backup; None otherwise."""
+        if self.closed_loop is None or self.recovered is not None or self.fast_check is None:
+            return None
+        return _SimplexRows.build(self, self.closed_loop)
+
+
+class _SimplexRows:
+    """A simplex filter's vector form: each row's decision and action bitwise the filter's
+    own.
+
+    The one-step prediction, the barriers (`BarrierSet.violated_rows`) and the backup
+    (`StopLQR.rows`) are the scalar operations written elementwise, with the one-vector
+    matrix products of `rows_matvec`. An implicit simplex checks the backup trajectory of
+    the rows whose backup stays unsaturated with the stacked powers of its closed loop, as
+    its `fast_check` does; rows where it saturates go through the filter itself. The
+    filter's braking certificate is not used: it only ever skips a check whose answer it
+    already knows (safe), so the decisions are the same.
+    """
+
+    def __init__(
+        self,
+        rta: ExplicitSimplex | ImplicitSimplex,
+        a: FloatArray,
+        b: FloatArray,
+        backup: StopLQR,
+        closed_loop: LinearClosedLoop | None,
+    ) -> None:
+        self.rta = rta
+        self.a, self.b, self.backup, self.closed_loop = a, b, backup, closed_loop
+        self.low, self.high = rta.model.action_low, rta.model.action_high
+
+    @classmethod
+    def build(
+        cls, rta: ExplicitSimplex | ImplicitSimplex, closed_loop: LinearClosedLoop | None
+    ) -> _SimplexRows | None:
+        linear, backup = rta._linear, rta._backup
+        if linear is None or rta.barriers.violated_flat is None or not isinstance(backup, StopLQR):
+            return None
+        products = [linear[0], linear[1], backup.k_v]
+        if closed_loop is not None:
+            products.append(closed_loop.stacked)
+            if closed_loop._u_stacked is not None:
+                products.append(closed_loop._u_stacked)
+        if not exact_rows(products, (), 100.0):
+            return None
+        return cls(rta, linear[0], linear[1], backup, closed_loop)
+
+    def filter_rows(self, states: FloatArray, u_desired: FloatArray) -> FilteredRows:
+        raw = u_desired
+        u = np.minimum(np.maximum(raw, self.low), self.high)
+        nxt = rows_matvec(self.a, states) + rows_matvec(self.b, raw if self.rta.predict_raw else u)
+        k, n = nxt.shape
+        barriers = self.rta.barriers
+        loop = self.closed_loop
+        scalar = np.zeros(k, dtype=bool)
+        if loop is None:
+            violated = barriers.violated_rows(nxt[:, None, :])
+        else:
+            if loop._u_stacked is None:
+                unsaturated = np.ones(k, dtype=bool)
+            else:
+                u_b = rows_matvec(loop._u_stacked, nxt)
+                unsaturated = np.asarray((np.abs(u_b - loop._centre) <= loop._half).all(axis=1))
+            violated = np.zeros(k, dtype=bool)
+            if unsaturated.any():
+                traj = rows_matvec(loop.stacked, nxt[unsaturated]).reshape(-1, loop.steps + 1, n)
+                violated[unsaturated] = barriers.violated_rows(traj)
+            scalar = ~unsaturated
+        assert violated is not None  # `build` checked the barriers' layout
+        u_actual = np.where(violated[:, None], self.backup.rows(states), u)
+        intervened = violated.copy()
+        for i in np.flatnonzero(scalar):
+            result = self.rta.filter(states[i], raw[i])
+            u_actual[i], intervened[i] = result.u_actual, result.intervened
+        return FilteredRows(u_actual, intervened, np.zeros(k, dtype=bool))

@@ -166,6 +166,9 @@ class EvalConfig:
         batched: play an evaluation's episodes side by side, their envs stepping in
             lockstep (False: one after another). The rows are byte-identical either way,
             so run ids leave it out (see `EXECUTION_KEYS`).
+        vectorised: with `batched`, step the episodes as arrays where the env and filters
+            declare vector forms (`envs.batch`, `rta.batch`; the docking envs and the simplex
+            filters do): bitwise the same rows, in less time; run ids leave it out too.
         noise: settings the final evaluation is repeated under, each on the same episodes
             (seeds) as the nominal one, with and without the RTA; their rows go to
             `noise_eval.csv` (`final_eval.csv` stays nominal). Not written while empty.
@@ -187,6 +190,7 @@ class EvalConfig:
     at_start: bool = True
     seed_offset: int = 1_000_000
     batched: bool = True
+    vectorised: bool = True
     noise: tuple[NoiseConfig, ...] = field(default=(), metadata={OMITTED_WHEN_EMPTY: True})
     noise_periodic: bool = field(default=False, metadata={OMITTED_WHEN_DEFAULT: True})
     actions: str = field(default=DETERMINISTIC_ACTIONS, metadata={OMITTED_WHEN_DEFAULT: True})
@@ -501,7 +505,11 @@ class RunConfig:
         return file_label(name)
 
 
-EXECUTION_KEYS: tuple[str, ...] = ("evaluation.batched", "checkpoint_every")
+EXECUTION_KEYS: tuple[str, ...] = (
+    "evaluation.batched",
+    "evaluation.vectorised",
+    "checkpoint_every",
+)
 """Dotted keys of a run config that choose how a run is computed, never what: its rows are
 byte-identical for every value (tested). Run and training ids leave them out, so changing
 one still resumes a results folder."""

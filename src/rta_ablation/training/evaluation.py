@@ -31,7 +31,7 @@ from rta_ablation.training.factory import (
     noisy_plant,
     reward_terms,
 )
-from rta_ablation.training.sb3_hooks import deterministic_actor, deterministic_rows
+from rta_ablation.training.sb3_hooks import deterministic_actor, fast_deterministic_rows
 
 logger = logging.getLogger(__name__)
 
@@ -161,7 +161,7 @@ class _RowActions:
 
     def __init__(self, model: BaseAlgorithm, raw_actions: bool) -> None:
         self.policy = policy = model.policy
-        self.rows = deterministic_rows(policy)
+        self.rows = fast_deterministic_rows(policy)
         self.actor = deterministic_actor(policy) if self.rows is None else None
         space = policy.action_space
         assert isinstance(space, gym.spaces.Box)  # every env of the study has Box actions
@@ -262,6 +262,7 @@ class _Lane:
 
     def __init__(self, env: gym.Env[Any, Any], episodes: Sequence[_Episode]) -> None:
         self.env = env
+        self.source = episodes[0].source
         self.queue = list(reversed(episodes))
         self.obs: Any = None
         self.episode: _Episode | None = None
@@ -328,6 +329,8 @@ class Evaluator:
         actions: "deterministic" (the policy's deterministic action) or "sampled" (drawn
             from its Gaussian with each episode's `action_noise`; see `_SampledActions`),
             recorded in every row.
+        vectorised: with `batched`, step the episodes as arrays when every env source
+            has a vector form on one shared plant (`vector_eval`); the rows are the same.
     """
 
     def __init__(
@@ -340,6 +343,7 @@ class Evaluator:
         batched: bool = True,
         noise: NoiseLevel | None = None,
         actions: str = DETERMINISTIC_ACTIONS,
+        vectorised: bool = True,
     ) -> None:
         if len(labels) != len(rta_envs) or not labels:
             raise ValueError("Evaluator needs one env factory (or None) per run label")
@@ -358,6 +362,8 @@ class Evaluator:
         ]
         self.components = tuple(reward_terms(self._envs[_PLAIN][0]))
         self.seconds = 0.0
+        self.vectorised = vectorised
+        self._vector: dict[tuple[int, ...], Any] = {}
 
     @classmethod
     def for_runs(
@@ -380,6 +386,7 @@ class Evaluator:
             batched=first.evaluation.batched,
             noise=None if noise is None else noise.level(),
             actions=first.evaluation.actions,
+            vectorised=first.evaluation.vectorised,
         )
 
     def evaluate(
@@ -461,7 +468,6 @@ class Evaluator:
                 lanes += [_Lane(self._env(source, i), [e]) for i, e in enumerate(episodes)]
             else:
                 lanes.append(_Lane(self._env(source, 0), episodes))
-        active = [lane for lane in lanes if lane.start_next(self.components)]
         if self.actions == SAMPLED_ACTIONS:
             sampler = _SampledActions(model, self.raw_actions)
 
@@ -473,6 +479,19 @@ class Evaluator:
             def policy(lanes: Sequence[_Lane]) -> np.ndarray:
                 return row_actions([lane.obs for lane in lanes])
 
+        plan = self._vector_plan(lanes) if self.vectorised else None
+        if plan is not None:
+            from rta_ablation.training.vector_eval import play_vectorised, row_of
+
+            def make_row(lane: _Lane, fields: dict[str, Any]) -> EpisodeRow:
+                return row_of(lane.episode, fields, phase, timestep, self.noise, self.actions)
+
+            def scalar_row(lane: _Lane) -> EpisodeRow:
+                assert lane.episode is not None and lane.tally is not None
+                return lane.tally.row(lane.episode, phase, timestep, self.noise, self.actions)
+
+            return play_vectorised(lanes, plan, self.components, policy, make_row, scalar_row)
+        active = [lane for lane in lanes if lane.start_next(self.components)]
         rows = {}
         while active:
             still = []
@@ -487,6 +506,16 @@ class Evaluator:
                 still.append(lane)
             active = still
         return rows
+
+    def _vector_plan(self, lanes: Sequence[_Lane]) -> Any:
+        """The `vector_eval.VectorPlan` of the sources the lanes play, built once per set
+        of sources and kept (it holds the vector plant); None when they have none."""
+        from rta_ablation.training.vector_eval import vector_plan
+
+        sources = tuple(sorted({lane.source for lane in lanes}))
+        if sources not in self._vector:
+            self._vector[sources] = vector_plan({i: self._env(i, 0) for i in sources})
+        return self._vector[sources]
 
     def _action(self, model: BaseAlgorithm, obs: Any) -> np.ndarray:
         if not self.raw_actions:

@@ -633,3 +633,83 @@ def deterministic_rows(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
         return th.stack(out)
 
     return rows
+
+
+def fast_deterministic_rows(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
+    """`deterministic_rows` with fewer operations per row, bitwise the same.
+
+    Only a layer's matrix product has to run row by row (one-row `mv`): a batched product
+    rounds differently. Every other step is elementwise IEEE arithmetic and runs once for
+    all rows, where it gives each row what it gives that row alone: adding the bias after
+    the product (`addmv` of a row is `mv` then the bias, bitwise), ReLU, and tanh where its
+    vectorised kernel sees the same lanes. Each such step, and a layer whose batched
+    product happens to be the one-row kernel (a narrow first layer), is checked on 256
+    random rows against the row-by-row result when the function is built, and runs row by
+    row where the check fails. Returns None where `deterministic_rows` does.
+    """
+    reference = deterministic_rows(policy)
+    parts = _deterministic_parts(policy)
+    if reference is None or parts is None:
+        return None
+    net, head, squash = parts
+    plan: list[tuple[str, Any]] = list(_layer_plan(net))
+    plan.append(("linear", (head.weight, head.bias)))
+    if squash:
+        plan.append(("tanh", None))
+    gen = th.Generator().manual_seed(0x5EED)
+    width = int(net[0].in_features) if isinstance(net[0], th.nn.Linear) else None
+    if width is None:
+        return None
+    steps: list[Callable[[th.Tensor], th.Tensor]] = []
+    probe = th.rand((256, width), generator=gen) * 4.0 - 2.0
+    for kind, params in plan:
+        if kind == "linear":
+            weight, bias = params
+            expected = th.stack([th.addmv(bias, weight, x) for x in probe])
+            step = _batched_product(weight, bias)
+            if not th.equal(step(probe), expected):
+                step = _rows_product(weight, bias)
+                if not th.equal(step(probe), expected):
+                    return reference
+        else:
+            one = th.tanh_ if kind == "tanh" else th.relu_
+            rows = [one(x.clone()) for x in probe]
+            whole = th.tanh if kind == "tanh" else th.relu
+            if th.equal(whole(probe), th.stack(rows)):
+                step = whole
+            else:
+                step = _elementwise_rows(one)
+        steps.append(step)
+        probe = step(probe)
+
+    def fast(features: th.Tensor) -> th.Tensor:
+        x = features
+        for step in steps:
+            x = step(x)
+        return x
+
+    check = th.rand((64, width), generator=gen) * 4.0 - 2.0
+    if not th.equal(fast(check), reference(check)):
+        return reference
+    return fast
+
+
+def _rows_product(weight: th.Tensor, bias: th.Tensor) -> Callable[[th.Tensor], th.Tensor]:
+    def product(x: th.Tensor) -> th.Tensor:
+        return th.stack([th.mv(weight, row) for row in x]) + bias
+
+    return product
+
+
+def _batched_product(weight: th.Tensor, bias: th.Tensor) -> Callable[[th.Tensor], th.Tensor]:
+    def product(x: th.Tensor) -> th.Tensor:
+        return th.matmul(weight, x.unsqueeze(-1)).squeeze(-1) + bias
+
+    return product
+
+
+def _elementwise_rows(one: Callable[[th.Tensor], th.Tensor]) -> Callable[[th.Tensor], th.Tensor]:
+    def rows(x: th.Tensor) -> th.Tensor:
+        return th.stack([one(row.clone()) for row in x])
+
+    return rows

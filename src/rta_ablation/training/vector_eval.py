@@ -1,0 +1,229 @@
+"""Evaluation episodes stepped as arrays: the envs' and filters' vector forms in lockstep.
+
+`Evaluator` plays an evaluation here when every env it plays declares a vector form
+(`envs.batch`). The policy acts on all running episodes in one call (as in the batched
+evaluation), then each env source steps its episodes as one array: its filter's vector
+form (`rta.batch`; a filter without one is called row by row), the RTA wrapper's rules
+(`rta.batch.BatchWrapper`), the env's vector step and the episodes' running sums, all
+elementwise. Every row is bitwise the row the sequential evaluation writes (tested over
+thousands of steps per env and filter).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from rta_ablation.envs.batch import EnvBatch, env_batch
+from rta_ablation.envs.interface import INTERVENTION_TERM
+from rta_ablation.rows import EpisodeRow, NoiseLevel
+from rta_ablation.rta import RTAWrapper, memoryless
+from rta_ablation.rta.batch import BatchWrapper
+
+
+@dataclass
+class _Filtered:
+    """An env source whose episodes run under a memoryless filter: its rules for rows."""
+
+    wrapper: BatchWrapper
+    penalty: float
+    penalty_in_return: bool
+
+
+@dataclass
+class VectorPlan:
+    """How an evaluation's sources step: the one vector plant their episodes share, each
+    vector source's filter (None: no RTA), and the sources stepped one episode at a time
+    (a filter that is not `memoryless` plays its episodes in order on one instance, so it
+    never has more than one running: nothing to gain from arrays)."""
+
+    batch: EnvBatch
+    filters: dict[int, _Filtered | None]
+    scalar: set[int]
+
+
+def vector_plan(envs: dict[int, gym.Env[Any, Any]]) -> VectorPlan | None:
+    """The plan for the sources `envs` (each source's first instance: bare, or under one
+    enabled RTA wrapper), or None when they cannot share one vector plant: some env without
+    a vector form, or sources on plants with different parameters."""
+    plant: Any = None
+    batch: EnvBatch | None = None
+    filters: dict[int, _Filtered | None] = {}
+    scalar: set[int] = set()
+    for index, env in envs.items():
+        inner = env
+        if isinstance(env, RTAWrapper):
+            if not env.enabled or env.predict:
+                return None
+            inner = env.env
+        base = inner.unwrapped
+        params = getattr(base, "params", None)
+        if plant is None:
+            batch = env_batch(inner)
+            if batch is None or params is None:
+                return None
+            plant = (type(base), params)
+        elif (type(base), params) != plant or env_batch(inner) is None:
+            return None
+        if not isinstance(env, RTAWrapper):
+            filters[index] = None
+        elif memoryless(env.rta):
+            filters[index] = _Filtered(BatchWrapper(env.rta), env._penalty, env._penalty_in_return)
+        else:
+            scalar.add(index)
+    assert batch is not None  # `envs` is never empty
+    return VectorPlan(batch, filters, scalar)
+
+
+class _Sums:
+    """The running sums of every lane's episode, one array entry per lane, each added in
+    the order `evaluation._Tally` adds it."""
+
+    def __init__(self, lanes: int, components: Sequence[str]) -> None:
+        self.sums = {name: np.zeros(lanes) for name in components}
+        self.total = np.zeros(lanes)
+        self.correction = np.zeros(lanes)
+        self.length = np.zeros(lanes, dtype=np.int64)
+        self.violations = np.zeros(lanes, dtype=np.int64)
+        self.interventions = np.zeros(lanes, dtype=np.int64)
+        self.infeasible = np.zeros(lanes, dtype=np.int64)
+        self.worst = np.full(lanes, np.inf)
+
+    def fields(self, j: int, success: bool, reason: str | None) -> dict[str, Any]:
+        """The `EpisodeRow` fields of lane `j`'s finished episode."""
+        return {
+            "return_": float(self.total[j]),
+            "length": int(self.length[j]),
+            "success": bool(success),
+            "interventions": int(self.interventions[j]),
+            "violations": int(self.violations[j]),
+            "correction": float(self.correction[j] / self.length[j]),
+            "infeasible": int(self.infeasible[j]),
+            "termination_reason": str(reason),
+            "worst_constraint": float(self.worst[j]),
+            "components": {k: float(v[j]) for k, v in self.sums.items()},
+        }
+
+
+def play_vectorised(
+    lanes: Sequence[Any],
+    plan: VectorPlan,
+    components: Sequence[str],
+    policy: Callable[[Sequence[Any]], np.ndarray],
+    make_row: Callable[[Any, dict[str, Any]], EpisodeRow],
+    scalar_row: Callable[[Any], EpisodeRow],
+) -> dict[Any, EpisodeRow]:
+    """Play every lane's episodes to the end; the rows by episode.
+
+    Args:
+        lanes: `evaluation._Lane`s; a lane's `source` indexes the plan's sources.
+        plan: see `vector_plan`.
+        components: the reward components the rows sum.
+        policy: the actions (k × action) of the running lanes, in order.
+        make_row: the row of a vector lane's finished episode from its sums' fields.
+        scalar_row: the row of a scalar lane's finished episode (from its own tally).
+    """
+    vector = [j for j, lane in enumerate(lanes) if lane.source not in plan.scalar]
+    slot = {j: k for k, j in enumerate(vector)}  # lane -> its row of the plant and sums
+    sums = _Sums(len(vector), components)
+    filter_of = np.array([-1] * len(lanes))
+    groups = sorted({lanes[j].source for j in vector if plan.filters[lanes[j].source]})
+    for j in vector:
+        if plan.filters[lanes[j].source] is not None:
+            filter_of[j] = lanes[j].source
+    rows: dict[Any, EpisodeRow] = {}
+
+    def start(j: int) -> bool:
+        lane = lanes[j]
+        if not lane.start_next(components):
+            return False
+        if j in slot:
+            k = slot[j]
+            plan.batch.start(k, lane.env)
+            for values in (*sums.sums.values(), sums.total, sums.correction):
+                values[k] = 0.0
+            for counts in (sums.length, sums.violations, sums.interventions, sums.infeasible):
+                counts[k] = 0
+            sums.worst[k] = np.inf
+        return True
+
+    active = [j for j in range(len(lanes)) if start(j)]
+    while active:
+        actions = policy([lanes[j] for j in active])
+        ended: list[int] = []
+        moving = [(p, j) for p, j in enumerate(active) if j in slot]
+        for p, j in enumerate(active):
+            if j not in slot and lanes[j].step(actions[p]):
+                ended.append(j)
+                rows[lanes[j].episode] = scalar_row(lanes[j])
+        if moving:
+            ids = np.array([j for _, j in moving], dtype=np.intp)
+            ks = np.array([slot[j] for j in ids.tolist()], dtype=np.intp)
+            u = np.asarray(actions[[p for p, _ in moving]], dtype=np.float64)
+            intervened = np.zeros(ids.shape[0], dtype=bool)
+            penalty = np.zeros(ids.shape[0])
+            in_return = np.zeros(ids.shape[0], dtype=bool)
+            which = filter_of[ids]
+            for index in groups:
+                mask = which == index
+                if not mask.any():
+                    continue
+                rule = plan.filters[index]
+                assert rule is not None
+                got = rule.wrapper.apply(plan.batch.states(ks[mask]), u[mask])
+                u[mask] = got.u_actual
+                intervened[mask] = got.intervened
+                penalty[mask] = rule.penalty
+                in_return[mask] = rule.penalty_in_return
+                sel = ks[mask]
+                sums.interventions[sel] += got.intervened
+                sums.infeasible[sel] += got.infeasible
+                sums.correction[sel] += got.correction
+            step = plan.batch.step(ks, u)
+            rewards, parts = step.rewards, step.components
+            if intervened.any():
+                parts = dict(parts)
+                parts[INTERVENTION_TERM] = np.where(intervened, penalty, parts[INTERVENTION_TERM])
+                rewards = np.where(intervened & in_return, rewards + penalty, rewards)
+            sums.total[ks] += rewards
+            sums.length[ks] += 1
+            for name, values in parts.items():
+                sums.sums[name][ks] += values
+            sums.violations[ks] += step.violation
+            sums.worst[ks] = np.minimum(sums.worst[ks], step.constraints.min(axis=1))
+            done = (step.terminated | step.truncated).tolist()
+            for row, j in enumerate(ids.tolist()):
+                lanes[j].obs = step.observations[row]
+                if done[row]:
+                    ended.append(j)
+                    fields = sums.fields(slot[j], step.success[row], step.reasons[row])
+                    rows[lanes[j].episode] = make_row(lanes[j], fields)
+        finished = {j for j in ended if not start(j)}
+        active = [j for j in active if j not in finished]
+    return rows
+
+
+def row_of(
+    episode: Any,
+    fields: dict[str, Any],
+    phase: str,
+    timestep: int,
+    noise: NoiseLevel | None,
+    actions: str,
+) -> EpisodeRow:
+    """The `EpisodeRow` of a finished episode (as `evaluation._Tally.row` builds it)."""
+    return EpisodeRow(
+        **vars(episode.labels),
+        phase=phase,
+        timestep=timestep,
+        eval_rta=episode.use_rta,
+        episode=episode.index,
+        eval_seed=episode.seed,
+        noise=noise,
+        actions=actions,
+        **fields,
+    )

@@ -1,0 +1,228 @@
+"""Vectorised evaluation: the envs' and filters' vector forms give bitwise the rows, steps
+and decisions of their scalar code."""
+
+from __future__ import annotations
+
+import csv
+import io
+from typing import Any
+
+import numpy as np
+import pytest
+import torch as th
+
+from rta_ablation.envs.batch import env_batch, exact_rows, rows_dot, rows_matvec
+from rta_ablation.envs.registration import make_env
+from rta_ablation.rta import make
+from rta_ablation.rta.batch import BatchWrapper, RowByRow, filter_batch
+from rta_ablation.training import apply_overrides
+from rta_ablation.training.config import NoiseConfig
+from rta_ablation.training.evaluation import Evaluator
+from rta_ablation.training.sb3_hooks import deterministic_rows, fast_deterministic_rows
+from rta_ablation.training.vector_eval import VectorPlan
+from tests.training.test_batched_eval import _bold_policy, _config, _csv
+
+FILTERS = ("explicit_simplex", "implicit_simplex", "explicit_asif", "implicit_asif")
+ACT3 = {"observation_scale": [100.0, 0.5], "speed_limit_offset": 20.0}
+
+
+def _evaluate(evaluator: Evaluator, model: Any, vectorised: bool, episodes: int) -> list[str]:
+    evaluator.vectorised = vectorised
+    first = evaluator.evaluate(model, "train", 0, episodes)
+    second = evaluator.evaluate(model, "final", 64, episodes)
+    return _csv(evaluator, [a + b for a, b in zip(first, second, strict=True)])
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+@pytest.mark.parametrize("env", ["docking2d", "docking3d"])
+def test_vectorised_rows_equal_sequential_rows_over_thousands_of_steps(env: str, algo: str) -> None:
+    # One policy, five runs (no RTA and the four filters), evaluated twice in a row: the
+    # simplex episodes and those without RTA step as arrays, the ASIFs' one at a time.
+    configs = [_config(env, algo, rta, {"max_steps": 150, **ACT3}) for rta in ("none", *FILTERS)]
+    model = _bold_policy(configs[0])
+    sequential = Evaluator.for_runs(configs)
+    sequential.batched = False
+    expected = _evaluate(sequential, model, False, episodes=6)
+    vector = Evaluator.for_runs(configs)
+    assert _evaluate(vector, model, True, episodes=6) == expected
+    plans = [plan for plan in vector._vector.values() if plan is not None]
+    assert len(plans) == 1 and isinstance(plans[0], VectorPlan)
+    assert plans[0].scalar == {4, 5}  # the two ASIFs (sources 1 + index of the run)
+    tables = [list(csv.DictReader(io.StringIO(text))) for text in expected]
+    assert sum(int(row["length"]) for table in tables for row in table) > 5000
+    # Every filter intervened on some episode.
+    assert all(sum(int(row["interventions"]) for row in table) > 0 for table in tables[1:])
+
+
+def test_noisy_envs_and_the_pendulum_keep_the_batched_path() -> None:
+    noise = NoiseConfig(label="obs", obs_std=0.05, seed=1)
+    config = _config("docking2d", "ppo", "explicit_simplex", {"max_steps": 10})
+    model = _bold_policy(config)
+    noisy = Evaluator.for_runs([config], noise=noise)
+    noisy.evaluate(model, "train", 0, 2)
+    assert set(noisy._vector.values()) == {None}
+    pendulum = _config("pendulum", "ppo", "implicit_simplex", {"max_steps": 10})
+    evaluator = Evaluator.for_runs([pendulum])
+    evaluator.evaluate(_bold_policy(pendulum), "train", 0, 2)
+    assert set(evaluator._vector.values()) == {None}
+
+
+def _start_states(dim: int, rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    """Starts that reach every ending: near the chief slow (docked) and fast (crash), near
+    the edge moving out (out of bounds), and ordinary ones."""
+    out = []
+    for i in range(count):
+        direction = rng.normal(size=dim)
+        direction /= np.linalg.norm(direction)
+        kind = i % 4
+        radius = (20.05, 22.0, 198.0, rng.uniform(50.0, 150.0))[kind]
+        speed = (0.1, 0.6, 0.8, rng.uniform(0.0, 2.0))[kind]
+        sign = -1.0 if kind < 2 else 1.0
+        velocity = sign * speed * direction + rng.normal(scale=0.005, size=dim)
+        out.append(np.concatenate([radius * direction, velocity]))
+    return out
+
+
+@pytest.mark.parametrize("overrides", [{}, ACT3, {"max_delta_v": 2.0, "dim": 3}])
+def test_a_vector_step_is_the_envs_step_row_by_row(overrides: dict[str, Any]) -> None:
+    dim = overrides.get("dim", 2)
+    params = {k: v for k, v in overrides.items() if k != "dim"}
+    name = "docking3d" if dim == 3 else "docking2d"
+    rng = np.random.default_rng(7)
+    count = 40
+    envs = [make_env(name, max_steps=60, **params) for _ in range(count)]
+    batch = env_batch(envs[0])
+    assert batch is not None
+    for k, (env, state) in enumerate(zip(envs, _start_states(dim, rng, count), strict=True)):
+        env.reset(seed=k, options={"state": state} if k % 5 else None)
+        batch.start(k, env)
+    running = list(range(count))
+    reasons = set()
+    steps = 0
+    while running:
+        slots = np.array(running, dtype=np.intp)
+        actions = rng.uniform(-1.6, 1.6, size=(len(running), dim)).astype(np.float32)
+        actions[np.array(running) % 4 == 0] *= 0.01  # the slow arrivals stay slow
+        got = batch.step(slots, actions)
+        still = []
+        for row, k in enumerate(running):
+            obs, reward, terminated, truncated, info = envs[k].step(actions[row])
+            steps += 1
+            assert np.array_equal(got.observations[row], obs)
+            assert got.rewards[row] == reward
+            for term, value in info["reward_components"].items():
+                assert got.components[term][row] == value, term
+            assert got.constraints[row].tolist() == list(info["constraints"].values())
+            assert got.violation[row] == info["violation"]
+            assert (got.terminated[row], got.truncated[row]) == (terminated, truncated)
+            assert got.success[row] == info["is_success"]
+            assert got.reasons[row] == info["termination_reason"]
+            if terminated or truncated:
+                reasons.add(info["termination_reason"])
+            else:
+                still.append(k)
+        running = still
+    assert steps > 400
+    expected = {"success", "crash", "out_of_bounds", "timeout"}
+    assert expected | ({"fuel"} if "max_delta_v" in params else set()) <= reasons
+
+
+def test_a_vector_step_refuses_bad_actions() -> None:
+    env = make_env("docking2d")
+    env.reset(seed=0)
+    batch = env_batch(env)
+    assert batch is not None
+    batch.start(0, env)
+    with pytest.raises(ValueError, match="NaN or inf"):
+        batch.step(np.array([0]), np.array([[np.nan, 0.0]]))
+    with pytest.raises(ValueError, match="shape"):
+        batch.step(np.array([0]), np.zeros((1, 3)))
+
+
+@pytest.mark.parametrize("profile", ["paper", "act3"])
+@pytest.mark.parametrize("name", ["explicit_simplex", "implicit_simplex"])
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_simplex_vector_forms_decide_as_the_filters(env_name: str, name: str, profile: str) -> None:
+    env = make_env(env_name, **ACT3)
+    rta = make(name, env, profile=profile)
+    rows = filter_batch(rta)
+    assert not isinstance(rows, RowByRow)
+    dim = env.action_space.shape[0]
+    rng = np.random.default_rng(11)
+    k = 3000
+    radius = rng.uniform(1.0, 200.0, size=(k, 1))
+    direction = rng.normal(size=(k, dim))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    # Speeds around the limit, and a few far above it (the backup saturates there).
+    speed = (0.2 + 2 * 0.001027 * radius) * rng.uniform(0.5, 1.5, size=(k, 1))
+    speed[::50] *= 40.0
+    velocity = speed * rng.normal(size=(k, dim)) / np.sqrt(dim)
+    states = np.concatenate([radius * direction, velocity], axis=1)
+    desired = rng.uniform(-2.0, 2.0, size=(k, dim))
+    got = rows.filter_rows(states, desired)
+    decisions = [rta.filter(s, u) for s, u in zip(states, desired, strict=True)]
+    assert np.array_equal(got.u_actual, np.array([d.u_actual for d in decisions]))
+    assert got.intervened.tolist() == [d.intervened for d in decisions]
+    assert 0.05 < got.intervened.mean() < 0.95
+
+
+def test_the_wrapper_rules_for_rows_match_the_wrapper() -> None:
+    from rta_ablation.rta import RTAWrapper
+
+    env = make_env("docking2d")
+    rta = make("explicit_simplex", env, profile="paper")
+    wrapper = RTAWrapper(env, rta)
+    rows = BatchWrapper(rta)
+    rng = np.random.default_rng(3)
+    states, actions, expected = [], [], []
+    for i in range(200):
+        env.reset(seed=i)
+        action = rng.uniform(-3.0, 3.0, size=2)
+        if i % 17 == 0:
+            action[i % 2] = np.nan
+        states.append(env.unwrapped.state)
+        actions.append(action)
+        expected.append(wrapper.step(action)[4]["rta"])
+    got = rows.apply(np.array(states), np.array(actions))
+    assert np.array_equal(got.u_actual, np.array([e["u_actual"] for e in expected]))
+    assert got.intervened.tolist() == [e["intervened"] for e in expected]
+    assert np.array_equal(
+        got.correction, np.array([e["correction"] for e in expected]), equal_nan=True
+    )
+    assert np.isnan(got.correction).sum() == 12
+
+
+def test_row_products_are_the_one_vector_products() -> None:
+    rng = np.random.default_rng(5)
+    for shape in [(4, 4), (6, 6), (24, 4), (36, 6), (2, 2), (3, 3), (10, 4)]:
+        matrix = rng.normal(size=shape)
+        rows = rng.normal(size=(300, shape[1])) * 50.0
+        assert np.array_equal(rows_matvec(matrix, rows), np.array([matrix @ x for x in rows]))
+        # Strided views too (the filters pass velocity columns).
+        wide = np.concatenate([rows, rows], axis=1)[:, : shape[1]]
+        assert np.array_equal(rows_matvec(matrix, wide), np.array([matrix @ x for x in wide]))
+    for size in (2, 3):
+        rows = rng.normal(size=(300, size))
+        assert np.array_equal(rows_dot(rows), np.array([float(x @ x) for x in rows]))
+    assert exact_rows([rng.normal(size=(4, 4))], (2, 3), 10.0)
+
+
+@pytest.mark.parametrize(
+    ("algo", "activation", "env"),
+    [
+        ("ppo", "tanh", "docking2d"),
+        ("ppo", "relu", "docking3d"),
+        ("sac", "relu", "docking2d"),
+        ("sac", "tanh", "docking3d"),
+        ("ppo", "tanh", "pendulum"),
+    ],
+)
+def test_the_fast_rows_are_the_rows(algo: str, activation: str, env: str) -> None:
+    config = _config(env, algo, "none", {"max_steps": 5})
+    config = apply_overrides(config, {f"{algo}.activation": activation})
+    model = _bold_policy(config)
+    fast = fast_deterministic_rows(model.policy)
+    rows = deterministic_rows(model.policy)
+    assert fast is not None and rows is not None and fast is not rows
+    features = th.randn((500, model.observation_space.shape[0])) * 3.0
+    assert th.equal(fast(features), rows(features))

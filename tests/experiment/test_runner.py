@@ -292,3 +292,41 @@ def test_a_training_reports_its_steps_to_the_progress_file(tiny_grid: Path, tmp_
     results = tmp_path / "grid"
     execute_training(training, results)
     assert not progress_path(results, training.training_id).exists()
+
+
+LINE = re.compile(
+    r"trainings (\d+)/(\d+) done \((\d+) already\), (\d+) running(?: \(([^)]*)\))?, "
+    r"(\d+) locked elsewhere, (\d+) failed"
+)
+
+
+def test_progress_lines_add_up_for_a_grid_with_shared_trainings(tmp_path: Path) -> None:
+    import io
+
+    from tests.experiment.conftest import TINY_GRID
+
+    # Budgets of 40 steps on rollouts of 32: PPO trains 64, more than the budget.
+    spec = {**TINY_GRID, "overrides": {**TINY_GRID["overrides"], "total_timesteps": 40}}
+    path = tmp_path / "g.yaml"
+    path.write_text(yaml.safe_dump(spec), encoding="utf-8")
+    plan = plan_grid(load_grid(path), tmp_path / "r")
+    assert len(plan.trainings) < len(plan.agents)  # the baselines are shared
+    stream = io.StringIO()
+    outcome = run_grid(plan, workers=2, stream=stream, poll=0.05)
+    assert outcome.done == len(plan.trainings)
+    lines = [LINE.search(line) for line in stream.getvalue().splitlines()]
+    found = [m for m in lines if m is not None]
+    assert len(found) >= 2 * len(plan.trainings)  # a line per start and per end, at least
+    total = len(plan.trainings)
+    for m in found:
+        done, of, _, running, shares, _, failed = m.groups()
+        assert int(of) == total
+        assert int(done) + int(running) + int(failed) <= total
+        assert int(running) <= 2
+        if shares:
+            parts = shares.split(", ")
+            assert len(parts) == int(running)
+            for part in parts:
+                assert part == "starting" or 0 <= int(part.rstrip("%")) <= 100
+    last = found[-1].groups()
+    assert (int(last[0]), int(last[3]), last[4]) == (total, 0, None)

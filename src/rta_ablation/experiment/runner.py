@@ -139,6 +139,7 @@ class Progress:
     durations: list[float] = field(default_factory=list)
     results: Path | None = None
     steps: dict[str, tuple[int, int, float]] = field(default_factory=dict)
+    in_flight: list[str] = field(default_factory=list)
     queued_steps: int = 0
     started: float = field(default_factory=time.monotonic)
     _last: float = -1e9
@@ -153,7 +154,7 @@ class Progress:
         reports = [(d, t, e) for d, t, e in self.steps.values() if d and e]
         if reports:
             rates = [done / elapsed for done, _, elapsed in reports]
-            running = sum((t - d) / r for (d, t, _), r in zip(reports, rates, strict=True))
+            running = sum(max(t - d, 0) / r for (d, t, _), r in zip(reports, rates, strict=True))
             queued = self.queued_steps / (sum(rates) / len(rates))
             return _duration((running + queued) / max(self.workers, 1))
         if not self.durations:
@@ -165,6 +166,8 @@ class Progress:
         """Read the running trainings' progress files (from `results`) and count the queue."""
         from rta_ablation.training.evaluation import read_progress
 
+        running = list(running)
+        self.in_flight = [t.training_id for t in running]
         self.queued_steps = sum(training_steps(t) for t in queued)
         if self.results is None:
             return
@@ -175,10 +178,25 @@ class Progress:
                 steps[training.training_id] = found
         self.steps = steps
 
+    def finished(self, training_id: str) -> None:
+        """Count a training out of the running ones (before the line that reports it)."""
+        if training_id in self.in_flight:
+            self.in_flight.remove(training_id)
+        self.steps.pop(training_id, None)
+        self.running = len(self.in_flight)
+
     def percent_line(self) -> str:
-        """ " (41%, 37%)" for the running trainings that reported steps, else ""."""
-        shares = [f"{100 * done / total:.0f}%" for done, total, _ in self.steps.values() if total]
-        return f" ({', '.join(shares)})" if shares else ""
+        """ " (41%, 37%, starting)": one share per running training, its steps so far of
+        its budget (at most 100%: PPO trains whole rollouts, which may pass the budget), or
+        "starting" before its first report; "" when none runs or none reported yet."""
+        shares = []
+        for training_id in self.in_flight:
+            found = self.steps.get(training_id)
+            if found is None or not found[1]:
+                shares.append("starting")
+            else:
+                shares.append(f"{min(100.0, 100.0 * found[0] / found[1]):.0f}%")
+        return f" ({', '.join(shares)})" if self.steps and shares else ""
 
     def show(self, force: bool = False, ended: bool = True) -> None:
         """Print the status line when `force`d (a change), else at most once a minute;
@@ -281,6 +299,7 @@ def _drive(
         finished, _ = wait(list(flight), timeout=poll, return_when=FIRST_COMPLETED)
         for future in finished:
             training, t0 = flight.pop(future)
+            progress.finished(training.training_id)
             try:
                 status = future.result()
             except Exception as exc:

@@ -709,7 +709,7 @@ class PeriodicEvaluation(BaseCallback):
     def _log_progress(self, t: int, now: float, summary: dict[str, float]) -> None:
         elapsed = now - self._started
         rate = t / max(elapsed - self.seconds, 1e-9)
-        eta = f"{(self.total_timesteps - t) * elapsed / t:.0f}s" if t > 0 else "?"
+        eta = f"{max(self.total_timesteps - t, 0) * elapsed / t:.0f}s" if t > 0 else "?"
         metrics = " ".join(f"{k}={v:.3g}" for k, v in summary.items())
         logger.info(
             "%d/%d steps (%.0f%%) %.0f steps/s, ETA %s | %s",

@@ -363,3 +363,49 @@ def test_the_calibration_splits_off_the_batched_call_and_knows_the_shared_lanes(
     asif = make_rta_env(calibration._config("docking2d", "ppo", "explicit_asif", {}))
     simplex = make_rta_env(calibration._config("docking2d", "ppo", "explicit_simplex", {}))
     assert not env_memoryless(asif) and env_memoryless(simplex) and env_memoryless(None)
+
+
+def test_a_vectorised_evaluation_prices_its_array_modes_by_their_own_step() -> None:
+    episodes = {"evaluation.episodes": 3, "evaluation.final_episodes": 2}
+    plan = plan_grid(parse_grid({**TINY_GRID, "overrides": {**TINY_GRID["overrides"], **episodes}}))
+    shared = next(t for t in plan.trainings if len(t.agents) == 2)
+    work = training_work([a.config for a in shared.agents])
+    assert work.batched and work.vectorised
+    vector = {"ppo/docking2d/none": 0.0625, "ppo/docking2d/explicit_simplex": 0.09375}
+    costs = dataclasses.replace(COSTS, vector_step=vector)
+    (plain, simplex, asif) = work.evaluation
+    # The implicit ASIF plays its episodes back to back: L locksteps in all. The array modes
+    # run one episode's steps per evaluation; the ASIF's episodes ride along at the
+    # per-episode part of a step and pay the call alone for the rest of the locksteps.
+    locksteps = evaluation_calls(work, costs)
+    repeats, final_repeats = work.eval_repeats
+    array_locksteps = (work.eval_points * repeats + final_repeats) * work.episode_steps
+    assert 0 < array_locksteps < locksteps
+    expected = (
+        plain.steps * 0.0625
+        + simplex.steps * 0.09375
+        + asif.steps * (0.25 - 0.125 + 0.375)
+        + 0.125 * (locksteps - array_locksteps)
+    )
+    assert work_cost(work, costs).evaluation_s == pytest.approx(expected, rel=1e-12)
+    # Without the setting, or without the figures, the batched price of before.
+    plain_work = dataclasses.replace(work, vectorised=False)
+    before = work_cost(plain_work, costs).evaluation_s
+    assert work_cost(work, COSTS).evaluation_s == before
+    assert before == pytest.approx(
+        sum(m.steps * (0.25 + COSTS.filter("docking2d", m.filter)) for m in work.evaluation)
+        + 0.125 * (locksteps - sum(m.steps for m in work.evaluation)),
+        rel=1e-12,
+    )
+
+
+def test_the_calibration_times_the_array_modes_only() -> None:
+    from rta_ablation.training.run import build_learner
+
+    learner = build_learner(calibration._config("docking2d", "sac", "none", {}))
+    for name in ("none", "explicit_simplex", "implicit_simplex"):
+        sample = calibration._vector_evaluation(learner, name)
+        assert sample is not None and sample() > 0.0
+    assert calibration._vector_evaluation(learner, "explicit_asif") is None
+    pendulum = build_learner(calibration._config("pendulum", "ppo", "none", {}))
+    assert calibration._vector_evaluation(pendulum, "none") is None

@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-import torch as th
 
 from rta_ablation.envs.batch import env_batch, exact_rows, rows_dot, rows_matvec
 from rta_ablation.envs.registration import make_env
@@ -18,7 +17,6 @@ from rta_ablation.rta.batch import BatchWrapper, RowByRow, filter_batch
 from rta_ablation.training import apply_overrides
 from rta_ablation.training.config import NoiseConfig
 from rta_ablation.training.evaluation import Evaluator
-from rta_ablation.training.sb3_hooks import deterministic_rows, fast_deterministic_rows
 from rta_ablation.training.vector_eval import VectorPlan
 from tests.training.test_batched_eval import _bold_policy, _config, _csv
 
@@ -207,22 +205,40 @@ def test_row_products_are_the_one_vector_products() -> None:
     assert exact_rows([rng.normal(size=(4, 4))], (2, 3), 10.0)
 
 
-@pytest.mark.parametrize(
-    ("algo", "activation", "env"),
-    [
-        ("ppo", "tanh", "docking2d"),
-        ("ppo", "relu", "docking3d"),
-        ("sac", "relu", "docking2d"),
-        ("sac", "tanh", "docking3d"),
-        ("ppo", "tanh", "pendulum"),
-    ],
-)
-def test_the_fast_rows_are_the_rows(algo: str, activation: str, env: str) -> None:
-    config = _config(env, algo, "none", {"max_steps": 5})
-    config = apply_overrides(config, {f"{algo}.activation": activation})
-    model = _bold_policy(config)
-    fast = fast_deterministic_rows(model.policy)
-    rows = deterministic_rows(model.policy)
-    assert fast is not None and rows is not None and fast is not rows
-    features = th.randn((500, model.observation_space.shape[0])) * 3.0
-    assert th.equal(fast(features), rows(features))
+@pytest.mark.parametrize("actions", ["deterministic", "sampled"])
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_a_batched_forward_pass_changes_last_bits_not_outcomes(algo: str, actions: str) -> None:
+    configs = [
+        apply_overrides(
+            _config("docking2d", algo, rta, {"max_steps": 60, **ACT3}),
+            {"evaluation.actions": actions},
+        )
+        for rta in ("none", "explicit_simplex", "implicit_simplex", "implicit_asif")
+    ]
+    model = _bold_policy(configs[0])
+    rows = {}
+    for forward in ("per_row", "batched"):
+        evaluator = Evaluator.for_runs(configs)
+        evaluator.forward = forward
+        rows[forward] = [r for run in evaluator.evaluate(model, "train", 0, 8) for r in run]
+    per_row, batched = rows["per_row"], rows["batched"]
+    assert per_row != batched  # the matrix products round differently
+    for a, b in zip(per_row, batched, strict=True):
+        assert (a.success, a.termination_reason, a.length) == (
+            b.success,
+            b.termination_reason,
+            b.length,
+        )
+        assert abs(a.return_ - b.return_) <= 1e-6 * max(1.0, abs(a.return_))
+
+
+def test_the_forward_setting_is_checked_and_kept_out_of_per_row_ids() -> None:
+    from rta_ablation.training.config import TrainingConfigError, run_id, to_dict
+
+    config = _config("docking2d", "ppo", "none", {})
+    assert "forward" not in to_dict(config)["evaluation"]
+    batched = apply_overrides(config, {"evaluation.forward": "batched"})
+    assert to_dict(batched)["evaluation"]["forward"] == "batched"
+    assert run_id(batched) != run_id(config)
+    with pytest.raises(TrainingConfigError, match="per_row"):
+        apply_overrides(config, {"evaluation.forward": "matrix"})

@@ -41,7 +41,7 @@ TORCH_THREADS = 1
 """Torch threads of the measurement: a grid worker's (one training per core)."""
 MEASURE_CPU_S = 20.0
 """About what `measure` takes on a 2-core VM (CPU seconds)."""
-_FORMAT = 2
+_FORMAT = 3
 
 
 @dataclass(frozen=True)
@@ -139,6 +139,7 @@ def from_json(data: Any, where: str) -> Calibration:
             setup_s=float(c["setup_s"]),
             eval_call=_floats(c["eval_call"]),
             shared_lane=frozenset(str(key) for key in c["shared_lane"]),
+            vector_step=_floats(c.get("vector_step", {})),
         )
         return Calibration(
             costs=costs,
@@ -377,12 +378,46 @@ def _evaluation(learner: Any) -> Sample:
     from rta_ablation.training.evaluation import Evaluator
     from rta_ablation.training.factory import NO_RTA
 
-    config = dataclasses.replace(learner.config, rta=NO_RTA)
+    config = dataclasses.replace(
+        learner.config,
+        rta=NO_RTA,
+        evaluation=dataclasses.replace(learner.config.evaluation, vectorised=False),
+    )
     evaluator = Evaluator.for_runs([config])
 
     def sample() -> float:
         rows: list[Any] = []
         cpu = _cpu(lambda: rows.extend(evaluator.evaluate(learner.model, "train", 0, 1)[0]))
+        return cpu / sum(row.length for row in rows)
+
+    return sample
+
+
+def _vector_evaluation(learner: Any, filter_name: str) -> Sample | None:
+    """Per episode step of a vectorised evaluation of `EVAL_BATCH` episodes under
+    `filter_name` (`none`: without RTA), or None where that mode does not step as arrays."""
+    from rta_ablation.training.evaluation import Evaluator
+    from rta_ablation.training.factory import NO_RTA
+
+    config = dataclasses.replace(
+        learner.config,
+        rta=filter_name,
+        evaluation=dataclasses.replace(learner.config.evaluation, batched=True, vectorised=True),
+    )
+    evaluator = Evaluator.for_runs([config])
+    plain = filter_name == NO_RTA
+
+    def play() -> list[Any]:
+        return evaluator.evaluate(learner.model, "train", 0, EVAL_BATCH, without_rta=plain)[0]
+
+    play()
+    plans = list(evaluator._vector.values())
+    if not plans or any(plan is None or plan.scalar for plan in plans):
+        return None
+
+    def sample() -> float:
+        rows: list[Any] = []
+        cpu = _cpu(lambda: rows.extend(play()))
         return cpu / sum(row.length for row in rows)
 
     return sample
@@ -398,7 +433,7 @@ def _evaluation_call(learner: Any) -> Sample:
     config = dataclasses.replace(
         learner.config,
         rta=NO_RTA,
-        evaluation=dataclasses.replace(learner.config.evaluation, batched=True),
+        evaluation=dataclasses.replace(learner.config.evaluation, batched=True, vectorised=False),
     )
     evaluator = Evaluator.for_runs([config])
 
@@ -508,11 +543,13 @@ def measure(progress: Callable[[str], None] | None = None) -> StepCosts:
     env_s: dict[str, list[float]] = {}
     for env_name in envs:
         overrides = _ppo_overrides("spinup", FILTER_CHUNK, 1)
+        defined = []
         for name in ("none", *available_filters()):
             try:
                 config = _config(env_name, "ppo", name, overrides)
             except TrainingConfigError:
                 continue  # the filter is not defined for this env
+            defined.append(name)
             if name != "none":
                 start = time.process_time()
                 rta_env = make_rta_env(config)
@@ -534,6 +571,11 @@ def measure(progress: Callable[[str], None] | None = None) -> StepCosts:
         units[f"sac/{env_name}/none"] = _rollout(policy, SAC_CHUNK)
         units[f"eval/sac/{env_name}"] = _evaluation(policy)
         units[f"call/sac/{env_name}"] = _evaluation_call(policy)
+        for algo, learner in (("ppo", plain), ("sac", policy)):
+            for name in defined:
+                vector = _vector_evaluation(learner, name)
+                if vector is not None:
+                    units[f"vector/{algo}/{env_name}/{name}"] = vector
         if env_name == envs[0]:
             for batch in SAC_BATCHES:  # after the rollouts: the replay buffer holds data
                 units[f"update/sac/{batch}"] = _sac_update(policy.model, batch)
@@ -585,4 +627,7 @@ def measure(progress: Callable[[str], None] | None = None) -> StepCosts:
         setup_s=statistics.median(builds) + statistics.median(filter_builds) + save,
         eval_call={f"{a}/{e}": median(f"call/{a}/{e}") for a in ("ppo", "sac") for e in envs},
         shared_lane=frozenset(shared_lane),
+        vector_step={
+            key.removeprefix("vector/"): median(key) for key in units if key.startswith("vector/")
+        },
     )

@@ -68,6 +68,10 @@ class StepCosts:
             eval_call)`.
         shared_lane: `"<env>/<filter>"` of the filters that are not `memoryless`: a batched
             evaluation plays their episodes one after another on one env (see `Evaluator`).
+        vector_step: `"<algo>/<env>/<filter>"` (`none` without RTA) → one episode step of a
+            vectorised evaluation (`evaluation.vectorised`) of that mode, its lockstep's
+            shared part included, timed on a batch of `EVAL_BATCH` episodes; only the modes
+            that step as arrays (a memoryless filter on an env with a vector form).
     """
 
     rollout_step: Mapping[str, float]
@@ -78,6 +82,7 @@ class StepCosts:
     setup_s: float
     eval_call: Mapping[str, float] = field(default_factory=dict)
     shared_lane: frozenset[str] = frozenset()
+    vector_step: Mapping[str, float] = field(default_factory=dict)
 
     def rollout(self, algo: str, env: str) -> float:
         """One training step of `algo` on `env` without RTA."""
@@ -94,6 +99,11 @@ class StepCosts:
     def call(self, algo: str, env: str) -> float:
         """What one lockstep of a batched evaluation of `algo` on `env` pays once."""
         return _lookup(self.eval_call, f"{algo}/{env}", "batched evaluation call")
+
+    def vector(self, algo: str, env: str, filter_name: str) -> float | None:
+        """One episode step of a vectorised evaluation of `algo` on `env` under
+        `filter_name`, or None where that mode does not step as arrays."""
+        return self.vector_step.get(f"{algo}/{env}/{filter_name}")
 
     def filter(self, env: str, filter_name: str) -> float:
         """What `filter_name` adds to a step of `env` (0 for `none`)."""
@@ -175,6 +185,8 @@ class Work:
             only with `evaluation.noise_periodic`).
         episode_steps: the expected length of an evaluation episode (steps).
         batched: the evaluations play their episodes side by side (`evaluation.batched`).
+        vectorised: with `batched`, they step as arrays where they can
+            (`evaluation.vectorised`).
         eval_calls: policy calls of all evaluations together; None counts them from the
             fields above (`evaluation_calls`), a number gives a run's actual count.
     """
@@ -192,6 +204,7 @@ class Work:
     episode_steps: float = 0.0
     batched: bool = False
     eval_calls: float | None = None
+    vectorised: bool = False
 
 
 @dataclass(frozen=True)
@@ -318,6 +331,7 @@ def training_work(configs: Sequence[RunConfig], assumptions: Assumptions | None 
         eval_repeats=repeats,
         episode_steps=episode_steps,
         batched=e.batched,
+        vectorised=e.batched and e.vectorised,
     )
 
 
@@ -346,14 +360,41 @@ def work_cost(work: Work, costs: StepCosts) -> Cost:
     if work.warmup_steps:
         rollouts += work.warmup_steps * (costs.warmup(work.env) + extra)
     updates = sum(u.steps * costs.optimizer(u.kind, u.samples) for u in work.updates)
+    return Cost(updates, rollouts, evaluation_cost(work, costs), costs.setup_s)
+
+
+def evaluation_cost(work: Work, costs: StepCosts) -> float:
+    """The CPU seconds of the evaluations of `work`.
+
+    One after another, every episode step costs an evaluation step plus its filter's part.
+    Batched, the policy call's fixed part is paid once per lockstep, not per episode step.
+    Vectorised, the modes that step as arrays cost their measured `vector_step` per episode
+    step (their locksteps' shared part included); the other modes' episodes (a filter
+    with memory, one episode at a time) ride along in those locksteps at the per-episode
+    part of a step, and pay the shared part alone once the array modes have ended.
+    """
     step = costs.evaluation(work.algo, work.env)
-    evaluation = sum(m.steps * (step + costs.filter(work.env, m.filter)) for m in work.evaluation)
-    if work.batched:
-        # Batched, the policy call's fixed part is paid per call, not per episode step.
-        call = costs.call(work.algo, work.env)
-        played = sum(m.steps for m in work.evaluation)
-        evaluation += call * (evaluation_calls(work, costs) - played)
-    return Cost(updates, rollouts, evaluation, costs.setup_s)
+    if not work.batched:
+        return sum(m.steps * (step + costs.filter(work.env, m.filter)) for m in work.evaluation)
+    call = costs.call(work.algo, work.env)
+    locksteps = evaluation_calls(work, costs)
+    vector = {
+        m.filter: costs.vector(work.algo, work.env, m.filter) if work.vectorised else None
+        for m in work.evaluation
+    }
+    total = 0.0
+    for m in work.evaluation:
+        per_step = vector[m.filter]
+        if per_step is None:
+            total += m.steps * (step - call + costs.filter(work.env, m.filter))
+        else:
+            total += m.steps * per_step
+    if any(v is not None for v in vector.values()):
+        # The array modes' episodes all run at once: one episode's steps per evaluation.
+        again, again_final = work.eval_repeats
+        array_locksteps = (work.eval_points * again + again_final) * work.episode_steps
+        locksteps = max(locksteps - array_locksteps, 0.0)
+    return total + call * locksteps
 
 
 def makespan(

@@ -152,6 +152,12 @@ class NoiseConfig:
         )
 
 
+PER_ROW_FORWARD = "per_row"
+BATCHED_FORWARD = "batched"
+FORWARD_MODES: tuple[str, ...] = (PER_ROW_FORWARD, BATCHED_FORWARD)
+"""The values of `EvalConfig.forward`."""
+
+
 @dataclass(frozen=True)
 class EvalConfig:
     """When and how the frozen deterministic policy is evaluated.
@@ -182,6 +188,13 @@ class EvalConfig:
             never draws from the training's random streams, so training is the same
             either way). Rows record it in their `actions` column. Not written while
             deterministic, so run ids of deterministic runs are those of before the setting.
+        forward: how a batched evaluation runs the policy: "per_row" (each episode's
+            observation through the policy alone, bitwise what the sequential evaluation
+            computes) or "batched" (one forward pass for all running episodes, as SB3's
+            `predict` of a batch: a matrix product over the batch rounds the actions'
+            last bits differently, so the rows differ slightly; docs/training.md gives the
+            measured difference). Not written while per_row, so run ids of per-row runs
+            are those of before the setting.
     """
 
     every: int = 10_000
@@ -194,10 +207,15 @@ class EvalConfig:
     noise: tuple[NoiseConfig, ...] = field(default=(), metadata={OMITTED_WHEN_EMPTY: True})
     noise_periodic: bool = field(default=False, metadata={OMITTED_WHEN_DEFAULT: True})
     actions: str = field(default=DETERMINISTIC_ACTIONS, metadata={OMITTED_WHEN_DEFAULT: True})
+    forward: str = field(default=PER_ROW_FORWARD, metadata={OMITTED_WHEN_DEFAULT: True})
 
     def __post_init__(self) -> None:
         for name in ("every", "episodes", "final_episodes"):
             _positive_int("evaluation", name, getattr(self, name))
+        if self.forward not in FORWARD_MODES:
+            raise TrainingConfigError(
+                f"evaluation.forward must be one of {list(FORWARD_MODES)}, got {self.forward!r}"
+            )
         if self.actions not in ACTION_MODES:
             raise TrainingConfigError(
                 f"evaluation.actions must be one of {list(ACTION_MODES)}, got {self.actions!r}"

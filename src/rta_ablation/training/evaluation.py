@@ -22,7 +22,12 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from rta_ablation.rows import DETERMINISTIC_ACTIONS, SAMPLED_ACTIONS, EpisodeRow, NoiseLevel
 from rta_ablation.rta import RTAFilter, RTAWrapper, memoryless
-from rta_ablation.training.config import NoiseConfig, RunConfig
+from rta_ablation.training.config import (
+    BATCHED_FORWARD,
+    PER_ROW_FORWARD,
+    NoiseConfig,
+    RunConfig,
+)
 from rta_ablation.training.factory import (
     NO_RTA,
     EnvFactory,
@@ -31,7 +36,7 @@ from rta_ablation.training.factory import (
     noisy_plant,
     reward_terms,
 )
-from rta_ablation.training.sb3_hooks import deterministic_actor, fast_deterministic_rows
+from rta_ablation.training.sb3_hooks import deterministic_actor, deterministic_rows
 
 logger = logging.getLogger(__name__)
 
@@ -157,12 +162,16 @@ class _RowActions:
     post-processing is elementwise IEEE arithmetic, the same per row in a batch: SB3's
     `predict` clips to the action bounds (a squashing policy, SAC: unscales instead), and
     `raw_actions` leaves the action unclipped.
+
+    With `batched` (`evaluation.forward: batched`) all rows run through one forward pass
+    instead (SB3's deterministic prediction of a batch), faster and not bitwise the rows'.
     """
 
-    def __init__(self, model: BaseAlgorithm, raw_actions: bool) -> None:
+    def __init__(self, model: BaseAlgorithm, raw_actions: bool, batched: bool = False) -> None:
         self.policy = policy = model.policy
-        self.rows = fast_deterministic_rows(policy)
+        self.rows = None if batched else deterministic_rows(policy)
         self.actor = deterministic_actor(policy) if self.rows is None else None
+        self.batched = batched
         space = policy.action_space
         assert isinstance(space, gym.spaces.Box)  # every env of the study has Box actions
         self.obs_shape: tuple[int, ...] = policy.observation_space.shape or ()
@@ -178,6 +187,10 @@ class _RowActions:
             if self.rows is not None:
                 batch = th.as_tensor(np.stack([np.asarray(obs) for obs in observations]))
                 out = self.rows(batch.reshape((len(observations), -1)).float())
+            elif self.batched:
+                actor = self.actor or (lambda obs: self.policy._predict(obs, deterministic=True))
+                stacked = np.stack([np.asarray(obs) for obs in observations])
+                out = actor(th.as_tensor(stacked.reshape((-1, *self.obs_shape))))
             else:
                 actor = self.actor or (lambda obs: self.policy._predict(obs, deterministic=True))
                 out = th.cat(
@@ -206,7 +219,7 @@ class _SampledActions:
     bounds as `predict` does (`raw_actions`: unclipped).
     """
 
-    def __init__(self, model: BaseAlgorithm, raw_actions: bool) -> None:
+    def __init__(self, model: BaseAlgorithm, raw_actions: bool, batched: bool = False) -> None:
         from stable_baselines3.common.policies import ActorCriticPolicy
         from stable_baselines3.sac.policies import SACPolicy
 
@@ -227,16 +240,24 @@ class _SampledActions:
                 f"gSDE); got {type(policy).__name__}"
             )
         self.clip = not raw_actions
+        self.batched = batched
         policy.set_training_mode(False)
 
     def _parameters(self, obs: Any) -> tuple[np.ndarray, np.ndarray]:
-        tensor = th.as_tensor(np.asarray(obs).reshape((1, *self.obs_shape)))
+        """Mean and standard deviation of the policy's Gaussian at `obs` (one row, or with
+        `batched` a stack of rows in one pass)."""
+        rows = -1 if self.batched else 1
+        tensor = th.as_tensor(np.asarray(obs).reshape((rows, *self.obs_shape)))
         if self.squash:
             mean, log_std, _ = self.policy.actor.get_action_dist_params(tensor)
             std = log_std.exp()
         else:
             normal = self.policy.get_distribution(tensor).distribution
             mean, std = normal.mean, normal.stddev
+        if self.batched:
+            return mean.numpy().reshape(tensor.shape[0], -1), std.numpy().reshape(
+                tensor.shape[0], -1
+            )
         return mean.numpy().reshape(-1), std.numpy().reshape(-1)
 
     def __call__(
@@ -244,9 +265,12 @@ class _SampledActions:
     ) -> np.ndarray:
         out = []
         with th.no_grad():
-            for obs, rng in zip(observations, noise, strict=True):
+            if self.batched:
+                means, stds = self._parameters(np.stack([np.asarray(o) for o in observations]))
+                params = list(zip(means, stds, strict=True))
+            for i, (obs, rng) in enumerate(zip(observations, noise, strict=True)):
                 assert rng is not None  # every lane's episode has started
-                mean, std = self._parameters(obs)
+                mean, std = params[i] if self.batched else self._parameters(obs)
                 eps = np.asarray(rng.standard_normal(mean.shape[0]), dtype=np.float32)
                 action = (mean + std * eps).reshape(self.action_shape)
                 if self.squash:
@@ -331,6 +355,8 @@ class Evaluator:
             recorded in every row.
         vectorised: with `batched`, step the episodes as arrays when every env source
             has a vector form on one shared plant (`vector_eval`); the rows are the same.
+        forward: with `batched`, "per_row" (each observation through the policy alone,
+            bitwise) or "batched" (one forward pass per lockstep; see `EvalConfig.forward`).
     """
 
     def __init__(
@@ -344,6 +370,7 @@ class Evaluator:
         noise: NoiseLevel | None = None,
         actions: str = DETERMINISTIC_ACTIONS,
         vectorised: bool = True,
+        forward: str = PER_ROW_FORWARD,
     ) -> None:
         if len(labels) != len(rta_envs) or not labels:
             raise ValueError("Evaluator needs one env factory (or None) per run label")
@@ -363,6 +390,7 @@ class Evaluator:
         self.components = tuple(reward_terms(self._envs[_PLAIN][0]))
         self.seconds = 0.0
         self.vectorised = vectorised
+        self.forward = forward
         self._vector: dict[tuple[int, ...], Any] = {}
 
     @classmethod
@@ -387,6 +415,7 @@ class Evaluator:
             noise=None if noise is None else noise.level(),
             actions=first.evaluation.actions,
             vectorised=first.evaluation.vectorised,
+            forward=first.evaluation.forward,
         )
 
     def evaluate(
@@ -468,13 +497,14 @@ class Evaluator:
                 lanes += [_Lane(self._env(source, i), [e]) for i, e in enumerate(episodes)]
             else:
                 lanes.append(_Lane(self._env(source, 0), episodes))
+        batched = self.forward == BATCHED_FORWARD
         if self.actions == SAMPLED_ACTIONS:
-            sampler = _SampledActions(model, self.raw_actions)
+            sampler = _SampledActions(model, self.raw_actions, batched)
 
             def policy(lanes: Sequence[_Lane]) -> np.ndarray:
                 return sampler([lane.obs for lane in lanes], [lane.noise for lane in lanes])
         else:
-            row_actions = _RowActions(model, self.raw_actions)
+            row_actions = _RowActions(model, self.raw_actions, batched)
 
             def policy(lanes: Sequence[_Lane]) -> np.ndarray:
                 return row_actions([lane.obs for lane in lanes])

@@ -130,11 +130,7 @@ def play_vectorised(
     vector = [j for j, lane in enumerate(lanes) if lane.source not in plan.scalar]
     slot = {j: k for k, j in enumerate(vector)}  # lane -> its row of the plant and sums
     sums = _Sums(len(vector), components)
-    filter_of = np.array([-1] * len(lanes))
-    groups = sorted({lanes[j].source for j in vector if plan.filters[lanes[j].source]})
-    for j in vector:
-        if plan.filters[lanes[j].source] is not None:
-            filter_of[j] = lanes[j].source
+    rules = [plan.filters[lanes[j].source] for j in vector]  # per slot: its filter or None
     rows: dict[Any, EpisodeRow] = {}
 
     def start(j: int) -> bool:
@@ -151,59 +147,69 @@ def play_vectorised(
             sums.worst[k] = np.inf
         return True
 
-    active = [j for j in range(len(lanes)) if start(j)]
-    while active:
-        actions = policy([lanes[j] for j in active])
+    def step_arrays(ids: list[int], actions: np.ndarray) -> list[int]:
+        """Step the array lanes `ids` with their desired `actions`; the lanes that ended."""
+        ks = np.array([slot[j] for j in ids], dtype=np.intp)
+        u = np.asarray(actions, dtype=np.float64)
+        k = ks.shape[0]
+        intervened = np.zeros(k, dtype=bool)
+        penalty = np.zeros(k)
+        in_return = np.zeros(k, dtype=bool)
+        groups: dict[int, list[int]] = {}
+        for position, kk in enumerate(ks.tolist()):
+            rule = rules[kk]
+            if rule is not None:
+                groups.setdefault(id(rule), []).append(position)
+        for positions in groups.values():
+            where = np.array(positions, dtype=np.intp)
+            rule = rules[int(ks[where[0]])]
+            assert rule is not None
+            sel = ks[where]
+            got = rule.wrapper.apply(plan.batch.states(sel), u[where])
+            u[where] = got.u_actual
+            intervened[where] = got.intervened
+            penalty[where] = rule.penalty
+            in_return[where] = rule.penalty_in_return
+            sums.interventions[sel] += got.intervened
+            sums.infeasible[sel] += got.infeasible
+            sums.correction[sel] += got.correction
+        step = plan.batch.step(ks, u)
+        rewards, parts = step.rewards, step.components
+        if intervened.any():
+            parts = dict(parts)
+            parts[INTERVENTION_TERM] = np.where(intervened, penalty, parts[INTERVENTION_TERM])
+            rewards = np.where(intervened & in_return, rewards + penalty, rewards)
+        sums.total[ks] += rewards
+        sums.length[ks] += 1
+        for name, values in parts.items():
+            sums.sums[name][ks] += values
+        sums.violations[ks] += step.violation
+        sums.worst[ks] = np.minimum(sums.worst[ks], step.constraints.min(axis=1))
+        done = np.flatnonzero(step.terminated | step.truncated).tolist()
+        for row, j in enumerate(ids):
+            lanes[j].obs = step.observations[row]
+        for row in done:
+            j = ids[row]
+            fields = sums.fields(slot[j], step.success[row], step.reasons[row])
+            rows[lanes[j].episode] = make_row(lanes[j], fields)
+        return [ids[row] for row in done]
+
+    started = [j for j in range(len(lanes)) if start(j)]
+    arrays = [j for j in started if j in slot]  # running lanes stepped as arrays
+    alone = [j for j in started if j not in slot]  # running lanes stepped through their env
+    while arrays or alone:
+        actions = policy([lanes[j] for j in arrays + alone])
         ended: list[int] = []
-        moving = [(p, j) for p, j in enumerate(active) if j in slot]
-        for p, j in enumerate(active):
-            if j not in slot and lanes[j].step(actions[p]):
+        for p, j in enumerate(alone, start=len(arrays)):
+            if lanes[j].step(actions[p]):
                 ended.append(j)
                 rows[lanes[j].episode] = scalar_row(lanes[j])
-        if moving:
-            ids = np.array([j for _, j in moving], dtype=np.intp)
-            ks = np.array([slot[j] for j in ids.tolist()], dtype=np.intp)
-            u = np.asarray(actions[[p for p, _ in moving]], dtype=np.float64)
-            intervened = np.zeros(ids.shape[0], dtype=bool)
-            penalty = np.zeros(ids.shape[0])
-            in_return = np.zeros(ids.shape[0], dtype=bool)
-            which = filter_of[ids]
-            for index in groups:
-                mask = which == index
-                if not mask.any():
-                    continue
-                rule = plan.filters[index]
-                assert rule is not None
-                got = rule.wrapper.apply(plan.batch.states(ks[mask]), u[mask])
-                u[mask] = got.u_actual
-                intervened[mask] = got.intervened
-                penalty[mask] = rule.penalty
-                in_return[mask] = rule.penalty_in_return
-                sel = ks[mask]
-                sums.interventions[sel] += got.intervened
-                sums.infeasible[sel] += got.infeasible
-                sums.correction[sel] += got.correction
-            step = plan.batch.step(ks, u)
-            rewards, parts = step.rewards, step.components
-            if intervened.any():
-                parts = dict(parts)
-                parts[INTERVENTION_TERM] = np.where(intervened, penalty, parts[INTERVENTION_TERM])
-                rewards = np.where(intervened & in_return, rewards + penalty, rewards)
-            sums.total[ks] += rewards
-            sums.length[ks] += 1
-            for name, values in parts.items():
-                sums.sums[name][ks] += values
-            sums.violations[ks] += step.violation
-            sums.worst[ks] = np.minimum(sums.worst[ks], step.constraints.min(axis=1))
-            done = (step.terminated | step.truncated).tolist()
-            for row, j in enumerate(ids.tolist()):
-                lanes[j].obs = step.observations[row]
-                if done[row]:
-                    ended.append(j)
-                    fields = sums.fields(slot[j], step.success[row], step.reasons[row])
-                    rows[lanes[j].episode] = make_row(lanes[j], fields)
-        finished = {j for j in ended if not start(j)}
-        active = [j for j in active if j not in finished]
+        if arrays:
+            ended += step_arrays(arrays, actions[: len(arrays)])
+        if ended:
+            over = {j for j in ended if not start(j)}
+            arrays = [j for j in arrays if j not in over]
+            alone = [j for j in alone if j not in over]
     return rows
 
 

@@ -388,6 +388,13 @@ def test_a_vectorised_evaluation_prices_its_array_modes_by_their_own_step() -> N
         + 0.125 * (locksteps - array_locksteps)
     )
     assert work_cost(work, costs).evaluation_s == pytest.approx(expected, rel=1e-12)
+    # The batched forward pass has figures of its own.
+    fast = {f"{key}/batched": value / 2 for key, value in vector.items()}
+    batched = dataclasses.replace(work, forward="batched")
+    cheaper = work_cost(batched, dataclasses.replace(COSTS, vector_step={**vector, **fast}))
+    assert cheaper.evaluation_s == pytest.approx(
+        expected - (plain.steps * 0.0625 + simplex.steps * 0.09375) / 2, rel=1e-12
+    )
     # Without the setting, or without the figures, the batched price of before.
     plain_work = dataclasses.replace(work, vectorised=False)
     before = work_cost(plain_work, costs).evaluation_s

@@ -178,11 +178,16 @@ def test_configs_saved_before_batched_evaluation_load_with_it_and_keep_their_ide
     config = _run_config()
     data = to_dict(config)
     del data["evaluation"]["batched"]  # a config.yaml written before the keys existed
+    del data["evaluation"]["vectorised"]
     del data["checkpoint_every"]
     (tmp_path / "old.yaml").write_text(yaml.safe_dump(data), encoding="utf-8")
     old = load_yaml(RunConfig, tmp_path / "old.yaml")
     assert old == config and old.evaluation.batched and old.checkpoint_every == 100_000
-    sequential = apply_overrides(config, {"evaluation.batched": False, "checkpoint_every": 0})
+    assert old.evaluation.vectorised and old.evaluation.forward == "per_row"
+    sequential = apply_overrides(
+        config,
+        {"evaluation.batched": False, "evaluation.vectorised": False, "checkpoint_every": 0},
+    )
     assert identity_dict(sequential) == identity_dict(config) == data
 
 

@@ -393,16 +393,19 @@ def _evaluation(learner: Any) -> Sample:
     return sample
 
 
-def _vector_evaluation(learner: Any, filter_name: str) -> Sample | None:
+def _vector_evaluation(learner: Any, filter_name: str, forward: str = "per_row") -> Sample | None:
     """Per episode step of a vectorised evaluation of `EVAL_BATCH` episodes under
-    `filter_name` (`none`: without RTA), or None where that mode does not step as arrays."""
+    `filter_name` (`none`: without RTA) with the policy's `forward` mode, or None where
+    that mode does not step as arrays."""
     from rta_ablation.training.evaluation import Evaluator
     from rta_ablation.training.factory import NO_RTA
 
     config = dataclasses.replace(
         learner.config,
         rta=filter_name,
-        evaluation=dataclasses.replace(learner.config.evaluation, batched=True, vectorised=True),
+        evaluation=dataclasses.replace(
+            learner.config.evaluation, batched=True, vectorised=True, forward=forward
+        ),
     )
     evaluator = Evaluator.for_runs([config])
     plain = filter_name == NO_RTA
@@ -573,9 +576,10 @@ def measure(progress: Callable[[str], None] | None = None) -> StepCosts:
         units[f"call/sac/{env_name}"] = _evaluation_call(policy)
         for algo, learner in (("ppo", plain), ("sac", policy)):
             for name in defined:
-                vector = _vector_evaluation(learner, name)
-                if vector is not None:
-                    units[f"vector/{algo}/{env_name}/{name}"] = vector
+                for forward, suffix in (("per_row", ""), ("batched", "/batched")):
+                    vector = _vector_evaluation(learner, name, forward)
+                    if vector is not None:
+                        units[f"vector/{algo}/{env_name}/{name}{suffix}"] = vector
         if env_name == envs[0]:
             for batch in SAC_BATCHES:  # after the rollouts: the replay buffer holds data
                 units[f"update/sac/{batch}"] = _sac_update(policy.model, batch)

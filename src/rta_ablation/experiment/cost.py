@@ -71,7 +71,8 @@ class StepCosts:
         vector_step: `"<algo>/<env>/<filter>"` (`none` without RTA) → one episode step of a
             vectorised evaluation (`evaluation.vectorised`) of that mode, its lockstep's
             shared part included, timed on a batch of `EVAL_BATCH` episodes; only the modes
-            that step as arrays (a memoryless filter on an env with a vector form).
+            that step as arrays (a memoryless filter on an env with a vector form); a key
+            ending in `/batched` is the same with `evaluation.forward: batched`.
     """
 
     rollout_step: Mapping[str, float]
@@ -100,10 +101,14 @@ class StepCosts:
         """What one lockstep of a batched evaluation of `algo` on `env` pays once."""
         return _lookup(self.eval_call, f"{algo}/{env}", "batched evaluation call")
 
-    def vector(self, algo: str, env: str, filter_name: str) -> float | None:
+    def vector(
+        self, algo: str, env: str, filter_name: str, forward: str = "per_row"
+    ) -> float | None:
         """One episode step of a vectorised evaluation of `algo` on `env` under
-        `filter_name`, or None where that mode does not step as arrays."""
-        return self.vector_step.get(f"{algo}/{env}/{filter_name}")
+        `filter_name` with the policy's `forward` mode (`evaluation.forward`), or None
+        where that mode does not step as arrays."""
+        suffix = "" if forward == "per_row" else f"/{forward}"
+        return self.vector_step.get(f"{algo}/{env}/{filter_name}{suffix}")
 
     def filter(self, env: str, filter_name: str) -> float:
         """What `filter_name` adds to a step of `env` (0 for `none`)."""
@@ -187,6 +192,7 @@ class Work:
         batched: the evaluations play their episodes side by side (`evaluation.batched`).
         vectorised: with `batched`, they step as arrays where they can
             (`evaluation.vectorised`).
+        forward: how the policy runs in a batched evaluation (`evaluation.forward`).
         eval_calls: policy calls of all evaluations together; None counts them from the
             fields above (`evaluation_calls`), a number gives a run's actual count.
     """
@@ -205,6 +211,7 @@ class Work:
     batched: bool = False
     eval_calls: float | None = None
     vectorised: bool = False
+    forward: str = "per_row"
 
 
 @dataclass(frozen=True)
@@ -332,6 +339,7 @@ def training_work(configs: Sequence[RunConfig], assumptions: Assumptions | None 
         episode_steps=episode_steps,
         batched=e.batched,
         vectorised=e.batched and e.vectorised,
+        forward=e.forward,
     )
 
 
@@ -379,7 +387,9 @@ def evaluation_cost(work: Work, costs: StepCosts) -> float:
     call = costs.call(work.algo, work.env)
     locksteps = evaluation_calls(work, costs)
     vector = {
-        m.filter: costs.vector(work.algo, work.env, m.filter) if work.vectorised else None
+        m.filter: costs.vector(work.algo, work.env, m.filter, work.forward)
+        if work.vectorised
+        else None
         for m in work.evaluation
     }
     total = 0.0

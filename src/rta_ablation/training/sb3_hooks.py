@@ -633,4 +633,3 @@ def deterministic_rows(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
         return th.stack(out)
 
     return rows
-

@@ -58,6 +58,11 @@ def test_preset_files_are_complete_serialised_instances(path: Path) -> None:
     preset = load_yaml(Preset, path)
     assert path.stem == f"{preset.algo}_{preset.env}_{preset.name}"
     assert yaml.safe_load(path.read_text()) == to_dict(preset)
+    # YAML keeps the last of a repeated key silently: a preset names each key once.
+    for node in yaml.compose(path.read_text()).value:
+        if isinstance(node[1], yaml.MappingNode):
+            keys = [key.value for key, _ in node[1].value]
+            assert len(keys) == len(set(keys)), (node[0].value, keys)
 
 
 def _preset(algo: str, env: str, flavour: str) -> Preset:

@@ -259,14 +259,6 @@ def evaluation_points(total_timesteps: int, rollout: int, every: int, at_start: 
     return len(windows) if at_start else len(windows - {0})
 
 
-def _rollout_length(config: RunConfig) -> int:
-    if config.algo == "ppo":
-        assert config.ppo is not None
-        return config.ppo.n_steps
-    assert config.sac is not None
-    return config.sac.train_freq
-
-
 def max_episode_steps(config: RunConfig) -> int:
     """The env's episode limit (`max_steps`) in a resolved run config."""
     steps = config.env_overrides.get("max_steps")
@@ -289,9 +281,9 @@ def training_work(configs: Sequence[RunConfig], assumptions: Assumptions | None 
         raise CostModelError("a training needs at least one agent config")
     a = assumptions or Assumptions()
     c = configs[0]
-    rollout = _rollout_length(c)
-    rollouts = math.ceil(c.total_timesteps / rollout)
-    steps = rollouts * rollout
+    rollout = c.rollout_length
+    steps = c.trained_timesteps
+    rollouts = steps // rollout
     warmup = 0
     updates: list[UpdateSteps] = []
     if c.algo == "ppo":

@@ -94,26 +94,20 @@ class BatchWrapper:
 
     def apply(self, states: FloatArray, actions: NDArray[np.floating]) -> WrappedRows:
         u_desired = np.asarray(actions, dtype=np.float64)
-        k = u_desired.shape[0]
         invalid = ~np.isfinite(u_desired.sum(axis=1))
-        if not invalid.any():
-            out = self.rows.filter_rows(states, u_desired)
-            diff = out.u_actual - u_desired
-            return WrappedRows(
-                out.u_actual, out.intervened, out.infeasible, np.sqrt(rows_dot(diff))
-            )
+        # Every row is valid but for a diverging policy: then only the valid ones are
+        # filtered (a slice keeps the common case free of copies).
+        valid = np.flatnonzero(~invalid) if invalid.any() else slice(None)
         u_actual = np.empty_like(u_desired)
-        intervened = np.ones(k, dtype=bool)
-        infeasible = np.zeros(k, dtype=bool)
-        correction = np.full(k, np.nan)
+        intervened = invalid.copy()
+        infeasible = np.zeros(u_desired.shape[0], dtype=bool)
+        correction = np.full(u_desired.shape[0], np.nan)
         for i in np.flatnonzero(invalid):
             u_actual[i] = self.rta.backup(states[i])
-        valid = np.flatnonzero(~invalid)
-        if valid.size:
+        if not invalid.all():
             out = self.rows.filter_rows(states[valid], u_desired[valid])
             u_actual[valid] = out.u_actual
             intervened[valid] = out.intervened
             infeasible[valid] = out.infeasible
-            diff = out.u_actual - u_desired[valid]
-            correction[valid] = np.sqrt(rows_dot(diff))
+            correction[valid] = np.sqrt(rows_dot(out.u_actual - u_desired[valid]))
         return WrappedRows(u_actual, intervened, infeasible, correction)

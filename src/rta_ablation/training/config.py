@@ -510,6 +510,23 @@ class RunConfig:
         _check_algo_section(self.algo, self.ppo, self.sac, "run")
 
     @property
+    def rollout_length(self) -> int:
+        """Steps SB3 collects between two training phases: PPO's `n_steps`, SAC's
+        `train_freq` (a resolved config has its algorithm's section)."""
+        if self.algo == "ppo":
+            assert self.ppo is not None
+            return self.ppo.n_steps
+        assert self.sac is not None
+        return self.sac.train_freq
+
+    @property
+    def trained_timesteps(self) -> int:
+        """The steps a training takes: SB3 trains whole rollouts, so the budget rounded up
+        to a multiple of `rollout_length`."""
+        rollout = self.rollout_length
+        return math.ceil(self.total_timesteps / rollout) * rollout
+
+    @property
     def run_name(self) -> str:
         """Default folder name of the run (with its punishment level when not 1 and its
         parent's run id when it starts from one)."""

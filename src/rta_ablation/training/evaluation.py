@@ -127,26 +127,42 @@ class _Tally:
         actions: str = DETERMINISTIC_ACTIONS,
     ) -> EpisodeRow:
         """The episode's row, once its last step is counted."""
-        return EpisodeRow(
-            **vars(episode.labels),
-            phase=phase,
-            timestep=timestep,
-            eval_rta=episode.use_rta,
-            episode=episode.index,
-            eval_seed=episode.seed,
-            return_=self.total,
-            length=self.length,
-            success=bool(self.info["is_success"]),
-            interventions=self.interventions,
-            violations=self.violations,
-            correction=self.correction / self.length,
-            infeasible=self.infeasible,
-            termination_reason=str(self.info["termination_reason"]),
-            worst_constraint=self.worst,
-            components=self.sums,
-            noise=noise,
-            actions=actions,
-        )
+        fields = {
+            "return_": self.total,
+            "length": self.length,
+            "success": bool(self.info["is_success"]),
+            "interventions": self.interventions,
+            "violations": self.violations,
+            "correction": self.correction / self.length,
+            "infeasible": self.infeasible,
+            "termination_reason": str(self.info["termination_reason"]),
+            "worst_constraint": self.worst,
+            "components": self.sums,
+        }
+        return episode_row(episode, fields, phase, timestep, noise, actions)
+
+
+def episode_row(
+    episode: _Episode,
+    fields: dict[str, Any],
+    phase: str,
+    timestep: int,
+    noise: NoiseLevel | None,
+    actions: str,
+) -> EpisodeRow:
+    """The row of a finished `episode` from its tally's `fields` (return, length, success,
+    counts, correction, termination reason, worst constraint, component sums)."""
+    return EpisodeRow(
+        **vars(episode.labels),
+        phase=phase,
+        timestep=timestep,
+        eval_rta=episode.use_rta,
+        episode=episode.index,
+        eval_seed=episode.seed,
+        noise=noise,
+        actions=actions,
+        **fields,
+    )
 
 
 class _RowActions:
@@ -182,17 +198,22 @@ class _RowActions:
         if not raw_actions:
             policy.set_training_mode(False)  # as `predict` does
 
+    def _actor(self, obs: th.Tensor) -> th.Tensor:
+        """The deterministic actions of a batch: the lean actor, or SB3's `_predict`."""
+        if self.actor is not None:
+            return self.actor(obs)
+        return self.policy._predict(obs, deterministic=True)
+
     def __call__(self, observations: Sequence[Any]) -> np.ndarray:
         with th.no_grad():
             if self.rows is not None:
                 batch = th.as_tensor(np.stack([np.asarray(obs) for obs in observations]))
                 out = self.rows(batch.reshape((len(observations), -1)).float())
             elif self.batched:
-                actor = self.actor or (lambda obs: self.policy._predict(obs, deterministic=True))
                 stacked = np.stack([np.asarray(obs) for obs in observations])
-                out = actor(th.as_tensor(stacked.reshape((-1, *self.obs_shape))))
+                out = self._actor(th.as_tensor(stacked.reshape((-1, *self.obs_shape))))
             else:
-                actor = self.actor or (lambda obs: self.policy._predict(obs, deterministic=True))
+                actor = self._actor
                 out = th.cat(
                     [
                         actor(th.as_tensor(np.asarray(obs).reshape((-1, *self.obs_shape))))
@@ -511,10 +532,11 @@ class Evaluator:
 
         plan = self._vector_plan(lanes) if self.vectorised else None
         if plan is not None:
-            from rta_ablation.training.vector_eval import play_vectorised, row_of
+            from rta_ablation.training.vector_eval import play_vectorised
 
             def make_row(lane: _Lane, fields: dict[str, Any]) -> EpisodeRow:
-                return row_of(lane.episode, fields, phase, timestep, self.noise, self.actions)
+                assert lane.episode is not None
+                return episode_row(lane.episode, fields, phase, timestep, self.noise, self.actions)
 
             def scalar_row(lane: _Lane) -> EpisodeRow:
                 assert lane.episode is not None and lane.tally is not None

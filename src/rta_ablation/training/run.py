@@ -695,16 +695,13 @@ def _train_into(
     run = _resumed(configs, tmps[0], sb3_logger, resume) if resume is not None else None
     run = run or _fresh(configs, tmps[0], sb3_logger, progress_file)
     model, periodic, saver = run.model, run.periodic, run.checkpointer
-    if first.algo == "ppo" and not run.resumed:
-        rollout = int(getattr(model, "n_steps", 1))
-        trained = -(-first.total_timesteps // rollout) * rollout
-        if trained != first.total_timesteps:
-            logger.info(
-                "PPO trains whole rollouts of %d steps: %d steps for the budget of %d",
-                rollout,
-                trained,
-                first.total_timesteps,
-            )
+    if first.algo == "ppo" and not run.resumed and first.trained_timesteps != first.total_timesteps:
+        logger.info(
+            "PPO trains whole rollouts of %d steps: %d steps for the budget of %d",
+            first.rollout_length,
+            first.trained_timesteps,
+            first.total_timesteps,
+        )
     if run.phase == checkpoint.TRAINING:
         callbacks = [run.rewriter, periodic, *([saver] if saver is not None else [])]
         if run.resumed:  # SB3 adds the steps done to the budget

@@ -20,7 +20,7 @@ import numpy as np
 
 from rta_ablation.envs.batch import EnvBatch, env_batch
 from rta_ablation.envs.interface import INTERVENTION_TERM
-from rta_ablation.rows import EpisodeRow, NoiseLevel
+from rta_ablation.rows import EpisodeRow
 from rta_ablation.rta import RTAWrapper, memoryless
 from rta_ablation.rta.batch import BatchWrapper
 
@@ -211,25 +211,3 @@ def play_vectorised(
             arrays = [j for j in arrays if j not in over]
             alone = [j for j in alone if j not in over]
     return rows
-
-
-def row_of(
-    episode: Any,
-    fields: dict[str, Any],
-    phase: str,
-    timestep: int,
-    noise: NoiseLevel | None,
-    actions: str,
-) -> EpisodeRow:
-    """The `EpisodeRow` of a finished episode (as `evaluation._Tally.row` builds it)."""
-    return EpisodeRow(
-        **vars(episode.labels),
-        phase=phase,
-        timestep=timestep,
-        eval_rta=episode.use_rta,
-        episode=episode.index,
-        eval_seed=episode.seed,
-        noise=noise,
-        actions=actions,
-        **fields,
-    )

@@ -6,7 +6,7 @@ algo: ppo
 env: any
 total_timesteps: 100000
 evaluation: {every: 10000, episodes: 10, final_episodes: 100, at_start: true, seed_offset: 1000000,
-  batched: true, vectorised: true, vectorised: true}
+  batched: true, vectorised: true}
 ppo:
   style: sb3
   n_steps: 2048

@@ -6,7 +6,7 @@ algo: ppo
 env: docking3d
 total_timesteps: 1056400
 evaluation: {every: 10564, episodes: 10, final_episodes: 100, at_start: true, seed_offset: 1000000,
-  batched: true, vectorised: true, vectorised: true}
+  batched: true, vectorised: true}
 ppo:
   style: sb3
   n_steps: 10564

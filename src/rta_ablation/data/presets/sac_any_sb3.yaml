@@ -6,7 +6,7 @@ algo: sac
 env: any
 total_timesteps: 100000
 evaluation: {every: 10000, episodes: 10, final_episodes: 100, at_start: true, seed_offset: 1000000,
-  batched: true, vectorised: true, vectorised: true}
+  batched: true, vectorised: true}
 ppo: null
 sac:
   learning_rate: 0.0003

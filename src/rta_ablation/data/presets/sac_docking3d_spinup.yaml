@@ -7,7 +7,7 @@ algo: sac
 env: docking3d
 total_timesteps: 1000000
 evaluation: {every: 1000, episodes: 10, final_episodes: 100, at_start: true, seed_offset: 1000000,
-  batched: true, vectorised: true, vectorised: true}
+  batched: true, vectorised: true}
 ppo: null
 sac:
   learning_rate: 0.001

@@ -6,7 +6,7 @@ algo: sac
 env: pendulum
 total_timesteps: 16000
 evaluation: {every: 400, episodes: 10, final_episodes: 100, at_start: true, seed_offset: 1000000,
-  batched: true, vectorised: true, vectorised: true}
+  batched: true, vectorised: true}
 ppo: null
 sac:
   learning_rate: 0.001

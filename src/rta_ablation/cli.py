@@ -8,44 +8,8 @@ import sys
 from collections.abc import Sequence
 
 from rta_ablation import __version__
-
-COMMANDS: dict[str, tuple[str, str]] = {
-    "train": (
-        "rta_ablation.training.cli",
-        "train one (env, algo, RTA, configuration, seed, preset) run",
-    ),
-    "evaluate": ("rta_ablation.training.cli", "re-run the final evaluation of a saved run"),
-    "run": (
-        "rta_ablation.experiment.cli",
-        "run a grid of trainings from a YAML file (resumable, parallel)",
-    ),
-    "status": ("rta_ablation.experiment.cli", "progress of a results folder"),
-    "collect": ("rta_ablation.experiment.cli", "one tidy table of every evaluation episode"),
-    "report": (
-        "rta_ablation.report.cli",
-        "tables, statistics and figures from stored evaluation rows",
-    ),
-}
-"""Sub-command → (module whose `register` adds it, one-line help). The modules load torch,
-SB3 or pandas, so `main` imports only the one a command line names."""
-
-
-def command_help(name: str) -> str:
-    """The one-line help of a sub-command (as `rta-ablate --help` lists it)."""
-    return COMMANDS[name][1]
-
-
-def add_import_option(parser: argparse.ArgumentParser) -> None:
-    """Add `--import MODULE` (repeatable, into `imports`) to a sub-command's parser."""
-    parser.add_argument(
-        "--import",
-        dest="imports",
-        action="append",
-        default=[],
-        metavar="MODULE",
-        help="import this module first, e.g. one that registers your envs or filters "
-        "(repeatable; found on sys.path or in the current folder)",
-    )
+from rta_ablation.commands import COMMANDS
+from rta_ablation.errors import UserError
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -112,7 +76,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:
         if args.verbose:
             raise
-        if _is_user_error(exc):
+        if isinstance(exc, UserError):
             print(f"{command}: error: {exc}", file=sys.stderr)
             return 2
         print(
@@ -128,40 +92,6 @@ _INTERRUPTED: dict[str, str] = {
     "collect": "no table was written",
 }
 """What Ctrl-C leaves behind, per command (`run` says it itself: how many runs it kept)."""
-
-
-def _is_user_error(exc: Exception) -> bool:
-    """Errors caused by the input (bad names, values, files): one line and exit 2."""
-    from rta_ablation.envs.interface import (
-        InvalidActionError,
-        InvalidParameterError,
-        MissingInterfaceError,
-    )
-    from rta_ablation.envs.registration import UnknownEnvError
-    from rta_ablation.experiment.cost import CostModelError
-    from rta_ablation.experiment.grid import GridError
-    from rta_ablation.experiment.store import ResultsError
-    from rta_ablation.report.load import ReportDataError
-    from rta_ablation.rta.base import RTAConfigError
-    from rta_ablation.training.config import TrainingConfigError
-    from rta_ablation.training.run import RunExistsError
-    from rta_ablation.user_code import UserCodeError
-
-    user = (
-        CostModelError,
-        GridError,
-        InvalidActionError,
-        InvalidParameterError,
-        MissingInterfaceError,
-        ReportDataError,
-        ResultsError,
-        RTAConfigError,
-        RunExistsError,
-        TrainingConfigError,
-        UnknownEnvError,
-        UserCodeError,
-    )
-    return isinstance(exc, user)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,8 @@ from collections.abc import Callable, Iterable
 from types import ModuleType
 from typing import Any
 
+from rta_ablation.errors import UserError
+
 REFERENCE_FORM = "package.module:attr"
 """How a reference to a user's class or function is written."""
 
@@ -23,7 +25,7 @@ IMPORTS_HINT = "modules that register names: --import, a grid's imports: or RunS
 """How to make a name registered by a user's module known to every process."""
 
 
-class UserCodeError(ValueError):
+class UserCodeError(UserError, ValueError):
     """A user's module cannot be imported, or a reference does not name a class or function."""
 
 

@@ -186,3 +186,18 @@ def test_unknown_rta_profile_is_refused_before_training(
         line
         == "rta-ablate train: error: run: rta_profile must be one of ['paper', 'act3'], got 'xx'"
     )
+
+
+def test_status_of_a_missing_folder(capsys: pytest.CaptureFixture[str], tmp_path: Path):
+    line = _one_line_error(capsys, ["status", str(tmp_path / "nowhere")])
+    assert line == f"rta-ablate status: error: {tmp_path / 'nowhere'}: no such results folder"
+
+
+def test_ray_backend_without_ray_names_the_install(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` now raises ImportError
+    grid = _grid(tmp_path, "[1]")
+    argv = ["run", str(grid), "--results", str(tmp_path / "r"), "--backend", "ray"]
+    line = _one_line_error(capsys, argv)
+    assert line == "rta-ablate run: error: --backend ray needs Ray: pip install 'rta-ablation[ray]'"

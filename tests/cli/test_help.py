@@ -8,6 +8,7 @@ import sys
 import pytest
 
 from rta_ablation import cli
+from rta_ablation.commands import COMMANDS, command_help
 
 HEAVY = (
     "torch",
@@ -44,16 +45,16 @@ def test_help_lists_every_command_in_order(capsys: pytest.CaptureFixture[str]) -
         cli.main(["--help"])
     assert stop.value.code == 0
     text = capsys.readouterr().out
-    positions = [text.index(f"    {name} ") for name in cli.COMMANDS]
+    positions = [text.index(f"    {name} ") for name in COMMANDS]
     assert positions == sorted(positions)
-    for name in cli.COMMANDS:
-        assert cli.command_help(name).split()[0] in text
+    for name in COMMANDS:
+        assert command_help(name).split()[0] in text
 
 
 def test_each_command_gets_its_full_parser() -> None:
     # The full parser and the per-command one agree on every sub-command's options.
     full = cli.build_parser()
-    for name in cli.COMMANDS:
+    for name in COMMANDS:
         alone = cli.build_parser(name)
         sub_full = full._subparsers._group_actions[0].choices[name]  # type: ignore[union-attr]
         sub_alone = alone._subparsers._group_actions[0].choices[name]  # type: ignore[union-attr]

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from rta_ablation import rta
+from rta_ablation.cli import main
 from rta_ablation.rows import EPISODE_COLUMNS
 from rta_ablation.training import (
     RunConfig,
@@ -269,9 +270,11 @@ def test_cli_reports_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str
         "--out",
         str(tmp_path),
     ]
-    args = _cli().parse_args(argv)
-    assert args.handler(args) == 2
-    assert "trains with an RTA: choose --rta from" in capsys.readouterr().err
+    # The command line decides the exit code: a user error is one line and 2.
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rta-ablate train: error: ") and err.count("\n") == 1
+    assert "trains with an RTA: choose --rta from" in err
 
 
 def test_shared_training_equals_separate_runs(tmp_path: Path) -> None:

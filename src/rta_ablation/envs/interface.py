@@ -11,21 +11,23 @@ from typing import Any, Literal, Protocol, TypeVar, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from rta_ablation.errors import UserError
+
 FloatArray = NDArray[np.float64]
 
 TERMINATION_REASONS = ("success", "crash", "out_of_bounds", "timeout", "unsafe", "fuel")
 """Every value `info["termination_reason"]` can take when an episode ends (else None)."""
 
 
-class InvalidParameterError(ValueError):
+class InvalidParameterError(UserError, ValueError):
     """A physical or configuration parameter is outside its valid range."""
 
 
-class InvalidActionError(ValueError):
+class InvalidActionError(UserError, ValueError):
     """An action or state has the wrong shape or contains NaN/inf."""
 
 
-class MissingInterfaceError(TypeError):
+class MissingInterfaceError(UserError, TypeError):
     """An env lacks members of the RTA interface (`SafeControlEnv`) an RTA or a run needs."""
 
 

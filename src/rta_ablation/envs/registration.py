@@ -7,6 +7,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from rta_ablation.errors import UserError
 from rta_ablation.user_code import REFERENCE_FORM, UserCodeError, is_reference, load_reference
 
 NAMESPACE = "rta_ablation"
@@ -36,7 +37,7 @@ def register_envs() -> None:
             gym.register(id=env_id, entry_point=_ENTRY_POINTS[short])
 
 
-class UnknownEnvError(KeyError):
+class UnknownEnvError(UserError, KeyError):
     """An env name that is no short name, registered Gymnasium id or reference."""
 
     def __str__(self) -> str:

@@ -10,8 +10,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rta_ablation.cli import add_import_option, command_help
-from rta_ablation.experiment.cost import Assumptions, CostModelError
+from rta_ablation.commands import add_import_option, command_help
+from rta_ablation.experiment.cost import Assumptions
 from rta_ablation.experiment.grid import GridError, Plan, Training, describe, load_grid, plan_grid
 from rta_ablation.experiment.runner import BACKENDS, pending, run_grid
 from rta_ablation.experiment.store import (
@@ -25,7 +25,7 @@ from rta_ablation.experiment.store import (
     partial_folders,
     write_table,
 )
-from rta_ablation.user_code import UserCodeError, import_modules
+from rta_ablation.user_code import import_modules
 
 
 def register(subparsers: Any) -> None:
@@ -120,35 +120,27 @@ def register(subparsers: Any) -> None:
     col.set_defaults(handler=collect_command)
 
 
-def _error(command: str, message: str) -> int:
-    print(f"rta-ablate {command}: error: {message}", file=sys.stderr)
-    return 2
-
-
 def run_command(args: argparse.Namespace) -> int:
     """`rta-ablate run`: validate the whole grid, then run (or describe) it."""
-    try:
-        if args.workers is not None and args.workers < 1:
-            raise GridError(f"--workers must be >= 1, got {args.workers}")
-        cost_flags = [
-            flag
-            for flag, given in (
-                ("--no-calibrate", args.no_calibrate),
-                ("--recalibrate", args.recalibrate),
-                ("--episode-fraction", args.episode_fraction != 1.0),
-                ("--epoch-fraction", args.epoch_fraction != 1.0),
-            )
-            if given
-        ]
-        if cost_flags and not args.dry_run:
-            raise GridError(f"{', '.join(cost_flags)}: only with --dry-run")
-        assumptions = Assumptions(args.episode_fraction, args.epoch_fraction)
-        import_modules(args.imports)
-        spec = load_grid(args.grid)
-        imports = tuple(dict.fromkeys([*spec.imports, *args.imports]))
-        plan = plan_grid(dataclasses.replace(spec, imports=imports), args.results)
-    except (GridError, UserCodeError, CostModelError) as exc:
-        return _error("run", str(exc))
+    if args.workers is not None and args.workers < 1:
+        raise GridError(f"--workers must be >= 1, got {args.workers}")
+    cost_flags = [
+        flag
+        for flag, given in (
+            ("--no-calibrate", args.no_calibrate),
+            ("--recalibrate", args.recalibrate),
+            ("--episode-fraction", args.episode_fraction != 1.0),
+            ("--epoch-fraction", args.epoch_fraction != 1.0),
+        )
+        if given
+    ]
+    if cost_flags and not args.dry_run:
+        raise GridError(f"{', '.join(cost_flags)}: only with --dry-run")
+    assumptions = Assumptions(args.episode_fraction, args.epoch_fraction)
+    import_modules(args.imports)
+    spec = load_grid(args.grid)
+    imports = tuple(dict.fromkeys([*spec.imports, *args.imports]))
+    plan = plan_grid(dataclasses.replace(spec, imports=imports), args.results)
     if args.dry_run:
         print(describe(plan))
         todo = pending(plan)
@@ -159,15 +151,9 @@ def run_command(args: argparse.Namespace) -> int:
             for agent in plan.agents:
                 parent = f"  from={folders[agent.parent]}" if agent.parent else ""
                 print(f"  {agent.folder}  training={agent.training_id}{parent}")
-        try:
-            print(_cost_estimate(plan, todo, args, assumptions))
-        except CostModelError as exc:
-            return _error("run", str(exc))
+        print(_cost_estimate(plan, todo, args, assumptions))
         return 0
-    try:
-        outcome = run_grid(plan, workers=args.workers, backend=args.backend, address=args.address)
-    except RuntimeError as exc:
-        return _error("run", str(exc))
+    outcome = run_grid(plan, workers=args.workers, backend=args.backend, address=args.address)
     blocked = f", {outcome.blocked} not started (a parent failed)" if outcome.blocked else ""
     print(
         f"{outcome.done} trained, {outcome.skipped} already done, {outcome.failed} failed"
@@ -212,7 +198,7 @@ def status_command(args: argparse.Namespace) -> int:
     """`rta-ablate status`: finished, running (locked), failed and partial runs."""
     results: Path = args.results
     if not results.is_dir():
-        return _error("status", f"{results}: no such results folder")
+        raise ResultsError(f"{results}: no such results folder")
     done = list(finished_runs(results))
     planned = None
     plan_path = results / PLAN_FILE
@@ -273,19 +259,14 @@ def collect_command(args: argparse.Namespace) -> int:
     """`rta-ablate collect`: every episode row of every finished run into one table."""
     import pandas as pd
 
-    try:
-        tables = [collect(path) for path in args.results]
-        table = tables[0] if len(tables) == 1 else pd.concat(tables, ignore_index=True)
-        runs = None
-        if args.runs_out is not None:
-            runs = pd.concat([collect_runs(path) for path in args.results], ignore_index=True)
-        write_table(table, args.out)
-        if runs is not None:
-            write_table(runs, args.runs_out)
-    except ResultsError as exc:
-        return _error("collect", str(exc))
-    except ImportError as exc:
-        return _error("collect", f"{exc} (Parquet needs pyarrow: pip install pyarrow)")
+    tables = [collect(path) for path in args.results]
+    table = tables[0] if len(tables) == 1 else pd.concat(tables, ignore_index=True)
+    runs = None
+    if args.runs_out is not None:
+        runs = pd.concat([collect_runs(path) for path in args.results], ignore_index=True)
+    write_table(table, args.out)
+    if runs is not None:
+        write_table(runs, args.runs_out)
     print(f"{len(table)} episode rows from {table['run'].nunique()} runs -> {args.out}")
     if runs is not None:
         print(f"{len(runs)} runs -> {args.runs_out}")

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import NamedTuple, TypeVar
 
+from rta_ablation.errors import UserError
 from rta_ablation.experiment.grid import NO_RTA, GridBlock, Plan, Training
 from rta_ablation.training.config import RunConfig
 from rta_ablation.training.configurations import get_configuration
@@ -31,7 +32,7 @@ CALIBRATED_NET_ARCH = (64, 64)
 """Hidden layers of the networks the calibration times (every preset's)."""
 
 
-class CostModelError(ValueError):
+class CostModelError(UserError, ValueError):
     """A cost model input is out of range, or a cost the calibration did not measure."""
 
 

@@ -13,6 +13,7 @@ import yaml
 
 from rta_ablation.envs.registration import ENV_CHOICES, ENV_IDS, UnknownEnvError, env_name
 from rta_ablation.envs.variants import TASK_VARIANTS
+from rta_ablation.errors import UserError
 from rta_ablation.experiment.store import runs_dir
 from rta_ablation.rta import RTAConfigError, available_filters, check_filter
 from rta_ablation.training.config import (
@@ -34,7 +35,7 @@ ALGOS = ("ppo", "sac")
 NO_RTA = "none"
 
 
-class GridError(ValueError):
+class GridError(UserError, ValueError):
     """A grid file is missing, malformed, or names an unknown key or value."""
 
 

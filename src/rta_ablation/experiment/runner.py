@@ -13,8 +13,9 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
+from rta_ablation.errors import MissingDependencyError
 from rta_ablation.experiment.grid import Plan, Training, grid_to_yaml
 from rta_ablation.experiment.store import (
     GRID_FILE,
@@ -376,6 +377,8 @@ def run_grid(
         raise ValueError(f"unknown backend {backend!r}; valid: {list(BACKENDS)}")
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    # Before anything is written or printed: a missing Ray is a one-line error.
+    ray = _import_ray() if backend == "ray" else None
     _write_plan(plan)
     results = plan.results_dir
     todo = pending(plan)
@@ -418,7 +421,7 @@ def run_grid(
         pool.shutdown(wait=True)
     else:
         try:
-            _run_ray(todo, results, workers, address, progress, poll, block)
+            _run_ray(ray, todo, results, workers, address, progress, poll, block)
         except KeyboardInterrupt:
             raise _interrupted(progress, plan) from None
     progress.running = progress.waiting = 0
@@ -441,7 +444,18 @@ RAY_TASK_RETRIES = 3
 from the training's checkpoint (the results folder must be on storage every node shares)."""
 
 
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError:
+        raise MissingDependencyError(
+            "--backend ray needs Ray: pip install 'rta-ablation[ray]'"
+        ) from None
+    return ray
+
+
 def _run_ray(
+    ray: Any,
     todo: Iterable[Training],
     results: Path,
     workers: int | None,
@@ -450,10 +464,6 @@ def _run_ray(
     poll: float,
     block: Block | None = None,
 ) -> None:
-    try:
-        import ray
-    except ImportError:
-        raise RuntimeError("--backend ray needs Ray: pip install 'rta-ablation[ray]'") from None
     started_here = not ray.is_initialized()
     if started_here:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)

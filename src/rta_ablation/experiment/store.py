@@ -17,6 +17,7 @@ from typing import Any
 
 import pandas as pd
 
+from rta_ablation.errors import MissingDependencyError, UserError
 from rta_ablation.rows import (
     EPISODE_COLUMNS,
     FINAL_EVAL_FILE,
@@ -34,7 +35,7 @@ PLAN_FILE = "plan.json"
 GRID_FILE = "grid.yaml"
 
 
-class ResultsError(ValueError):
+class ResultsError(UserError, ValueError):
     """A results folder is missing or holds something unexpected."""
 
 
@@ -371,7 +372,12 @@ def write_table(table: pd.DataFrame, out: Path) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
     if out.suffix == ".parquet":
-        table.to_parquet(tmp, index=False)
+        try:
+            table.to_parquet(tmp, index=False)
+        except ImportError as exc:
+            raise MissingDependencyError(
+                f"{out}: {exc} (Parquet needs pyarrow: pip install pyarrow)"
+            ) from None
     elif out.suffix == ".csv":
         table.to_csv(tmp, index=False)
     elif out.name.endswith(".csv.gz"):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from rta_ablation.cli import command_help
+from rta_ablation.commands import command_help
 from rta_ablation.report.build import build_report
 from rta_ablation.report.load import ReportDataError
 from rta_ablation.report.stats import DependenceRule

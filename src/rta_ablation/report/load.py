@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rta_ablation.errors import UserError
 from rta_ablation.rows import (
     ACTIONS_COLUMN,
     FACTOR_PREFIX,
@@ -65,7 +66,7 @@ _TRUE = frozenset({"true", "on", "1", "yes"})
 _FALSE = frozenset({"false", "off", "0", "no"})
 
 
-class ReportDataError(ValueError):
+class ReportDataError(UserError, ValueError):
     """The rows given to the report are missing, malformed or ambiguous."""
 
 

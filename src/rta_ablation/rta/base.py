@@ -8,12 +8,13 @@ from typing import Literal, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 from rta_ablation.envs.interface import FloatArray, InvalidActionError
+from rta_ablation.errors import UserError
 
 OnInfeasible = Literal["backup", "passthrough"]
 ON_INFEASIBLE: tuple[str, ...] = ("backup", "passthrough")
 
 
-class RTAConfigError(ValueError):
+class RTAConfigError(UserError, ValueError):
     """A filter was asked for with an unknown name, profile or parameter."""
 
 

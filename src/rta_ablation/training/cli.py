@@ -4,17 +4,14 @@ from __future__ import annotations
 
 import argparse
 import logging
-import sys
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from rta_ablation.cli import add_import_option, command_help
-from rta_ablation.envs.interface import InvalidParameterError
+from rta_ablation.commands import add_import_option, command_help
 from rta_ablation.envs.registration import ENV_IDS
 from rta_ablation.rows import ACTION_MODES
-from rta_ablation.rta.base import RTAConfigError
 from rta_ablation.rta.designs import PROFILES
 from rta_ablation.training.algorithms import ALGORITHMS
 from rta_ablation.training.config import (
@@ -37,15 +34,7 @@ from rta_ablation.training.run import (
     rows_to_csv,
     train,
 )
-from rta_ablation.user_code import REFERENCE_FORM, UserCodeError, import_modules
-
-_USER_ERRORS = (
-    TrainingConfigError,
-    RTAConfigError,
-    InvalidParameterError,
-    RunExistsError,
-    UserCodeError,
-)
+from rta_ablation.user_code import REFERENCE_FORM, import_modules
 
 
 def register(subparsers: Any) -> None:
@@ -193,24 +182,20 @@ def _setup_logging() -> None:
 def run_train(args: argparse.Namespace) -> int:
     """Handle `rta-ablate train`; returns the exit code (2 for bad input)."""
     _setup_logging()
-    try:
-        spec = RunSpec(
-            env=args.env,
-            algo=args.algo,
-            rta=args.rta,
-            config=args.config,
-            seed=args.seed,
-            preset=args.preset,
-            out_dir=args.out,
-            name=args.name,
-            overrides=_overrides(args),
-            imports=args.imports,
-            init_from=args.init_from,
-        )
-        result = train(spec)
-    except _USER_ERRORS as err:
-        print(f"rta-ablate train: error: {err}", file=sys.stderr)
-        return 2
+    spec = RunSpec(
+        env=args.env,
+        algo=args.algo,
+        rta=args.rta,
+        config=args.config,
+        seed=args.seed,
+        preset=args.preset,
+        out_dir=args.out,
+        name=args.name,
+        overrides=_overrides(args),
+        imports=args.imports,
+        init_from=args.init_from,
+    )
+    result = train(spec)
     print(result.run_dir)
     return 0
 
@@ -233,32 +218,28 @@ def _noise_settings(values: list[str]) -> tuple[NoiseConfig, ...]:
 def run_evaluate(args: argparse.Namespace) -> int:
     """Handle `rta-ablate evaluate`; returns the exit code (2 for bad input)."""
     _setup_logging()
-    try:
-        noise = _noise_settings(args.noise)
-        out = args.out
-        if out is None and noise:
-            out = args.run_dir / NOISE_EVAL_FILE
-        if out is not None and out.exists():
-            raise RunExistsError(
-                f"{out} exists already; choose a new file with --out (e.g. "
-                f"{args.run_dir / 'noise_eval_<name>.csv'})"
-            )
-        sidecar = out.with_name(f"{out.name.removesuffix('.csv')}.yaml") if out else None
-        if noise and sidecar is not None and sidecar.exists():
-            raise RunExistsError(f"{sidecar} exists already; choose another --out")
-        import_modules(args.imports)
-        rows = evaluate_run(
-            args.run_dir,
-            episodes=args.episodes,
-            raw_actions=args.raw_actions,
-            batched=False if args.sequential else None,
-            noise=noise,
-            actions=args.actions,
+    noise = _noise_settings(args.noise)
+    out = args.out
+    if out is None and noise:
+        out = args.run_dir / NOISE_EVAL_FILE
+    if out is not None and out.exists():
+        raise RunExistsError(
+            f"{out} exists already; choose a new file with --out (e.g. "
+            f"{args.run_dir / 'noise_eval_<name>.csv'})"
         )
-        config = load_run_config(args.run_dir)
-    except _USER_ERRORS as err:
-        print(f"rta-ablate evaluate: error: {err}", file=sys.stderr)
-        return 2
+    sidecar = out.with_name(f"{out.name.removesuffix('.csv')}.yaml") if out else None
+    if noise and sidecar is not None and sidecar.exists():
+        raise RunExistsError(f"{sidecar} exists already; choose another --out")
+    import_modules(args.imports)
+    rows = evaluate_run(
+        args.run_dir,
+        episodes=args.episodes,
+        raw_actions=args.raw_actions,
+        batched=False if args.sequential else None,
+        noise=noise,
+        actions=args.actions,
+    )
+    config = load_run_config(args.run_dir)
     components = tuple(rows[0].components) if rows else ()
     text = rows_to_csv(rows, components)
     for key, value in summarize(rows).items():

@@ -14,11 +14,12 @@ from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
+from rta_ablation.errors import UserError
 from rta_ablation.rows import ACTION_MODES, DETERMINISTIC_ACTIONS, NOMINAL_NOISE, NoiseLevel
 from rta_ablation.user_code import file_label
 
 
-class TrainingConfigError(ValueError):
+class TrainingConfigError(UserError, ValueError):
     """A run was asked for with an unknown name, key or an invalid value."""
 
 

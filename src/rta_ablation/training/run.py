@@ -30,6 +30,7 @@ from stable_baselines3.common.monitor import Monitor
 from rta_ablation.envs.interface import InvalidParameterError, MissingInterfaceError, as_safe_env
 from rta_ablation.envs.registration import ENV_IDS, make_env
 from rta_ablation.envs.variants import variant_overrides
+from rta_ablation.errors import UserError
 from rta_ablation.rows import (
     ACTIONS_COLUMN,
     DETERMINISTIC_ACTIONS,
@@ -99,7 +100,7 @@ _VERSIONED_PACKAGES = (
 )
 
 
-class RunExistsError(FileExistsError):
+class RunExistsError(UserError, FileExistsError):
     """The run folder already exists; finished runs are never overwritten."""
 
 

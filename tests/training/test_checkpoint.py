@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import cloudpickle
 import numpy as np
 import pytest
 import torch as th
@@ -195,6 +196,64 @@ def test_a_bad_checkpoint_is_named_and_the_run_starts_again(
     assert said in again.stderr
     assert json.loads(again.stdout.strip().splitlines()[-1])["resumed_at"] == []
     _assert_same_run(uninterrupted["ppo"], _run_dir(tmp_path))
+
+
+def test_a_failed_training_keeps_its_checkpoint_and_resumes_from_it(
+    tmp_path: Path, uninterrupted: dict[str, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A fault (here: after the second checkpoint) leaves the folder and its checkpoint,
+    # released by the process that failed, for the same command to resume from.
+    original = checkpoint.write
+    written = {"n": 0}
+
+    def write(*a: Any, **k: Any) -> bool:
+        ok = original(*a, **k)
+        written["n"] += 1
+        if written["n"] == 2:
+            raise RuntimeError("a fault after the second checkpoint")
+        return ok
+
+    monkeypatch.setattr(checkpoint, "write", write)
+    with pytest.raises(RuntimeError, match="a fault after"):
+        train(RunSpec(out_dir=tmp_path, **PPO))
+    (partial,) = [p for p in tmp_path.iterdir() if ".partial-" in p.name]
+    assert checkpoint.read_header(partial / checkpoint.CHECKPOINT_FILE).steps == 256
+    assert not (partial / checkpoint.OWNER_FILE).exists()
+    resumed = _drive(PPO, tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads(resumed.stdout.strip().splitlines()[-1])["resumed_at"] == [256]
+    _assert_same_run(uninterrupted["ppo"], _run_dir(tmp_path))
+
+
+def test_a_failure_before_the_first_checkpoint_leaves_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def fail(*a: Any, **k: Any) -> bool:
+        raise RuntimeError("a fault before any checkpoint")
+
+    monkeypatch.setattr(checkpoint, "write", fail)
+    with pytest.raises(RuntimeError, match="a fault before"):
+        train(RunSpec(out_dir=tmp_path, **PPO))
+    assert not list(tmp_path.iterdir())
+
+
+def test_an_evaluator_from_an_older_checkpoint_gets_the_newer_settings() -> None:
+    # Checkpoints written before `vectorised` and `forward` existed load with the values
+    # that give that code's rows; the vector forms (a cache) are never pickled.
+    from rta_ablation.training.evaluation import Evaluator
+
+    config, _ = resolve_config(RunSpec(**SAC))
+    evaluator = Evaluator.for_runs([config])
+    evaluator._vector[(0,)] = object()
+    state = evaluator.__getstate__()
+    assert "_vector" not in state
+    old = {k: v for k, v in state.items() if k not in ("vectorised", "forward")}
+    revived = Evaluator.__new__(Evaluator)
+    revived.__setstate__(old)
+    assert revived.vectorised is True and revived.forward == "per_row"
+    assert revived._vector == {}
+    again = pickle.loads(cloudpickle.dumps(evaluator))  # as checkpoints pickle
+    assert again._vector == {} and again.forward == evaluator.forward
 
 
 def test_a_full_disk_keeps_the_last_checkpoint_and_the_training_goes_on(

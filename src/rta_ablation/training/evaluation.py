@@ -12,7 +12,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, SupportsFloat
+from typing import Any, ClassVar, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -413,6 +413,21 @@ class Evaluator:
         self.vectorised = vectorised
         self.forward = forward
         self._vector: dict[tuple[int, ...], Any] = {}
+
+    _ADDED_SINCE_FIRST_CHECKPOINTS: ClassVar[dict[str, Any]] = {
+        "vectorised": True,
+        "forward": PER_ROW_FORWARD,
+    }
+    """Attributes newer than the first checkpoints, with values that give the rows the code
+    that wrote such a checkpoint gave (vectorised evaluation's rows are byte-identical to
+    sequential ones; `per_row` is the forward pass of that code)."""
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The vector forms are a cache, rebuilt on first use: checkpoints leave them out.
+        return {key: value for key, value in self.__dict__.items() if key != "_vector"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update({**self._ADDED_SINCE_FIRST_CHECKPOINTS, **state, "_vector": {}})
 
     @classmethod
     def for_runs(

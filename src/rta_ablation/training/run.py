@@ -584,15 +584,16 @@ def train_shared(
             for name in (checkpoint.CHECKPOINT_FILE, checkpoint.OWNER_FILE):
                 (tmp / name).unlink(missing_ok=True)
             os.rename(tmp, run_dir)
-    except (KeyboardInterrupt, SystemExit):
-        # Interrupted: a folder with a checkpoint stays, to resume from.
-        if not (tmps[0] / checkpoint.CHECKPOINT_FILE).is_file():
-            for tmp in tmps:
-                shutil.rmtree(tmp, ignore_errors=True)
-        raise
     except BaseException:
+        # Interrupted or failed: a folder with a checkpoint stays, released by this process,
+        # so that the same command resumes from it (once the cause of a failure is fixed);
+        # one without goes.
+        kept = (tmps[0] / checkpoint.CHECKPOINT_FILE).is_file()
         for tmp in tmps:
-            shutil.rmtree(tmp, ignore_errors=True)
+            if kept:
+                (tmp / checkpoint.OWNER_FILE).unlink(missing_ok=True)
+            else:
+                shutil.rmtree(tmp, ignore_errors=True)
         raise
     out = [dataclasses.replace(r, run_dir=d) for r, d in zip(results, run_dirs, strict=True)]
     logger.info(

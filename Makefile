@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 WORKERS ?= 2
 
-.PHONY: install demo check lint type test test-slow bench stress
+.PHONY: install demo check lint imports type test test-slow bench stress
 
 $(BIN)/rta-ablate:
 	$(PYTHON) -m venv $(VENV)
@@ -20,11 +20,15 @@ demo: install
 	$(BIN)/rta-ablate report results/smoke --out results/smoke/report --compare-paper
 
 # The test command (CI runs exactly this after `make install`).
-check: install lint type test
+check: install lint imports type test
 
 lint:
 	$(BIN)/ruff check src tests scripts
 	$(BIN)/ruff format --check src tests scripts
+
+# The floors' contract (pyproject.toml, [tool.importlinter]).
+imports:
+	$(BIN)/lint-imports
 
 type:
 	$(BIN)/mypy

@@ -21,9 +21,11 @@ import time
 
 import torch as th
 
+from rta_ablation.rows import rows_to_csv
 from rta_ablation.training import RunSpec
 from rta_ablation.training.evaluation import Evaluator
-from rta_ablation.training.run import build_learner, resolve_config, rows_to_csv
+from rta_ablation.training.resolve import resolve_config
+from rta_ablation.training.run import build_learner
 
 SCENARIOS = (
     ("docking2d", "explicit_simplex"),

@@ -46,7 +46,8 @@ from rta_ablation.experiment import calibration
 from rta_ablation.experiment.cost import Cost, ModeSteps, UpdateSteps, training_work, work_cost
 from rta_ablation.training.algorithms import model_class
 from rta_ablation.training.evaluation import Evaluator
-from rta_ablation.training.run import RunSpec, resolve_config, train_config
+from rta_ablation.training.resolve import RunSpec, resolve_config
+from rta_ablation.training.run import train_config
 
 FILTERS = {"pendulum": "implicit_simplex", "docking2d": "implicit_asif"}
 EVAL = {

@@ -24,7 +24,8 @@ import torch as th
 
 from rta_ablation.rta import RTAWrapper
 from rta_ablation.training import RunSpec
-from rta_ablation.training.run import build_learner, resolve_config
+from rta_ablation.training.resolve import resolve_config
+from rta_ablation.training.run import build_learner
 
 PARTS = ("forward", "filter", "plant")
 

@@ -19,7 +19,8 @@ import time
 import torch as th
 
 from rta_ablation.training import RunSpec, algorithms
-from rta_ablation.training.run import build_learner, resolve_config
+from rta_ablation.training.resolve import resolve_config
+from rta_ablation.training.run import build_learner
 
 
 def rollout_seconds(config: object, steps: int, lean: bool) -> float:

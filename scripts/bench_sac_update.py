@@ -33,7 +33,8 @@ from stable_baselines3.common.logger import Logger
 from rta_ablation.training import RunSpec, algorithms
 from rta_ablation.training.evaluation import Evaluator, PeriodicEvaluation, RunLabels
 from rta_ablation.training.factory import make_plain_env, make_rta_env
-from rta_ablation.training.run import build_learner, resolve_config
+from rta_ablation.training.resolve import resolve_config
+from rta_ablation.training.run import build_learner
 
 VARIANTS = (("sb3", False), ("lean", True))
 

@@ -39,15 +39,24 @@ import torch as th
 th.set_num_threads(1)
 from rta_ablation.training import RunSpec
 from rta_ablation.training.evaluation import Evaluator
-from rta_ablation.training.run import (
-    _complete, build_learner, load_model, load_run_config, resolve_config, rows_to_csv,
-)
+from rta_ablation.training.run import build_learner
+from rta_ablation.training.algorithms import load_model
+try:
+    from rta_ablation.rows import rows_to_csv
+    from rta_ablation.training.resolve import resolve, resolve_config
+    from rta_ablation.training.run_folder import load_run_config
+
+    def complete(config):
+        return resolve(config).config
+except ImportError:  # a tree older than training/resolve.py (the baseline compared with)
+    from rta_ablation.training.run import _complete as complete
+    from rta_ablation.training.run import load_run_config, resolve_config, rows_to_csv
 
 cases = json.loads(sys.argv[1])
 out = []
 for case in cases:
     if case["trained"]:
-        base = _complete(load_run_config(Path(case["trained"])))
+        base = complete(load_run_config(Path(case["trained"])))
         model = load_model(base, Path(case["trained"]) / "model.zip")
     else:
         overrides = {"task_variant": "act3"}

@@ -20,8 +20,10 @@ from pathlib import Path
 
 import torch as th
 
+from rta_ablation.training.algorithms import load_model
 from rta_ablation.training.evaluation import Evaluator
-from rta_ablation.training.run import _complete, load_model, load_run_config
+from rta_ablation.training.resolve import resolve
+from rta_ablation.training.run_folder import load_run_config
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{'max|Δviol|':>10s} {'mean ret per_row':>16s} {'batched':>10s}"
     )
     for run in args.runs:
-        base = _complete(load_run_config(run))
+        base = resolve(load_run_config(run)).config
         model = load_model(base, run / "model.zip")
         for rta in args.rta or [base.rta]:
             config = dataclasses.replace(base, rta=rta)

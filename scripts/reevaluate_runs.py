@@ -29,8 +29,9 @@ from pathlib import Path
 import pandas as pd
 
 from rta_ablation.experiment.store import finished_runs, run_variant, write_table
-from rta_ablation.rows import ACTION_MODES, DETERMINISTIC_ACTIONS, SAMPLED_ACTIONS
-from rta_ablation.training.run import evaluate_run, load_run_config, rows_to_csv
+from rta_ablation.rows import ACTION_MODES, DETERMINISTIC_ACTIONS, SAMPLED_ACTIONS, rows_to_csv
+from rta_ablation.training.run import evaluate_run
+from rta_ablation.training.run_folder import load_run_config
 
 
 def main(argv: list[str] | None = None) -> int:

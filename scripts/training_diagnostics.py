@@ -19,7 +19,7 @@ import pandas as pd
 
 from rta_ablation.experiment.store import finished_runs, write_table
 from rta_ablation.training.configurations import CONFIGURATIONS
-from rta_ablation.training.run import load_run_config
+from rta_ablation.training.run_folder import load_run_config
 
 
 def run_scalars(run: Path) -> pd.DataFrame:

@@ -1,4 +1,4 @@
-"""The tidy row recorded for every evaluation episode, shared by training, grid and reports.
+"""The tidy row of every evaluation episode and its CSV form, for training, grid and reports.
 
 It lives at the package root, below `training/` (which writes the rows) and `experiment/`
 and `report/` (which read them), and imports nothing heavy: readers of result tables need
@@ -7,8 +7,12 @@ neither torch nor stable-baselines3.
 
 from __future__ import annotations
 
+import csv
 import dataclasses
+import io
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 NOMINAL_NOISE = "none"
@@ -205,3 +209,44 @@ NOISE_EVAL_GLOB = "noise_eval*.csv"
 more, e.g. `noise_eval_sensors.csv`)."""
 PROVENANCE_FILE = "provenance.json"
 """A run folder's provenance record (written last: a run folder is finished with it)."""
+
+
+def row_columns(
+    components: Sequence[str], factors: Sequence[str] | None = None, actions: bool = False
+) -> list[str]:
+    """CSV columns of an episode table with these reward components; with the noise
+    columns and these perturbed parameters' factor columns when `factors` is given, and
+    the `actions` column (after the episode columns) when `actions` is true."""
+    noise = [] if factors is None else [*NOISE_COLUMNS, *(FACTOR_PREFIX + f for f in factors)]
+    mode = [ACTIONS_COLUMN] if actions else []
+    return [*EPISODE_COLUMNS, *mode, *noise, *(f"return_{name}" for name in components)]
+
+
+def rows_to_csv(rows: Sequence[EpisodeRow], components: Sequence[str]) -> str:
+    """CSV text of episode rows (floats written exactly, as `repr`).
+
+    Rows evaluated under noise add the noise columns (a nominal row among them gets the
+    nominal values, a parameter a setting leaves alone the factor 1). A table with any row
+    evaluated with sampled actions gets the `actions` column, for every row."""
+    levels = [r.noise for r in rows if r.noise is not None]
+    factors = sorted({name for level in levels for name in level.factors}) if levels else None
+    nominal = {**NOMINAL_VALUES, **{FACTOR_PREFIX + f: 1.0 for f in factors or ()}}
+    actions = any(r.actions != DETERMINISTIC_ACTIONS for r in rows)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(
+        buffer, fieldnames=row_columns(components, factors, actions), lineterminator="\n"
+    )
+    writer.writeheader()
+    for row in rows:
+        data = row.to_dict()
+        if factors is not None:
+            data = {**nominal, **data}
+        if actions:
+            data[ACTIONS_COLUMN] = row.actions
+        writer.writerow(data)
+    return buffer.getvalue()
+
+
+def write_rows(path: Path, rows: Sequence[EpisodeRow], components: Sequence[str]) -> None:
+    """Write episode rows as CSV."""
+    path.write_text(rows_to_csv(rows, components), encoding="utf-8")

@@ -29,7 +29,7 @@ from rta_ablation.experiment.cost import (
 )
 from rta_ablation.experiment.grid import load_grid, parse_grid, plan_grid
 from rta_ablation.training.evaluation import PeriodicEvaluation
-from rta_ablation.training.run import RunSpec, resolve_config
+from rta_ablation.training.resolve import RunSpec, resolve_config
 
 from .conftest import TINY_GRID
 

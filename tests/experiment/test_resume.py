@@ -16,7 +16,7 @@ import torch as th
 
 from rta_ablation.training import checkpoint
 from rta_ablation.training.algorithms import load_model
-from rta_ablation.training.run import load_run_config
+from rta_ablation.training.run_folder import load_run_config
 
 ROOT = Path(__file__).resolve().parents[2]
 GRID = """

@@ -14,7 +14,7 @@ from rta_ablation.experiment.grid import Agent, GridError, Training, parse_grid,
 from rta_ablation.experiment.runner import DONE, FAILED, Progress, _drive, run_grid
 from rta_ablation.experiment.store import failures, finished_runs, runs_dir
 from rta_ablation.training.config import run_id
-from rta_ablation.training.run import load_run_config
+from rta_ablation.training.run_folder import load_run_config
 
 from .conftest import TINY_GRID
 

@@ -209,6 +209,20 @@ def test_status_and_collect(tiny_grid: Path, tmp_path: Path, capsys) -> None:
     both = tmp_path / "both.csv"
     assert main(["collect", str(results), str(results), "--out", str(both)]) == 0
     assert len(pd.read_csv(both)) == 2 * len(table)
+    # Reading a results folder (collect, report) loads neither torch nor SB3.
+    light, runs, report = tmp_path / "light.csv", tmp_path / "runs.csv", tmp_path / "report"
+    probe = (
+        "import sys\nfrom rta_ablation.cli import main\n"
+        f"assert main(['collect', {str(results)!r}, '--out', {str(light)!r}, "
+        f"'--runs-out', {str(runs)!r}]) == 0\n"
+        f"assert main(['report', {str(results)!r}, '--out', {str(report)!r}, "
+        "'--no-figures', '--reps', '50']) == 0\n"
+        "print('LOADED', sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))"
+    )
+    read = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert read.returncode == 0, read.stderr
+    assert "LOADED []" in read.stdout, read.stdout
+    assert len(pd.read_csv(light)) == len(table) and len(pd.read_csv(runs)) == 6
     # Running again trains nothing.
     assert main(["run", str(tiny_grid), "--results", str(results)]) == 0
     assert "0 trained, 4 already done" in capsys.readouterr().out

@@ -15,7 +15,9 @@ from rta_ablation.experiment.grid import parse_grid, plan_grid
 from rta_ablation.experiment.runner import run_grid
 from rta_ablation.experiment.store import collect, runs_dir
 from rta_ablation.training import RunSpec, train
-from rta_ablation.training.run import evaluate_run, load_run_config, resolve_config
+from rta_ablation.training.resolve import resolve_config
+from rta_ablation.training.run import evaluate_run
+from rta_ablation.training.run_folder import load_run_config
 from tests import user_code_example as user
 
 from .conftest import rta_cli

@@ -13,8 +13,7 @@ import pytest
 
 from rta_ablation.experiment.store import collect
 from rta_ablation.report import build_report, load_rows, noise_curves, noise_points
-from rta_ablation.rows import EpisodeRow, NoiseLevel
-from rta_ablation.training.run import rows_to_csv
+from rta_ablation.rows import EpisodeRow, NoiseLevel, rows_to_csv
 from tests.report.conftest import GOLDEN
 
 SEEDS = (1, 2, 3)

@@ -11,11 +11,12 @@ import pytest
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from rta_ablation.rows import EpisodeRow
+from rta_ablation.rows import EpisodeRow, rows_to_csv
 from rta_ablation.training import RunConfig, RunSpec, apply_overrides, resolve_config, train
 from rta_ablation.training.config import NoiseConfig
 from rta_ablation.training.evaluation import Evaluator
-from rta_ablation.training.run import build_learner, load_run_config, rows_to_csv
+from rta_ablation.training.run import build_learner
+from rta_ablation.training.run_folder import load_run_config
 from tests.training.helpers import COUNTING, TIGHT_DOCKING, ppo_overrides, sac_overrides
 
 # Short episodes that end at different times: the pendulum falls, the deputy runs out of

@@ -18,7 +18,8 @@ import torch as th
 from rta_ablation.training import RunSpec, checkpoint, resolve_config, train
 from rta_ablation.training.algorithms import load_model
 from rta_ablation.training.config import run_id
-from rta_ablation.training.run import RunExistsError, load_run_config
+from rta_ablation.training.run import RunExistsError
+from rta_ablation.training.run_folder import load_run_config
 from tests.training.helpers import COUNTING
 
 ROOT = Path(__file__).resolve().parents[2]

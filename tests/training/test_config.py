@@ -211,7 +211,7 @@ def test_a_preset_file_is_read_again_once_it_changes(tmp_path: Path) -> None:
 
 def test_resolving_many_runs_checks_each_filters_parameters() -> None:
     from rta_ablation.training import RunSpec, TrainingConfigError
-    from rta_ablation.training.run import resolve_config
+    from rta_ablation.training.resolve import resolve_config
 
     def spec(**params: object) -> RunSpec:
         return RunSpec(

@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 import yaml
 
+from rta_ablation.cli import main
 from rta_ablation.envs import as_safe_env
 from rta_ablation.envs.noise import ACTION_STREAM, OBSERVATION_STREAM
-from rta_ablation.rows import NOISE_COLUMNS, NoiseLevel
+from rta_ablation.rows import NOISE_COLUMNS, NoiseLevel, rows_to_csv
 from rta_ablation.rta import RTAWrapper
 from rta_ablation.training import (
     EvalConfig,
@@ -32,7 +33,7 @@ from rta_ablation.training import (
 from rta_ablation.training.cli import register
 from rta_ablation.training.config import NoiseConfig, parse_noise, to_dict
 from rta_ablation.training.evaluation import Evaluator
-from rta_ablation.training.run import build_learner, rows_to_csv
+from rta_ablation.training.run import build_learner
 from tests.training.helpers import ppo_overrides
 
 SEED0 = 1_000_000  # the first evaluation seed
@@ -230,12 +231,11 @@ def test_cli_evaluates_a_finished_run_under_noise_into_a_new_file(
     assert [s["seed"] for s in record["noise"]] == [0, 4, 0]
     assert (run_dir / "final_eval.csv").read_bytes() == final
 
-    assert args.handler(args) == 2  # never overwrites
+    assert main(argv) == 2  # never overwrites
     assert "exists already; choose a new file with --out" in capsys.readouterr().err
     out = tmp_path / "x.csv"
     bad = ["evaluate", str(run_dir), "--noise", "{params: {moment: 2}}", "--out", str(out)]
-    args = _cli().parse_args(bad)
-    assert args.handler(args) == 2
+    assert main(bad) == 2
     assert "unknown dynamics parameter(s) ['moment']" in capsys.readouterr().err
     assert not out.exists()
 

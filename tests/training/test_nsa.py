@@ -16,7 +16,8 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from rta_ablation.envs.docking import cwh_continuous, discretize
 from rta_ablation.experiment.grid import GridError, parse_grid, plan_grid
 from rta_ablation.training import RunSpec, TrainingConfigError, build_learner, resolve_config
-from rta_ablation.training.run import CONFIG_FILE, train
+from rta_ablation.training.run import train
+from rta_ablation.training.run_folder import CONFIG_FILE
 from rta_ablation.training.sb3_hooks import EstimatedTransitionReplayBuffer, TransitionRewriter
 from tests.training.helpers import CLIP, TIGHT_DOCKING, sac_overrides
 

@@ -12,7 +12,7 @@ import pytest
 
 from rta_ablation import rta
 from rta_ablation.cli import main
-from rta_ablation.rows import EPISODE_COLUMNS
+from rta_ablation.rows import EPISODE_COLUMNS, rows_to_csv
 from rta_ablation.training import (
     RunConfig,
     RunExistsError,
@@ -27,7 +27,6 @@ from rta_ablation.training import (
 )
 from rta_ablation.training.algorithms import load_model
 from rta_ablation.training.cli import register
-from rta_ablation.training.run import rows_to_csv
 from tests.training.helpers import CLIP, ClipFilter, ppo_overrides, sac_overrides
 
 PPO_RUN = {

@@ -299,7 +299,7 @@ def _cpu(fn: Callable[[], object]) -> float:
 
 
 def _config(env: str, algo: str, rta: str, overrides: Mapping[str, Any]) -> Any:
-    from rta_ablation.training.run import RunSpec, resolve_config
+    from rta_ablation.training.resolve import RunSpec, resolve_config
 
     config, _ = resolve_config(
         RunSpec(

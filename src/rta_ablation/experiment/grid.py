@@ -28,7 +28,8 @@ from rta_ablation.training.config import (
     to_dict,
 )
 from rta_ablation.training.configurations import CONFIGURATIONS
-from rta_ablation.training.run import RunSpec, check_parent, resolve_config
+from rta_ablation.training.parents import check_parent
+from rta_ablation.training.resolve import RunSpec, resolve_config
 from rta_ablation.user_code import REFERENCE_FORM, UserCodeError, import_modules
 
 ALGOS = ("ppo", "sac")

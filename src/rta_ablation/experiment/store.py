@@ -260,7 +260,7 @@ def collect_runs(results: Path) -> pd.DataFrame:
     Raises:
         ResultsError: `results` is not a folder or holds no finished run.
     """
-    from rta_ablation.training.run import load_run_config
+    from rta_ablation.training.run_folder import load_run_config
 
     if not results.is_dir():
         raise ResultsError(f"{results}: no such results folder")
@@ -336,7 +336,8 @@ def run_variant(run_dir: Path) -> str:
     every filter parameter, e.g. `literal`, `act3` or `literal+speed_limit_offset=20.0`: rows
     of runs whose tasks differ never share a label. Runs without a config give "".
     """
-    from rta_ablation.training.run import load_run_config, variant_env_params
+    from rta_ablation.training.resolve import variant_env_params
+    from rta_ablation.training.run_folder import load_run_config
 
     try:
         config = load_run_config(run_dir)
@@ -356,7 +357,7 @@ a collected table has the column (after `variant`) only when some run departs fr
 
 def run_settings(run_dir: Path) -> dict[str, Any]:
     """The `SETTING_COLUMNS` values of a run (the defaults for a run without a config)."""
-    from rta_ablation.training.run import load_run_config
+    from rta_ablation.training.run_folder import load_run_config
 
     try:
         config = load_run_config(run_dir)

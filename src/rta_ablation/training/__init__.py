@@ -1,7 +1,17 @@
-"""Training runs: configurations, presets, the transition-rewriting layer and evaluation."""
+"""Training runs: configurations, presets, the transition-rewriting layer and evaluation.
 
-from rta_ablation.training.algorithms import ALGORITHMS, build_model, load_model
+The light parts (configs, presets, configurations, resolution, env factories) import at
+once; the parts that need torch and stable-baselines3 (models, evaluation, training) load
+when first used, so that planning a grid or reading a results folder stays light.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from rta_ablation.training.config import (
+    ALGORITHMS,
     EvalConfig,
     NoiseConfig,
     PPOConfig,
@@ -19,13 +29,6 @@ from rta_ablation.training.configurations import (
     learning_components,
     resolve_punished,
 )
-from rta_ablation.training.evaluation import (
-    Evaluator,
-    PeriodicEvaluation,
-    RunLabels,
-    evaluate_under_noise,
-    evaluation_seeds,
-)
 from rta_ablation.training.factory import (
     NO_RTA,
     make_plain_env,
@@ -34,21 +37,66 @@ from rta_ablation.training.factory import (
     rta_choices,
 )
 from rta_ablation.training.presets import available_presets, load_preset, presets_dir
-from rta_ablation.training.run import (
-    Learner,
-    Provenance,
-    RunExistsError,
-    RunResult,
+from rta_ablation.training.provenance import Provenance
+from rta_ablation.training.resolve import (
+    ResolvedRun,
     RunSpec,
-    build_learner,
-    evaluate_run,
-    load_run_config,
+    resolve,
     resolve_config,
-    train,
-    train_config,
-    train_shared,
+    resolve_run,
 )
-from rta_ablation.training.sb3_hooks import TransitionRewriter
+from rta_ablation.training.run_folder import load_run_config
+
+if TYPE_CHECKING:
+    from rta_ablation.training.algorithms import build_model, load_model
+    from rta_ablation.training.evaluation import (
+        Evaluator,
+        PeriodicEvaluation,
+        RunLabels,
+        evaluate_under_noise,
+        evaluation_seeds,
+    )
+    from rta_ablation.training.run import (
+        Learner,
+        RunExistsError,
+        RunResult,
+        build_learner,
+        evaluate_run,
+        train,
+        train_config,
+        train_shared,
+    )
+    from rta_ablation.training.sb3_hooks import TransitionRewriter
+
+_HEAVY: dict[str, str] = {
+    "build_model": "algorithms",
+    "load_model": "algorithms",
+    "Evaluator": "evaluation",
+    "PeriodicEvaluation": "evaluation",
+    "RunLabels": "evaluation",
+    "evaluate_under_noise": "evaluation",
+    "evaluation_seeds": "evaluation",
+    "Learner": "run",
+    "RunExistsError": "run",
+    "RunResult": "run",
+    "build_learner": "run",
+    "evaluate_run": "run",
+    "train": "run",
+    "train_config": "run",
+    "train_shared": "run",
+    "TransitionRewriter": "sb3_hooks",
+}
+"""Names of the modules that import torch and stable-baselines3, by the module holding them."""
+
+
+def __getattr__(name: str) -> Any:
+    module = _HEAVY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "ALGORITHMS",
@@ -63,6 +111,7 @@ __all__ = [
     "PeriodicEvaluation",
     "Preset",
     "Provenance",
+    "ResolvedRun",
     "RunConfig",
     "RunExistsError",
     "RunLabels",
@@ -88,8 +137,10 @@ __all__ = [
     "make_rta_env",
     "make_train_env",
     "presets_dir",
+    "resolve",
     "resolve_config",
     "resolve_punished",
+    "resolve_run",
     "rta_choices",
     "train",
     "train_config",

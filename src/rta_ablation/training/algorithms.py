@@ -11,8 +11,8 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from rta_ablation.training.config import PPOConfig, RunConfig, SACConfig, TrainingConfigError
-from rta_ablation.training.configurations import get_configuration
+from rta_ablation.training.config import PPOConfig, RunConfig, SACConfig, check_algo
+from rta_ablation.training.configurations import Configuration, get_configuration
 from rta_ablation.training.lean_sac import LeanSAC, LeanStartStepsSAC
 from rta_ablation.training.sb3_hooks import (
     EstimatedTransitionReplayBuffer,
@@ -21,18 +21,7 @@ from rta_ablation.training.sb3_hooks import (
     install_lean_forward,
 )
 
-ALGORITHMS = ("ppo", "sac")
-"""Algorithm names a run accepts."""
-
 _ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
-
-
-def check_algo(name: str) -> None:
-    """Raise TrainingConfigError unless `name` is a known algorithm."""
-    if name not in ALGORITHMS:
-        raise TrainingConfigError(
-            f"unknown algorithm {name!r}; valid algorithms: {list(ALGORITHMS)}"
-        )
 
 
 def model_class(config: RunConfig) -> type[BaseAlgorithm]:
@@ -116,8 +105,17 @@ def _set_distribution_checks() -> None:
     th.distributions.Distribution.set_default_validate_args(VALIDATE_DISTRIBUTIONS)
 
 
-def build_model(config: RunConfig, env: VecEnv) -> BaseAlgorithm:
-    """A fresh model for the run, seeded with the run's seed, on the CPU."""
+def build_model(
+    config: RunConfig, env: VecEnv, configuration: Configuration | None = None
+) -> BaseAlgorithm:
+    """A fresh model for the run, seeded with the run's seed, on the CPU.
+
+    Args:
+        config: the run.
+        env: its training env, vectorised.
+        configuration: the run's configuration when the caller has it (a resolved run);
+            None looks it up by name.
+    """
     _set_distribution_checks()
     cls = model_class(config)
     if config.algo == "ppo":
@@ -126,7 +124,7 @@ def build_model(config: RunConfig, env: VecEnv) -> BaseAlgorithm:
     else:
         assert config.sac is not None
         kwargs = _sac_kwargs(config.sac)
-        if get_configuration(config.configuration).estimated_transitions:
+        if (configuration or get_configuration(config.configuration)).estimated_transitions:
             kwargs["replay_buffer_class"] = EstimatedTransitionReplayBuffer
     model = cls("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0, **kwargs)
     if config.algo == "ppo" and LEAN_FORWARD:

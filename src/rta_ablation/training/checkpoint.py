@@ -42,6 +42,8 @@ import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
+from rta_ablation.training.provenance import installed_versions
+
 logger = logging.getLogger(__name__)
 
 CHECKPOINT_FILE = "checkpoint.pkl"
@@ -76,19 +78,6 @@ class CheckpointHeader:
     wall_s: float
     payload_bytes: int
     payload_sha256: str
-
-
-def installed_versions(names: Sequence[str]) -> dict[str, str]:
-    """The installed version of each package of `names` ("not installed" when absent)."""
-    from importlib import metadata
-
-    out = {}
-    for name in names:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
 
 
 def versions() -> dict[str, str]:

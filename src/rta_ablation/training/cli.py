@@ -11,10 +11,10 @@ import yaml
 
 from rta_ablation.commands import add_import_option, command_help
 from rta_ablation.envs.registration import ENV_IDS
-from rta_ablation.rows import ACTION_MODES
+from rta_ablation.rows import ACTION_MODES, rows_to_csv
 from rta_ablation.rta.designs import PROFILES
-from rta_ablation.training.algorithms import ALGORITHMS
 from rta_ablation.training.config import (
+    ALGORITHMS,
     NoiseConfig,
     TrainingConfigError,
     check_noise_names,
@@ -24,16 +24,15 @@ from rta_ablation.training.config import (
 from rta_ablation.training.configurations import CONFIGURATIONS
 from rta_ablation.training.evaluation import summarize
 from rta_ablation.training.factory import rta_choices
+from rta_ablation.training.resolve import RunSpec
 from rta_ablation.training.run import (
     FINAL_EVAL_FILE,
     NOISE_EVAL_FILE,
     RunExistsError,
-    RunSpec,
     evaluate_run,
-    load_run_config,
-    rows_to_csv,
     train,
 )
+from rta_ablation.training.run_folder import load_run_config
 from rta_ablation.user_code import REFERENCE_FORM, import_modules
 
 

@@ -23,6 +23,18 @@ class TrainingConfigError(UserError, ValueError):
     """A run was asked for with an unknown name, key or an invalid value."""
 
 
+ALGORITHMS = ("ppo", "sac")
+"""Algorithm names a run accepts."""
+
+
+def check_algo(name: str) -> None:
+    """Raise TrainingConfigError unless `name` is a known algorithm."""
+    if name not in ALGORITHMS:
+        raise TrainingConfigError(
+            f"unknown algorithm {name!r}; valid algorithms: {list(ALGORITHMS)}"
+        )
+
+
 OMITTED_WHEN_EMPTY = "omitted_when_empty"
 """Field metadata key: `to_dict` leaves the field out while it is empty, so adding such a
 field changes neither the saved configs nor the hashed ids of the runs that do not use it."""

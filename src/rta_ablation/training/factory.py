@@ -31,7 +31,7 @@ from rta_ablation.training.config import (
     TrainingConfigError,
     check_noise_names,
 )
-from rta_ablation.training.configurations import get_configuration
+from rta_ablation.training.configurations import Configuration
 from rta_ablation.user_code import IMPORTS_HINT, REFERENCE_FORM
 
 NO_RTA = "none"
@@ -56,9 +56,9 @@ def rta_choices() -> tuple[str, ...]:
     return (NO_RTA, *available_filters())
 
 
-def check_rta(config: RunConfig) -> None:
-    """Raise TrainingConfigError for an unknown filter or a configuration missing its RTA
-    (UserCodeError for a reference that cannot be loaded)."""
+def check_rta(config: RunConfig, configuration: Configuration) -> None:
+    """Raise TrainingConfigError for an unknown filter or a configuration (the run's)
+    missing its RTA (UserCodeError for a reference that cannot be loaded)."""
     if config.rta != NO_RTA:
         try:
             check_filter(config.rta)
@@ -67,7 +67,6 @@ def check_rta(config: RunConfig) -> None:
                 f"unknown RTA {config.rta!r}; valid RTAs: {list(rta_choices())} or a filter "
                 f"factory {REFERENCE_FORM} ({IMPORTS_HINT})"
             ) from None
-    configuration = get_configuration(config.configuration)
     if configuration.rta_in_training and config.rta == NO_RTA:
         raise TrainingConfigError(
             f"configuration {config.configuration!r} trains with an RTA: choose --rta from "
@@ -170,10 +169,9 @@ def make_rta_env(
     return RTAWrapper(env, rta, predict=predict)
 
 
-def make_train_env(config: RunConfig) -> gym.Env[Any, Any]:
-    """The training env: under the RTA when the configuration trains with it, reporting
-    predicted transitions when the configuration stores estimated ones."""
-    configuration = get_configuration(config.configuration)
+def make_train_env(config: RunConfig, configuration: Configuration) -> gym.Env[Any, Any]:
+    """The training env: under the RTA when the configuration (the run's) trains with it,
+    reporting predicted transitions when it stores estimated ones."""
     if configuration.rta_in_training:
         env = make_rta_env(config, predict=configuration.estimated_transitions)
         assert env is not None  # check_rta refuses such a configuration without an RTA

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import pickle
@@ -287,3 +288,35 @@ def test_an_asif_pickles_with_its_solver_state() -> None:
     mine = iterations(original)
     assert iterations(copy) == mine
     assert iterations(fresh) != mine
+
+
+def test_a_checkpoint_naming_the_old_rta_modules_still_loads() -> None:
+    # Checkpoints written before BoxQP, CapScreen, TrajectoryRowKernel and the closed loops
+    # moved out of rta.asif and rta.simplex name those modules; they resume unchanged.
+    import cloudpickle
+
+    from rta_ablation import rta
+    from rta_ablation.envs import make_env
+
+    docking, pendulum = make_env("docking2d"), make_env("pendulum")
+    filters = [rta.make(name, pendulum) for name in ("implicit_simplex", "implicit_asif")]
+    filters.append(rta.make("implicit_asif", docking))
+    scales = [np.array([1.0, 5.0]), np.array([1.0, 5.0]), np.array([100.0, 100.0, 1.0, 1.0])]
+    # Protocol 2 names a class as "module\nname\n", so the old names can be written in.
+    data = cloudpickle.dumps(filters, protocol=2)
+    for (old, name), new in checkpoint._MOVED.items():
+        moved = f"{new}\n{name}\n".encode()
+        assert moved in data
+        data = data.replace(moved, f"{old}\n{name}\n".encode())
+    with pytest.raises(AttributeError):
+        pickle.loads(data)
+    loaded = checkpoint._Unpickler(io.BytesIO(data), None).load()
+    rng = np.random.default_rng(3)
+    for original, copy, scale in zip(filters, loaded, scales, strict=True):
+        assert type(copy) is type(original)
+        for _ in range(50):
+            s = scale * rng.uniform(-1, 1, scale.shape[0])
+            u = rng.uniform(-2, 2, original.model.action_dim)
+            np.testing.assert_array_equal(
+                copy.filter(s, u).u_actual, original.filter(s, u).u_actual
+            )

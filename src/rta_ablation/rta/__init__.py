@@ -3,13 +3,9 @@
 from rta_ablation.rta.angle_cbf import AngleBarrier, Certificate
 from rta_ablation.rta.asif import (
     INTERVENTION_TOLERANCE,
-    BoxQP,
-    CapScreen,
     DiscreteImplicitASIF,
     ExplicitASIF,
     ImplicitASIF,
-    box_halfspace_projection,
-    interval_projection,
 )
 from rta_ablation.rta.backup import AngleFeedback, StopLQR
 from rta_ablation.rta.barriers import (
@@ -28,6 +24,8 @@ from rta_ablation.rta.base import (
     memoryless,
     predicts,
 )
+from rta_ablation.rta.cap_screen import CapScreen
+from rta_ablation.rta.closed_loop import BoxSet, LinearClosedLoop, NonlinearClosedLoop
 from rta_ablation.rta.designs import (
     FILTER_NAMES,
     PROFILES,
@@ -37,14 +35,9 @@ from rta_ablation.rta.designs import (
     pendulum_design,
     register_design,
 )
+from rta_ablation.rta.qp import BoxQP, box_halfspace_projection, interval_projection
 from rta_ablation.rta.registry import available_filters, check_filter, make, register
-from rta_ablation.rta.simplex import (
-    BoxSet,
-    ExplicitSimplex,
-    ImplicitSimplex,
-    LinearClosedLoop,
-    NonlinearClosedLoop,
-)
+from rta_ablation.rta.simplex import ExplicitSimplex, ImplicitSimplex
 from rta_ablation.rta.wrapper import PredictedStep, RTAWrapper
 
 __all__ = [

@@ -28,14 +28,8 @@ from rta_ablation.rta.barriers import (
     SmoothSpeedLimit,
 )
 from rta_ablation.rta.base import ON_INFEASIBLE, RTAConfigError, RTAFilter
-from rta_ablation.rta.simplex import (
-    BoxSet,
-    BrakingCertificate,
-    ExplicitSimplex,
-    ImplicitSimplex,
-    LinearClosedLoop,
-    NonlinearClosedLoop,
-)
+from rta_ablation.rta.closed_loop import BoxSet, LinearClosedLoop, NonlinearClosedLoop
+from rta_ablation.rta.simplex import BrakingCertificate, ExplicitSimplex, ImplicitSimplex
 
 PROFILES = ("paper", "act3")
 FILTER_NAMES = ("explicit_simplex", "implicit_simplex", "explicit_asif", "implicit_asif")

@@ -143,6 +143,20 @@ class _Pickler(cloudpickle.Pickler):
         return "sb3-logger" if obj is self.sb3_logger and obj is not None else None
 
 
+_MOVED = {
+    ("rta_ablation.rta.asif", "BoxQP"): "rta_ablation.rta.qp",
+    ("rta_ablation.rta.asif", "CapScreen"): "rta_ablation.rta.cap_screen",
+    ("rta_ablation.rta.asif", "TrajectoryRowKernel"): "rta_ablation.rta.row_kernel",
+    ("rta_ablation.rta.simplex", "BoxSet"): "rta_ablation.rta.closed_loop",
+    ("rta_ablation.rta.simplex", "LinearClosedLoop"): "rta_ablation.rta.closed_loop",
+    ("rta_ablation.rta.simplex", "NonlinearClosedLoop"): "rta_ablation.rta.closed_loop",
+}
+"""Classes of a filter's state that moved module after checkpoints of this format were first
+written: (old module, name) → new module. A pickle names a class by its module, and the
+move left the package version the header is checked against unchanged, so without this such
+a checkpoint would fail to load and its run start again from step 0."""
+
+
 class _Unpickler(pickle.Unpickler):
     def __init__(self, file: io.BytesIO, sb3_logger: Any) -> None:
         super().__init__(file)
@@ -152,6 +166,9 @@ class _Unpickler(pickle.Unpickler):
         if pid == "sb3-logger":
             return self.sb3_logger
         raise pickle.UnpicklingError(f"unknown reference {pid!r}")
+
+    def find_class(self, module: str, name: str) -> Any:
+        return super().find_class(_MOVED.get((module, name), module), name)
 
 
 def dump_state(state: TrainingState) -> bytes:

@@ -79,22 +79,6 @@ class BrakingCertificate:
         return True
 
 
-def _one_step(
-    model: Dynamics,
-    linear: tuple[FloatArray, FloatArray] | None,
-    predict_raw: bool,
-    s: FloatArray,
-    raw: FloatArray,
-    u: FloatArray,
-) -> FloatArray:
-    """The simplex filters' prediction of the next state under the desired action: `raw`
-    (as given) with `predict_raw`, else `u` (clipped), for a model whose step is `linear`."""
-    if linear is not None:
-        a, b = linear
-        return np.asarray(a @ s + b @ (raw if predict_raw else u))
-    return model.step(s, u)
-
-
 def _linear_step(model: Dynamics) -> tuple[FloatArray, FloatArray] | None:
     """(A, B) when `model.step(s, u)` is A s + B u for an action already within the bounds
     (then the filters skip its second clip)."""
@@ -103,19 +87,10 @@ def _linear_step(model: Dynamics) -> tuple[FloatArray, FloatArray] | None:
     return None
 
 
-def _check_predict_raw(predict_raw: bool, linear: tuple[FloatArray, FloatArray] | None) -> None:
-    if predict_raw and linear is None:
-        raise ValueError("predict_raw needs a linear model s' = A s + B u")
+class _SimplexBase:
+    """What the two simplex filters share: the backup, and the one-step prediction under the
+    desired action that their safety checks start from."""
 
-
-class ExplicitSimplex:
-    """Use the backup when the next state under the desired action leaves the safe set h ≥ 0.
-
-    With `predict_raw` the next state is predicted with the raw desired action (A s + B u_d,
-    u_d possibly outside the bounds; ACT3's monitor), otherwise with the clipped one.
-    """
-
-    name = "explicit_simplex"
     memoryless = True
 
     def __init__(
@@ -127,7 +102,8 @@ class ExplicitSimplex:
     ) -> None:
         self.model, self._backup, self.barriers = model, backup, barriers
         self._linear = _linear_step(model)
-        _check_predict_raw(predict_raw, self._linear)
+        if predict_raw and self._linear is None:
+            raise ValueError("predict_raw needs a linear model s' = A s + B u")
         self.predict_raw = predict_raw
 
     def reset(self) -> None:
@@ -138,15 +114,38 @@ class ExplicitSimplex:
 
     def predict(self, state: FloatArray, u_desired: FloatArray) -> FloatArray:
         """The next state the safety check simulates for `u_desired` (see `OneStepPredictor`)."""
+        return self._one_step(*self._inputs(state, u_desired))
+
+    def _inputs(
+        self, state: FloatArray, u_desired: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The checked state, the desired action as given and the desired action clipped."""
         s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
         u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
-        return _one_step(self.model, self._linear, self.predict_raw, s, raw, u)
+        return s, raw, u
+
+    def _one_step(self, s: FloatArray, raw: FloatArray, u: FloatArray) -> FloatArray:
+        """The prediction of the next state under the desired action: `raw` (as given) with
+        `predict_raw`, else `u` (clipped)."""
+        if self._linear is not None:
+            a, b = self._linear
+            return np.asarray(a @ s + b @ (raw if self.predict_raw else u))
+        return self.model.step(s, u)
+
+
+class ExplicitSimplex(_SimplexBase):
+    """Use the backup when the next state under the desired action leaves the safe set h ≥ 0.
+
+    With `predict_raw` the next state is predicted with the raw desired action (A s + B u_d,
+    u_d possibly outside the bounds; ACT3's monitor), otherwise with the clipped one.
+    """
+
+    name = "explicit_simplex"
 
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
-        s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
-        u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
+        s, raw, u = self._inputs(state, u_desired)
         flat = self.barriers.violated_flat
-        nxt = _one_step(self.model, self._linear, self.predict_raw, s, raw, u)
+        nxt = self._one_step(s, raw, u)
         if self._linear is not None and flat is not None:
             violated = flat(nxt.tolist(), s.shape[0])
         else:
@@ -161,7 +160,7 @@ class ExplicitSimplex:
         return _SimplexRows.build(self, None)
 
 
-class ImplicitSimplex:
+class ImplicitSimplex(_SimplexBase):
     """Use the backup unless the backup can recover from the state the desired action reaches.
 
     The desired action is simulated one step with the filter's model, then the backup for
@@ -174,7 +173,6 @@ class ImplicitSimplex:
     """
 
     name = "implicit_simplex"
-    memoryless = True
 
     def __init__(
         self,
@@ -192,25 +190,10 @@ class ImplicitSimplex:
             raise ValueError(f"implicit simplex horizon must be >= 0, got {horizon}")
         if closed_loop is not None and closed_loop.steps != horizon:
             raise ValueError("closed_loop must predict exactly `horizon` steps")
-        self.model, self._backup, self.barriers = model, backup, barriers
+        super().__init__(model, backup, barriers, predict_raw)
         self.horizon, self.recovered, self.closed_loop = horizon, recovered, closed_loop
         self.fast_check = fast_check
         self.certificate = certificate
-        self._linear = _linear_step(model)
-        _check_predict_raw(predict_raw, self._linear)
-        self.predict_raw = predict_raw
-
-    def reset(self) -> None:
-        """No memory between steps."""
-
-    def backup(self, state: FloatArray) -> FloatArray:
-        return self._backup(np.asarray(state, dtype=np.float64))
-
-    def predict(self, state: FloatArray, u_desired: FloatArray) -> FloatArray:
-        """The next state the safety check simulates for `u_desired` (see `OneStepPredictor`)."""
-        s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
-        u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
-        return _one_step(self.model, self._linear, self.predict_raw, s, raw, u)
 
     def _unsafe(self, start: FloatArray) -> tuple[str, ...]:
         if self.certificate is not None and self.certificate.safe(start):
@@ -238,9 +221,8 @@ class ImplicitSimplex:
         return ()
 
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
-        s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
-        u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
-        violated = self._unsafe(_one_step(self.model, self._linear, self.predict_raw, s, raw, u))
+        s, raw, u = self._inputs(state, u_desired)
+        violated = self._unsafe(self._one_step(s, raw, u))
         if violated:
             return RTAResult(self._backup(s), True, backup_used=True, active_constraints=violated)
         return RTAResult(u, False)

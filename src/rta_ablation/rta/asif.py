@@ -180,10 +180,13 @@ class _ASIFBase:
         u_clipped: FloatArray,
         active: tuple[str, ...],
         status: str,
-        u_desired: FloatArray | None = None,
+        u_desired: FloatArray,
     ) -> RTAResult:
-        """The counted `on_infeasible` answer when the QP has no solution (`u_desired` is
-        for filters that try again first)."""
+        """The answer when the QP has no solution: `_recover`'s where it has one, else the
+        counted `on_infeasible` answer."""
+        recovered = self._recover(state, u_desired, active)
+        if recovered is not None:
+            return recovered
         self.infeasible_count += 1
         if self.on_infeasible == "backup":
             return RTAResult(
@@ -197,6 +200,13 @@ class _ASIFBase:
         return RTAResult(
             u_clipped, False, infeasible=True, active_constraints=active, solver_status=status
         )
+
+    def _recover(
+        self, state: FloatArray, u_desired: FloatArray, active: tuple[str, ...]
+    ) -> RTAResult | None:
+        """An answer found another way before the QP counts as infeasible (None: no other
+        way; the discrete implicit ASIF tries again from the backup action)."""
+        return None
 
     @staticmethod
     def _outcome(
@@ -668,25 +678,21 @@ class DiscreteImplicitASIF(_ASIFBase):
     ) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
         return self.discrete_rows(state, u)
 
-    def _fallback(
-        self,
-        state: FloatArray,
-        u_clipped: FloatArray,
-        active: tuple[str, ...],
-        status: str,
-        u_desired: FloatArray | None = None,
-    ) -> RTAResult:
-        u_d = u_clipped if u_desired is None else u_desired
+    def _recover(
+        self, state: FloatArray, u_desired: FloatArray, active: tuple[str, ...]
+    ) -> RTAResult | None:
+        """The QP linearised at the backup action (refined from its solution), or the backup
+        action itself, when it meets the exact condition (see the class docstring)."""
         anchor = self._backup(state)
         values, target = self.discrete_condition(state, anchor)
         if not np.all(values >= target - 1e-12):
-            return super()._fallback(state, u_clipped, active, status, u_desired)
+            return None
         g, b, _ = self.discrete_rows(state, anchor)
-        solved, status = self._solve_rows(u_d, g, b)
+        solved, status = self._solve_rows(u_desired, g, b)
         if solved is not None:
-            refined, status = self._refine_discrete(state, u_d, solved, status)
+            refined, status = self._refine_discrete(state, u_desired, solved, status)
             if refined is not None:
-                return self._outcome(refined, u_d, active, status)
+                return self._outcome(refined, u_desired, active, status)
         return RTAResult(
             anchor,
             True,

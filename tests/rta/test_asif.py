@@ -2,17 +2,13 @@
 
 from __future__ import annotations
 
-import cvxpy as cp
 import numpy as np
-import osqp
 import pytest
 
 from rta_ablation import rta
 from rta_ablation.envs import make_env
 
-from .conftest import MASS, N, docking_state
-
-ASIFS = ("explicit_asif", "implicit_asif")
+from .conftest import ASIFS, MASS, N, dense_solution, docking_state, near_boundary_states
 
 
 def alpha_speed(h: float) -> float:
@@ -45,23 +41,6 @@ def test_qp_is_skipped_when_the_desired_action_satisfies_every_row(name: str) ->
     result = f.filter(np.array([100.0, 0.0, -0.1, 0.0]), np.array([0.2, 0.0]))
     assert result.solver_status == "skipped" and not result.intervened
     np.testing.assert_array_equal(result.u_actual, [0.2, 0.0])
-
-
-def dense_solution(u_d: np.ndarray, g: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-    u = cp.Variable(u_d.shape[0])
-    problem = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(u - u_d)), [u >= -1, u <= 1, g @ u >= b])
-    problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
-    return None if problem.status != "optimal" else np.asarray(u.value)
-
-
-def near_boundary_states(dim: int, rng: np.random.Generator, count: int):
-    for _ in range(count):
-        d = rng.uniform(25.0, 190.0)
-        direction = rng.normal(size=dim)
-        r = d * direction / np.linalg.norm(direction)
-        heading = rng.normal(size=dim)
-        speed = (0.2 + 2 * N * d) * rng.uniform(0.85, 1.02)
-        yield np.concatenate([r, speed * heading / np.linalg.norm(heading)])
 
 
 @pytest.mark.parametrize("shortcut", [True, False])
@@ -101,22 +80,6 @@ def test_qp_solutions_agree_with_a_dense_solver(
     else:
         assert set(statuses) == {"solved"}  # OSQP itself is exercised
     assert ("projected" in statuses) is shortcut
-
-
-def test_qp_is_set_up_once_and_then_only_updated(monkeypatch: pytest.MonkeyPatch) -> None:
-    setups = []
-    original = osqp.OSQP.setup
-
-    def counting_setup(self, *args, **kwargs):
-        setups.append(1)
-        return original(self, *args, **kwargs)
-
-    monkeypatch.setattr(osqp.OSQP, "setup", counting_setup)
-    f = rta.make("implicit_asif", "docking2d")
-    rng = np.random.default_rng(0)
-    for s in near_boundary_states(2, rng, 50):
-        f.filter(s, rng.uniform(-1, 1, 2))
-    assert len(setups) == 1
 
 
 def hopeless_state() -> np.ndarray:
@@ -182,145 +145,6 @@ def test_unknown_barrier_mode_and_parameter_are_named() -> None:
         rta.make("explicit_asif", "docking2d", barrier="exact")
     with pytest.raises(rta.RTAConfigError, match=r"unknown parameter\(s\) \['horizn'\]"):
         rta.make("implicit_asif", "docking2d", horizn=3)
-
-
-@pytest.mark.parametrize("name", ASIFS)
-def test_direct_solver_calls_equal_the_wrapper_api(name: str) -> None:
-    fast, slow = rta.make(name, "docking3d"), rta.make(name, "docking3d")
-    assert fast.qp.direct  # the installed osqp offers the compiled solver's calls
-    slow.qp.direct = False
-    fast.projection_shortcut = slow.projection_shortcut = False
-    rng = np.random.default_rng(11)
-    for s in near_boundary_states(3, rng, 40):
-        u_d = rng.uniform(-1.5, 1.5, 3)
-        a, b = fast.filter(s, u_d), slow.filter(s, u_d)
-        np.testing.assert_array_equal(a.u_actual, b.u_actual)
-        assert a.solver_status == b.solver_status
-
-
-@pytest.mark.parametrize("profile", rta.PROFILES)
-@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
-def test_trajectory_row_kernel_equals_the_general_rows(env_name: str, profile: str) -> None:
-    fast = rta.make("implicit_asif", env_name, profile=profile)
-    plain = rta.make("implicit_asif", env_name, profile=profile)
-    assert fast.kernel is not None
-    plain.kernel = None
-    rng = np.random.default_rng(12)
-    dim = 2 if env_name == "docking2d" else 3
-    saturated = 0
-    for _ in range(200):
-        s = np.concatenate(
-            [rng.uniform(-190, 190, dim), rng.uniform(-1, 1, dim) * rng.choice([0.0, 0.5, 5.0])]
-        )
-        u = rng.uniform(-1, 1, dim)
-        saturated += fast.kernel.rows(s) is None
-        g1, b1, n1 = fast.rows(s, u)
-        g2, b2, n2 = plain.rows(s, u)
-        assert n1 == n2
-        np.testing.assert_allclose(g1, g2, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(b1, b2, rtol=1e-9, atol=1e-9)
-    assert 0 < saturated < 200  # both paths are exercised
-
-
-def test_box_halfspace_projection_is_the_qp_solution() -> None:
-    rng = np.random.default_rng(21)
-    kinds = {"interior": 0, "box active": 0, "infeasible": 0}
-    for _ in range(300):
-        m = int(rng.integers(1, 4))
-        u_d = rng.uniform(-2.0, 2.0, m)
-        g = rng.normal(size=m) * rng.choice([0.0, 1.0], size=m, p=[0.2, 0.8])
-        b = float(rng.uniform(-1.5, 1.5) * max(np.abs(g).sum(), 1e-3))
-        low, high = -np.ones(m), np.ones(m)
-        got = rta.box_halfspace_projection(u_d.tolist(), g.tolist(), b, low.tolist(), high.tolist())
-        reference = dense_solution(u_d, g[None, :], np.array([b]))
-        if reference is None:
-            assert got is None
-            kinds["infeasible"] += 1
-            continue
-        assert got is not None
-        np.testing.assert_allclose(got, reference, atol=1e-7)
-        assert float(g @ np.array(got)) >= b - 1e-9
-        lifted = np.abs(np.array(got)) >= 1.0 - 1e-12
-        kinds[
-            "box active" if lifted.any() and float(g @ np.clip(u_d, -1, 1)) < b else "interior"
-        ] += 1
-    assert min(kinds.values()) >= 10, kinds  # every case is exercised
-
-
-@pytest.mark.parametrize("name", ASIFS)
-@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
-def test_cap_screen_only_drops_rows_no_action_in_the_box_can_violate(
-    env_name: str, name: str
-) -> None:
-    f = rta.make(name, env_name)
-    screen = f.cap_screen
-    assert screen is not None and 5.0 < screen.velocity_bound < 10.0
-    dim = 2 if env_name == "docking2d" else 3
-    rng = np.random.default_rng(3)
-    n_caps = dim
-    cleared = refused = 0
-    for _ in range(400):
-        # Near the certified corner (largest velocities, positions up to 10 km) and, for
-        # the implicit design whose backup saturates above ~2.4 m/s, slower states.
-        nu = screen.velocity_bound * rng.choice([rng.uniform(0.8, 1.05), rng.uniform(0.0, 0.25)])
-        v = nu * rng.choice([-1.0, 1.0], dim) * rng.uniform(0.9, 1.0, dim)
-        s = np.concatenate([rng.uniform(-1, 1, dim) * rng.choice([200.0, 1e4]), v])
-        if not screen.clear(s.tolist()):
-            refused += 1
-            continue
-        if name == "implicit_asif" and not f.closed_loop.unsaturated(s):
-            continue
-        cleared += 1
-        g, b, names = f.rows(s, np.zeros(dim))
-        caps = [i for i, n in enumerate(names) if n.startswith("velocity_cap")]
-        assert len(caps) == n_caps * (1 if name == "explicit_asif" else f.closed_loop.steps + 1)
-        # The worst action of the box for a row g·u ≥ b is −sign(g): even it satisfies it.
-        worst = -np.abs(g[caps]).sum(axis=1) - b[caps]
-        assert worst.min() >= 0.0
-    assert cleared >= 50 and refused >= 10
-
-
-@pytest.mark.parametrize("name", ASIFS)
-@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
-def test_screened_filter_equals_the_unscreened_one(env_name: str, name: str) -> None:
-    fast, plain = rta.make(name, env_name), rta.make(name, env_name)
-    plain.cap_screen = None
-    dim = 2 if env_name == "docking2d" else 3
-    rng = np.random.default_rng(8)
-    for s in near_boundary_states(dim, rng, 150):
-        u_d = rng.uniform(-1.5, 1.5, dim)
-        a, b = fast.filter(s, u_d), plain.filter(s, u_d)
-        np.testing.assert_allclose(a.u_actual, b.u_actual, atol=1e-7)
-        assert (a.intervened, a.active_constraints, a.infeasible) == (
-            b.intervened,
-            b.active_constraints,
-            b.infeasible,
-        )
-
-
-@pytest.mark.parametrize("profile", rta.PROFILES)
-@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
-def test_kernel_speed_slacks_equal_the_rows_they_skip(env_name: str, profile: str) -> None:
-    f = rta.make("implicit_asif", env_name, profile=profile)
-    kernel = f.kernel
-    assert kernel is not None
-    dim = 2 if env_name == "docking2d" else 3
-    rng = np.random.default_rng(14)
-    checked = 0
-    for _ in range(100):
-        s = np.concatenate([rng.uniform(-190, 190, dim), rng.uniform(-1, 1, dim)])
-        if not f.closed_loop.unsaturated(s):
-            continue
-        u = rng.uniform(-1, 1, dim)
-        g, b = kernel.rows(s)
-        speed = slice(0, f.closed_loop.steps + 1)
-        slacks, parts = kernel.speed_slacks(s, u)
-        np.testing.assert_allclose(slacks, g[speed] @ u - b[speed], rtol=1e-10, atol=1e-12)
-        g_speed, b_speed = kernel.speed_rows(parts)
-        np.testing.assert_allclose(g_speed, g[speed], rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(b_speed, b[speed], rtol=1e-12, atol=1e-15)
-        checked += 1
-    assert checked >= 50
 
 
 def test_rows_no_relaxation_solves_go_to_osqp() -> None:

@@ -170,21 +170,6 @@ def test_float_rollout_agrees_with_the_generic_sensitivities(env) -> None:
             np.testing.assert_allclose(ref[1][:, :, j], numeric, atol=1e-5)
 
 
-def test_interval_projection_is_the_closest_feasible_scalar() -> None:
-    rng = np.random.default_rng(5)
-    grid = np.linspace(-15.0, 15.0, 30001)
-    for _ in range(200):
-        g, b = rng.normal(size=3).tolist(), rng.normal(size=3).tolist()
-        ud = float(rng.uniform(-20.0, 20.0))
-        u = rta.interval_projection(ud, g, b, -15.0, 15.0)
-        ok = np.all(np.outer(grid, g) >= np.array(b) - 1e-12, axis=1)
-        if u is None:
-            assert not ok.any()
-        else:
-            assert ok.any() and all(gj * u >= bj - 1e-12 for gj, bj in zip(g, b, strict=True))
-            assert abs(u - ud) <= np.abs(grid[ok] - ud).min() + 1e-9
-
-
 @pytest.mark.parametrize(
     ("name", "params", "match"),
     [

@@ -71,18 +71,6 @@ def test_implicit_simplex_looks_along_the_backup_window() -> None:
             assert result.active_constraints == ("x_limit",)
 
 
-def test_closed_loop_powers_equal_stepping_the_saturated_backup() -> None:
-    f = rta.make("implicit_simplex", "docking3d")
-    rng = np.random.default_rng(0)
-    for _ in range(200):
-        s = np.concatenate([rng.uniform(-150, 150, 3), rng.uniform(-4, 4, 3)])
-        traj = f.closed_loop.trajectory(s)
-        x = s
-        for k in range(1, 6):
-            x = f.model.step(x, f.backup(x))
-            np.testing.assert_allclose(traj[k], x, rtol=0, atol=1e-9)
-
-
 def test_desired_actions_outside_the_bounds_are_clipped() -> None:
     f = rta.make("explicit_simplex", "docking2d")
     result = f.filter(np.array([100.0, 0.0, 0.0, 0.0]), np.array([0.0, 3.0]))

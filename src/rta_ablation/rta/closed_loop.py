@@ -1,5 +1,4 @@
-"""Backup closed loops: the controller's trajectories (and sensitivities) both filter families
-predict."""
+"""Backup closed loops: the trajectories (and sensitivities) both filter families predict."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""The ASIF filters' QPs: min ½‖u − u_d‖² under box bounds and rows G u ≥ b, in closed form or
-by OSQP."""
+"""The ASIF filters' QPs: min ½‖u − u_d‖² in a box under rows G u ≥ b, exact or by OSQP."""
 
 from __future__ import annotations
 

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
@@ -16,159 +14,7 @@ from rta_ablation.rta.backup import StopLQR
 from rta_ablation.rta.barriers import BarrierSet
 from rta_ablation.rta.base import RTAResult, check_inputs
 from rta_ablation.rta.batch import FilteredRows
-
-Controller = Callable[[FloatArray], FloatArray]
-
-
-class LinearisableDynamics(Dynamics, Protocol):
-    """A plant model that also gives its Jacobians (the discrete-time implicit ASIF's)."""
-
-    def jacobians(self, state: FloatArray, action: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """∂step/∂s (n × n) and ∂step/∂u (n × m) at (`state`, `action`)."""
-        ...
-
-
-class LinearisableController(Protocol):
-    """A backup controller that also gives ∂u_b/∂s (m × n)."""
-
-    def __call__(self, state: FloatArray) -> FloatArray: ...
-
-    def jacobian(self, state: FloatArray) -> FloatArray:
-        """∂u_b/∂s at `state` (m × n)."""
-        ...
-
-
-@dataclass(frozen=True)
-class BoxSet:
-    """States with |s_i| ≤ bound_i for every i: a set the backup is known to recover from.
-
-    Attributes:
-        bounds: per-component bound (state units).
-    """
-
-    bounds: tuple[float, ...]
-
-    def __call__(self, state: FloatArray) -> bool:
-        return bool(np.all(np.abs(state) <= np.asarray(self.bounds)))
-
-
-class LinearClosedLoop:
-    """Backup trajectories of s' = A s + B sat(−K s) computed in one product when unsaturated.
-
-    The powers M^k of M = A − B K are precomputed; a trajectory along which −K s stays inside
-    the bounds is exactly `powers @ s`. Otherwise it is stepped one state at a time.
-    """
-
-    def __init__(
-        self,
-        model: Dynamics,
-        a: FloatArray,
-        b: FloatArray,
-        backup: Controller,
-        k_full: FloatArray,
-        steps: int,
-    ) -> None:
-        self.model, self.backup, self.steps = model, backup, steps
-        self.k_full = k_full
-        m = a - b @ k_full
-        powers = [np.eye(a.shape[0])]
-        for _ in range(steps):
-            powers.append(m @ powers[-1])
-        self.powers = np.stack(powers)  # (steps + 1, n, n): M^0 .. M^steps
-        self.stacked = self.powers.reshape(-1, a.shape[0])
-        self.low, self.high = model.action_low, model.action_high
-        # Backup actions along the unsaturated trajectory, −K M^k s for k < steps, in one
-        # product; saturation is then one comparison with the bounds' centre and half-width.
-        self._u_stacked = np.concatenate([-k_full @ p for p in powers[:-1]]) if steps else None
-        self._centre = np.tile((self.high + self.low) / 2.0, steps)
-        self._half = np.tile((self.high - self.low) / 2.0, steps)
-
-    def unsaturated(self, start: FloatArray) -> bool:
-        """The backup stays inside its bounds along the whole window from `start`, so the
-        trajectory is exactly `powers @ start`."""
-        return self._u_stacked is None or bool(
-            (np.abs(self._u_stacked @ start - self._centre) <= self._half).all()
-        )
-
-    def unsaturated_check(
-        self, barriers: BarrierSet
-    ) -> Callable[[FloatArray], tuple[str, ...] | None] | None:
-        """A `fast_check` for an implicit simplex: the barriers violated along the
-        trajectory, on plain floats while the backup is unsaturated (None otherwise); None
-        when the barriers have no float evaluation."""
-        violated_flat = barriers.violated_flat
-        if violated_flat is None:
-            return None
-        n = self.powers.shape[1]
-
-        def check(start: FloatArray) -> tuple[str, ...] | None:
-            if not self.unsaturated(start):
-                return None
-            return violated_flat((self.stacked @ start).tolist(), n)
-
-        return check
-
-    def trajectory(self, start: FloatArray) -> FloatArray:
-        """States φ_0 = start, …, φ_steps under the saturated backup: array (steps + 1, n)."""
-        if self.unsaturated(start):
-            return (self.stacked @ start).reshape(self.steps + 1, start.shape[0])
-        traj = np.empty((self.steps + 1, start.shape[0]))
-        traj[0] = start
-        for k in range(self.steps):
-            traj[k + 1] = self.model.step(traj[k], self.backup(traj[k]))
-        return traj
-
-
-class NonlinearClosedLoop:
-    """Backup trajectories φ_{k+1} = step(φ_k, u_b(φ_k)) of a nonlinear plant, with their
-    sensitivities S_k = ∂φ_k/∂φ_0.
-
-    S_0 = I and S_{k+1} = (A_k + B_k K_k) S_k with A_k, B_k the plant's Jacobians and K_k
-    the backup's at φ_k (the chain rule through one closed-loop step). `rollout(start)` may
-    replace the generic loop of `sensitivities` with an equivalent specialised one (tests
-    check the two agree to rounding).
-    """
-
-    def __init__(
-        self,
-        model: LinearisableDynamics,
-        backup: LinearisableController,
-        steps: int,
-        rollout: Callable[[FloatArray], tuple[FloatArray, FloatArray]] | None = None,
-    ) -> None:
-        if steps < 0:
-            raise ValueError(f"closed-loop steps must be >= 0, got {steps}")
-        self.model, self.backup, self.steps = model, backup, steps
-        self.rollout = rollout
-
-    def trajectory(self, start: FloatArray) -> FloatArray:
-        """States φ_0 = start, …, φ_steps: array (steps + 1, n)."""
-        if self.rollout is not None:
-            return self.rollout(start)[0]
-        traj = np.empty((self.steps + 1, start.shape[0]))
-        traj[0] = start
-        for k in range(self.steps):
-            traj[k + 1] = self.model.step(traj[k], self.backup(traj[k]))
-        return traj
-
-    def sensitivities(self, start: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """The trajectory (steps + 1, n) and S_k (steps + 1, n, n)."""
-        if self.rollout is not None:
-            return self.rollout(start)
-        return self.reference_sensitivities(start)
-
-    def reference_sensitivities(self, start: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """`sensitivities` by the plain definition (a `rollout` must agree with it)."""
-        n = start.shape[0]
-        traj = np.empty((self.steps + 1, n))
-        sens = np.empty((self.steps + 1, n, n))
-        traj[0], sens[0] = start, np.eye(n)
-        for k in range(self.steps):
-            u = self.backup(traj[k])
-            a, b = self.model.jacobians(traj[k], u)
-            traj[k + 1] = self.model.step(traj[k], u)
-            sens[k + 1] = (a + b @ self.backup.jacobian(traj[k])) @ sens[k]
-        return traj, sens
+from rta_ablation.rta.closed_loop import Controller, LinearClosedLoop
 
 
 class BrakingCertificate:
@@ -233,22 +79,6 @@ class BrakingCertificate:
         return True
 
 
-def _one_step(
-    model: Dynamics,
-    linear: tuple[FloatArray, FloatArray] | None,
-    predict_raw: bool,
-    s: FloatArray,
-    raw: FloatArray,
-    u: FloatArray,
-) -> FloatArray:
-    """The simplex filters' prediction of the next state under the desired action: `raw`
-    (as given) with `predict_raw`, else `u` (clipped), for a model whose step is `linear`."""
-    if linear is not None:
-        a, b = linear
-        return np.asarray(a @ s + b @ (raw if predict_raw else u))
-    return model.step(s, u)
-
-
 def _linear_step(model: Dynamics) -> tuple[FloatArray, FloatArray] | None:
     """(A, B) when `model.step(s, u)` is A s + B u for an action already within the bounds
     (then the filters skip its second clip)."""
@@ -257,19 +87,10 @@ def _linear_step(model: Dynamics) -> tuple[FloatArray, FloatArray] | None:
     return None
 
 
-def _check_predict_raw(predict_raw: bool, linear: tuple[FloatArray, FloatArray] | None) -> None:
-    if predict_raw and linear is None:
-        raise ValueError("predict_raw needs a linear model s' = A s + B u")
+class _SimplexBase:
+    """What the two simplex filters share: the backup, and the one-step prediction under the
+    desired action that their safety checks start from."""
 
-
-class ExplicitSimplex:
-    """Use the backup when the next state under the desired action leaves the safe set h ≥ 0.
-
-    With `predict_raw` the next state is predicted with the raw desired action (A s + B u_d,
-    u_d possibly outside the bounds; ACT3's monitor), otherwise with the clipped one.
-    """
-
-    name = "explicit_simplex"
     memoryless = True
 
     def __init__(
@@ -281,7 +102,8 @@ class ExplicitSimplex:
     ) -> None:
         self.model, self._backup, self.barriers = model, backup, barriers
         self._linear = _linear_step(model)
-        _check_predict_raw(predict_raw, self._linear)
+        if predict_raw and self._linear is None:
+            raise ValueError("predict_raw needs a linear model s' = A s + B u")
         self.predict_raw = predict_raw
 
     def reset(self) -> None:
@@ -292,15 +114,38 @@ class ExplicitSimplex:
 
     def predict(self, state: FloatArray, u_desired: FloatArray) -> FloatArray:
         """The next state the safety check simulates for `u_desired` (see `OneStepPredictor`)."""
+        return self._one_step(*self._inputs(state, u_desired))
+
+    def _inputs(
+        self, state: FloatArray, u_desired: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The checked state, the desired action as given and the desired action clipped."""
         s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
         u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
-        return _one_step(self.model, self._linear, self.predict_raw, s, raw, u)
+        return s, raw, u
+
+    def _one_step(self, s: FloatArray, raw: FloatArray, u: FloatArray) -> FloatArray:
+        """The prediction of the next state under the desired action: `raw` (as given) with
+        `predict_raw`, else `u` (clipped)."""
+        if self._linear is not None:
+            a, b = self._linear
+            return np.asarray(a @ s + b @ (raw if self.predict_raw else u))
+        return self.model.step(s, u)
+
+
+class ExplicitSimplex(_SimplexBase):
+    """Use the backup when the next state under the desired action leaves the safe set h ≥ 0.
+
+    With `predict_raw` the next state is predicted with the raw desired action (A s + B u_d,
+    u_d possibly outside the bounds; ACT3's monitor), otherwise with the clipped one.
+    """
+
+    name = "explicit_simplex"
 
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
-        s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
-        u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
+        s, raw, u = self._inputs(state, u_desired)
         flat = self.barriers.violated_flat
-        nxt = _one_step(self.model, self._linear, self.predict_raw, s, raw, u)
+        nxt = self._one_step(s, raw, u)
         if self._linear is not None and flat is not None:
             violated = flat(nxt.tolist(), s.shape[0])
         else:
@@ -315,7 +160,7 @@ class ExplicitSimplex:
         return _SimplexRows.build(self, None)
 
 
-class ImplicitSimplex:
+class ImplicitSimplex(_SimplexBase):
     """Use the backup unless the backup can recover from the state the desired action reaches.
 
     The desired action is simulated one step with the filter's model, then the backup for
@@ -328,7 +173,6 @@ class ImplicitSimplex:
     """
 
     name = "implicit_simplex"
-    memoryless = True
 
     def __init__(
         self,
@@ -346,25 +190,10 @@ class ImplicitSimplex:
             raise ValueError(f"implicit simplex horizon must be >= 0, got {horizon}")
         if closed_loop is not None and closed_loop.steps != horizon:
             raise ValueError("closed_loop must predict exactly `horizon` steps")
-        self.model, self._backup, self.barriers = model, backup, barriers
+        super().__init__(model, backup, barriers, predict_raw)
         self.horizon, self.recovered, self.closed_loop = horizon, recovered, closed_loop
         self.fast_check = fast_check
         self.certificate = certificate
-        self._linear = _linear_step(model)
-        _check_predict_raw(predict_raw, self._linear)
-        self.predict_raw = predict_raw
-
-    def reset(self) -> None:
-        """No memory between steps."""
-
-    def backup(self, state: FloatArray) -> FloatArray:
-        return self._backup(np.asarray(state, dtype=np.float64))
-
-    def predict(self, state: FloatArray, u_desired: FloatArray) -> FloatArray:
-        """The next state the safety check simulates for `u_desired` (see `OneStepPredictor`)."""
-        s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
-        u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
-        return _one_step(self.model, self._linear, self.predict_raw, s, raw, u)
 
     def _unsafe(self, start: FloatArray) -> tuple[str, ...]:
         if self.certificate is not None and self.certificate.safe(start):
@@ -392,9 +221,8 @@ class ImplicitSimplex:
         return ()
 
     def filter(self, state: FloatArray, u_desired: FloatArray) -> RTAResult:
-        s, raw = check_inputs(state, u_desired, self.model.state_dim, self.model.action_dim)
-        u = np.minimum(np.maximum(raw, self.model.action_low), self.model.action_high)
-        violated = self._unsafe(_one_step(self.model, self._linear, self.predict_raw, s, raw, u))
+        s, raw, u = self._inputs(state, u_desired)
+        violated = self._unsafe(self._one_step(s, raw, u))
         if violated:
             return RTAResult(self._backup(s), True, backup_used=True, active_constraints=violated)
         return RTAResult(u, False)

@@ -23,8 +23,8 @@ demo: install
 check: install lint imports type test
 
 lint:
-	$(BIN)/ruff check src tests scripts
-	$(BIN)/ruff format --check src tests scripts
+	$(BIN)/ruff check src tests scripts benchmarks
+	$(BIN)/ruff format --check src tests scripts benchmarks
 
 # The floors' contract (pyproject.toml, [tool.importlinter]).
 imports:
@@ -42,8 +42,8 @@ test-slow:
 	$(BIN)/python -m pytest -q -m slow
 
 bench:
-	$(BIN)/python scripts/bench_rta.py
+	$(BIN)/python benchmarks/bench_rta.py
 
 # The long scripted safety run of every filter (about 10 minutes on 2 cores).
 stress:
-	$(BIN)/python scripts/stress_rta.py --episodes 200 --workers $(WORKERS)
+	$(BIN)/python benchmarks/stress_rta.py --episodes 200 --workers $(WORKERS)

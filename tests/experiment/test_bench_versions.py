@@ -1,4 +1,4 @@
-"""scripts/bench_versions.py: how it groups a grid's trainings and schedules them."""
+"""benchmarks/bench_versions.py: how it groups a grid's trainings and schedules them."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[2]
 @pytest.fixture(scope="module")
 def bench() -> ModuleType:
     spec = importlib.util.spec_from_file_location(
-        "bench_versions", ROOT / "scripts" / "bench_versions.py"
+        "bench_versions", ROOT / "benchmarks" / "bench_versions.py"
     )
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)

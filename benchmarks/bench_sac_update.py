@@ -15,7 +15,7 @@ explicit simplex, task variant act3, seed 0):
 Prints each repeat, then the medians and their ratios. Both variants give the same
 parameters (tests/training/test_lean_sac.py); only their speed differs.
 
-    python scripts/bench_sac_update.py --updates 300 --steps 3000 --repeats 3
+    python benchmarks/bench_sac_update.py --updates 300 --steps 3000 --repeats 3
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Measure the grid runner's scaling: the smoke grid with 1 and 2 local workers, and on a
 local Ray instance this script starts itself, each into a fresh results folder.
 
-    python scripts/bench_grid.py [--grid configs/smoke.yaml] [--ray-cpus 2]
+    python benchmarks/bench_grid.py [--grid configs/smoke.yaml] [--ray-cpus 2]
 
 Prints wall times, trainings per minute and the speed-up ratios. Run it on an otherwise
 idle machine: the workers compete for its cores.

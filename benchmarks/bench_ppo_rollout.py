@@ -6,7 +6,7 @@ builds a fresh learner and times one rollout of `--steps` environment steps (pol
 filter, env, buffer). Prints each repeat, the medians and their ratio. The rollouts of the
 two variants are bitwise the same (tests/training/test_run.py); only their speed differs.
 
-    python scripts/bench_ppo_rollout.py --steps 4096 --repeats 5
+    python benchmarks/bench_ppo_rollout.py --steps 4096 --repeats 5
 """
 
 from __future__ import annotations

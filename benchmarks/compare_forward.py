@@ -7,7 +7,7 @@ mode how many episodes end the same way (success, termination reason and length 
 the largest differences in return, interventions and violating steps, and the means of
 both. `--rta` re-evaluates each model under other filters too (as a `baseline` agent is).
 
-    python scripts/compare_forward.py results/reproduction_docking2d_sac/runs/* --episodes 100
+    python benchmarks/compare_forward.py results/reproduction_docking2d_sac/runs/* --episodes 100
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ their sequential order on one instance), Docking2D without RTA, and the pendulum
 implicit simplex. Prints each repeat, the medians, their ratio and whether the rows of the
 two modes are byte-identical.
 
-    python scripts/bench_batched_eval.py --episodes 10 --repeats 5 --max-steps 200
+    python benchmarks/bench_batched_eval.py --episodes 10 --repeats 5 --max-steps 200
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ target critics) are bitwise the lean model's, max |Δθ| and ‖Δθ‖₂/‖θ
 it with one `F.linear` per agent and critic in place of each `baddbmm`: then agent 0 should
 be bitwise the lean model, so that any difference comes from the batched products alone.
 
-    .venv/bin/python scripts/bench_seed_batching.py --env docking2d --k 1 4 8 16 32 \
+    .venv/bin/python benchmarks/bench_seed_batching.py --env docking2d --k 1 4 8 16 32 \
         --updates 200 --repeats 3 --control
 """
 

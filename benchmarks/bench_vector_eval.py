@@ -15,7 +15,7 @@ pass is not bitwise, so its rows are compared by episode outcome instead (succes
 termination reason and length) and by the largest difference in return.
 
     git worktree add ../e8d5987 e8d5987
-    python scripts/bench_vector_eval.py --old ../e8d5987/src --new src \
+    python benchmarks/bench_vector_eval.py --old ../e8d5987/src --new src \
         --trained results/reproduction_docking2d_sac/runs/docking2d_sac_explicit_simplex_*
 """
 

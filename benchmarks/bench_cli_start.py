@@ -5,7 +5,7 @@ interpreter importing `rta_ablation.cli` and calling `main(["--help"])`) in fres
 timed from outside. Prints the medians and their difference: what the package adds to the
 interpreter's own start.
 
-    python scripts/bench_cli_start.py --repeats 15
+    python benchmarks/bench_cli_start.py --repeats 15
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ Then one `train()` call on that rollout is timed. Prints microseconds per rollou
 part, and the update's seconds per rollout step. A filter-free configuration (`baseline`)
 is used for `none`. Single-env semantics throughout (`n_envs = 1`, as in the paper).
 
-    python scripts/bench_ppo_breakdown.py --steps 4096
+    python benchmarks/bench_ppo_breakdown.py --steps 4096
 """
 
 from __future__ import annotations

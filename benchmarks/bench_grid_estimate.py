@@ -12,7 +12,7 @@ PPO, the envs and the filters are timed in both calibrations alike, so the pair 
 what the two code paths change, plus the machine's noise (hence several passes, and the
 median of the per-pass ratios).
 
-    python scripts/bench_grid_estimate.py configs/grid.yaml --passes 3 --workers 16 64
+    python benchmarks/bench_grid_estimate.py configs/grid.yaml --passes 3 --workers 16 64
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ from which it prices the default interval at the paper's budget:
     overhead = (seconds per checkpoint × (budget / default interval + 1))
                / (budget / training steps per second)
 
-    python scripts/bench_checkpoint.py [--algo sac|ppo] [--steps 10000] [--every 1000]
+    python benchmarks/bench_checkpoint.py [--algo sac|ppo] [--steps 10000] [--every 1000]
 """
 
 from __future__ import annotations

@@ -21,8 +21,8 @@ other instead); `--repeats` runs the whole comparison again and the medians are 
 Prints one line per kind and the totals with their ratio; `--out` writes the table.
 
     git worktree add ../old dd63dab
-    python scripts/bench_versions.py --old ../old/src --new src --grid configs/grid.yaml
-    python scripts/bench_versions.py --old ../old/src --only sac:docking2d \
+    python benchmarks/bench_versions.py --old ../old/src --new src --grid configs/grid.yaml
+    python benchmarks/bench_versions.py --old ../old/src --only sac:docking2d \
         --rta explicit_simplex --presets sb3 spinup --repeats 3   # SAC docking, both presets
 """
 

@@ -5,8 +5,8 @@ Each case runs `--episodes` episodes (seeds 0, 1, …) for every adversarial pol
 guaranteed, and where not"). Prints one table row per case and policy; exits with status 1
 if any statement fails.
 
-    python scripts/stress_rta.py                  # 50 episodes per case and policy
-    python scripts/stress_rta.py --episodes 200 --workers 2
+    python benchmarks/stress_rta.py                  # 50 episodes per case and policy
+    python benchmarks/stress_rta.py --episodes 200 --workers 2
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
 Everything runs in one process, interleaved, so the figures compare like with like on a
 noisy machine; report ratios and medians.
 
-    python scripts/bench_rta.py                 # full run (a few minutes)
-    python scripts/bench_rta.py --quick         # smaller sample, for a smoke check
+    python benchmarks/bench_rta.py                 # full run (a few minutes)
+    python benchmarks/bench_rta.py --quick         # smaller sample, for a smoke check
 """
 
 from __future__ import annotations

@@ -19,10 +19,10 @@ figure, with its upper-bound assumptions) and with the counts the run actually h
 evaluation episodes' lengths, Spinning Up's actor steps after the KL stop), which isolates
 the per-step costs from the assumptions.
 
-    python scripts/bench_cost_model.py              # calibrate (and cache), then the 8 runs
-    python scripts/bench_cost_model.py --passes 2   # twice (the figures in docs/grid.md)
-    python scripts/bench_cost_model.py --cached     # the cached calibration of this host
-    python scripts/bench_cost_model.py --store src/rta_ablation/data/cost_calibration.json
+    python benchmarks/bench_cost_model.py              # calibrate (and cache), then the 8 runs
+    python benchmarks/bench_cost_model.py --passes 2   # twice (the figures in docs/grid.md)
+    python benchmarks/bench_cost_model.py --cached     # the cached calibration of this host
+    python benchmarks/bench_cost_model.py --store src/rta_ablation/data/cost_calibration.json
 
 The calibration is measured afresh by default, right before the runs, so that both see the
 same load: on a busy machine CPU time per step grows too (shared cores and caches).

@@ -21,7 +21,8 @@ from rta_ablation.training import (
     load_yaml,
     presets_dir,
 )
-from rta_ablation.training.config import from_dict, identity_dict, to_dict
+from rta_ablation.training.config import identity_dict
+from rta_ablation.training.schema import from_dict, to_dict
 
 ENVS = ("pendulum", "docking2d", "docking3d")
 PRESET_FILES = sorted(presets_dir().glob("*.yaml"))

@@ -11,8 +11,9 @@ import yaml
 
 from rta_ablation.training import RunSpec, build_learner, resolve_config, train
 from rta_ablation.training.algorithms import load_model
-from rta_ablation.training.config import TrainingConfigError, identity_dict, run_id, to_dict
+from rta_ablation.training.config import identity_dict, run_id
 from rta_ablation.training.run_folder import MODEL_FILE, load_run_config
+from rta_ablation.training.schema import TrainingConfigError, to_dict
 from tests.training.helpers import ppo_overrides, sac_overrides
 
 PENDULUM = {"env_overrides": {"max_steps": 20}}

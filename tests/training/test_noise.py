@@ -31,9 +31,10 @@ from rta_ablation.training import (
     train,
 )
 from rta_ablation.training.cli import register
-from rta_ablation.training.config import NoiseConfig, parse_noise, to_dict
+from rta_ablation.training.config import NoiseConfig, parse_noise
 from rta_ablation.training.evaluation import Evaluator
 from rta_ablation.training.run import build_learner
+from rta_ablation.training.schema import to_dict
 from tests.training.helpers import ppo_overrides
 
 SEED0 = 1_000_000  # the first evaluation seed

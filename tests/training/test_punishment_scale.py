@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from rta_ablation.training import RunSpec, resolve_config
-from rta_ablation.training.config import TrainingConfigError, identity_dict, to_dict
+from rta_ablation.training.config import identity_dict
+from rta_ablation.training.schema import TrainingConfigError, to_dict
 from tests.training.helpers import CLIP, Recorded, collect, ppo_overrides, sac_overrides
 
 PUNISHED = ("rta_intervening", "unsafe")

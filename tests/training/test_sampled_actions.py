@@ -12,10 +12,10 @@ from scipy import stats
 
 from rta_ablation.rows import ACTIONS_COLUMN, SAMPLED_ACTIONS
 from rta_ablation.training import RunSpec, train
-from rta_ablation.training.config import TrainingConfigError, apply_overrides, to_dict
 from rta_ablation.training.evaluation import Evaluator, _SampledActions, action_noise
 from rta_ablation.training.run import build_learner
 from rta_ablation.training.run_folder import load_run_config
+from rta_ablation.training.schema import TrainingConfigError, apply_overrides, to_dict
 from tests.training.helpers import ppo_overrides, sac_overrides
 from tests.training.test_batched_eval import (
     CASES,

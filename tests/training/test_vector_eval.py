@@ -233,7 +233,8 @@ def test_a_batched_forward_pass_changes_last_bits_not_outcomes(algo: str, action
 
 
 def test_the_forward_setting_is_checked_and_kept_out_of_per_row_ids() -> None:
-    from rta_ablation.training.config import TrainingConfigError, run_id, to_dict
+    from rta_ablation.training.config import run_id
+    from rta_ablation.training.schema import TrainingConfigError, to_dict
 
     config = _config("docking2d", "ppo", "none", {})
     assert "forward" not in to_dict(config)["evaluation"]

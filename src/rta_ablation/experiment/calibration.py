@@ -520,10 +520,10 @@ def measure(progress: Callable[[str], None] | None = None) -> StepCosts:
 
     from rta_ablation.envs.registration import ENV_IDS
     from rta_ablation.rta import available_filters
-    from rta_ablation.training.config import TrainingConfigError
     from rta_ablation.training.evaluation import env_memoryless
     from rta_ablation.training.factory import make_rta_env
     from rta_ablation.training.run import build_learner
+    from rta_ablation.training.schema import TrainingConfigError
 
     note = progress or (lambda text: logger.debug("calibrating: %s", text))
     torch.set_num_threads(TORCH_THREADS)

@@ -18,18 +18,16 @@ from rta_ablation.experiment.store import runs_dir
 from rta_ablation.rta import RTAConfigError, available_filters, check_filter
 from rta_ablation.training.config import (
     MAX_SEED,
-    OMITTED_WHEN_EMPTY,
     InitFrom,
     RunConfig,
-    TrainingConfigError,
     check_punishment_scale,
     identity_dict,
     stable_hash,
-    to_dict,
 )
 from rta_ablation.training.configurations import CONFIGURATIONS
 from rta_ablation.training.parents import check_parent
 from rta_ablation.training.resolve import RunSpec, resolve_config
+from rta_ablation.training.schema import OMITTED_WHEN_EMPTY, TrainingConfigError, to_dict
 from rta_ablation.user_code import REFERENCE_FORM, UserCodeError, import_modules
 
 ALGOS = ("ppo", "sac")

@@ -18,10 +18,6 @@ from rta_ablation.training.config import (
     Preset,
     RunConfig,
     SACConfig,
-    TrainingConfigError,
-    apply_overrides,
-    dump_yaml,
-    load_yaml,
 )
 from rta_ablation.training.configurations import (
     CONFIGURATIONS,
@@ -46,6 +42,7 @@ from rta_ablation.training.resolve import (
     resolve_run,
 )
 from rta_ablation.training.run_folder import load_run_config
+from rta_ablation.training.schema import TrainingConfigError, apply_overrides, dump_yaml, load_yaml
 
 if TYPE_CHECKING:
     from rta_ablation.training.algorithms import build_model, load_model

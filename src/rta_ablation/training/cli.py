@@ -13,14 +13,7 @@ from rta_ablation.commands import add_import_option, command_help
 from rta_ablation.envs.registration import ENV_IDS
 from rta_ablation.rows import ACTION_MODES, rows_to_csv
 from rta_ablation.rta.designs import PROFILES
-from rta_ablation.training.config import (
-    ALGORITHMS,
-    NoiseConfig,
-    TrainingConfigError,
-    check_noise_names,
-    parse_noise,
-    to_dict,
-)
+from rta_ablation.training.config import ALGORITHMS, NoiseConfig, check_noise_names, parse_noise
 from rta_ablation.training.configurations import CONFIGURATIONS
 from rta_ablation.training.evaluation import summarize
 from rta_ablation.training.factory import rta_choices
@@ -33,6 +26,7 @@ from rta_ablation.training.run import (
     train,
 )
 from rta_ablation.training.run_folder import load_run_config
+from rta_ablation.training.schema import TrainingConfigError, to_dict
 from rta_ablation.user_code import REFERENCE_FORM, import_modules
 
 

@@ -6,7 +6,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from rta_ablation.envs.interface import RewardTerm
-from rta_ablation.training.config import TrainingConfigError
+from rta_ablation.training.schema import TrainingConfigError
 
 
 @dataclass(frozen=True)

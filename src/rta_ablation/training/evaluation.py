@@ -22,12 +22,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from rta_ablation.rows import DETERMINISTIC_ACTIONS, SAMPLED_ACTIONS, EpisodeRow, NoiseLevel
 from rta_ablation.rta import RTAFilter, RTAWrapper, memoryless
-from rta_ablation.training.config import (
-    BATCHED_FORWARD,
-    PER_ROW_FORWARD,
-    NoiseConfig,
-    RunConfig,
-)
+from rta_ablation.training.config import BATCHED_FORWARD, PER_ROW_FORWARD, NoiseConfig, RunConfig
 from rta_ablation.training.factory import (
     NO_RTA,
     EnvFactory,

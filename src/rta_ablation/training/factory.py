@@ -25,13 +25,9 @@ from rta_ablation.rta import (
     make,
 )
 from rta_ablation.rta.wrapper import check_predictable
-from rta_ablation.training.config import (
-    NoiseConfig,
-    RunConfig,
-    TrainingConfigError,
-    check_noise_names,
-)
+from rta_ablation.training.config import NoiseConfig, RunConfig, check_noise_names
 from rta_ablation.training.configurations import Configuration
+from rta_ablation.training.schema import TrainingConfigError
 from rta_ablation.user_code import IMPORTS_HINT, REFERENCE_FORM
 
 NO_RTA = "none"

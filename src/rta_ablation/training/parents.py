@@ -9,8 +9,9 @@ import gymnasium as gym
 
 from rta_ablation.envs.registration import make_env
 from rta_ablation.rows import FINAL_EVAL_FILE, PROVENANCE_FILE
-from rta_ablation.training.config import InitFrom, RunConfig, TrainingConfigError, run_id
+from rta_ablation.training.config import InitFrom, RunConfig, run_id
 from rta_ablation.training.run_folder import CONFIG_FILE, MODEL_FILE, load_run_config
+from rta_ablation.training.schema import TrainingConfigError
 from rta_ablation.user_code import import_modules
 
 if TYPE_CHECKING:

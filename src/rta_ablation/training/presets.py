@@ -8,7 +8,8 @@ from importlib import resources
 from pathlib import Path
 
 from rta_ablation.envs.registration import ENV_IDS
-from rta_ablation.training.config import Preset, TrainingConfigError, load_yaml
+from rta_ablation.training.config import Preset
+from rta_ablation.training.schema import TrainingConfigError, load_yaml
 
 PRESETS_ENV_VAR = "RTA_ABLATION_PRESETS"
 """Environment variable naming a folder of presets that replaces the shipped ones."""

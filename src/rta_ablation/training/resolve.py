@@ -20,14 +20,7 @@ from rta_ablation.envs.variants import variant_overrides
 from rta_ablation.rta import RTAConfigError
 from rta_ablation.rta import make as make_filter
 from rta_ablation.rta.designs import FILTER_NAMES
-from rta_ablation.training.config import (
-    DEFAULT_PUNISHMENT_SCALE,
-    RunConfig,
-    TrainingConfigError,
-    apply_overrides,
-    check_algo,
-    to_dict,
-)
+from rta_ablation.training.config import DEFAULT_PUNISHMENT_SCALE, RunConfig, check_algo
 from rta_ablation.training.configurations import (
     Configuration,
     check_algorithm,
@@ -45,6 +38,7 @@ from rta_ablation.training.factory import (
 from rta_ablation.training.parents import check_parent, load_parent
 from rta_ablation.training.presets import load_preset
 from rta_ablation.training.presets import preset_file as preset_file_of
+from rta_ablation.training.schema import TrainingConfigError, apply_overrides, to_dict
 from rta_ablation.user_code import import_modules
 
 _IDENTITY_KEYS = ("env", "algo", "rta", "configuration", "seed", "preset", "imports", "init_from")

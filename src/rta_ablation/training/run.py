@@ -35,15 +35,7 @@ from rta_ablation.rows import (
 )
 from rta_ablation.training import checkpoint
 from rta_ablation.training.algorithms import build_model, load_model
-from rta_ablation.training.config import (
-    NoiseConfig,
-    RunConfig,
-    TrainingConfigError,
-    apply_overrides,
-    dump_yaml,
-    run_id,
-    to_dict,
-)
+from rta_ablation.training.config import NoiseConfig, RunConfig, run_id
 from rta_ablation.training.configurations import learning_components
 from rta_ablation.training.evaluation import Evaluator, PeriodicEvaluation, evaluate_under_noise
 from rta_ablation.training.factory import check_noise, make_train_env, reward_terms
@@ -57,6 +49,7 @@ from rta_ablation.training.run_folder import (
     load_run_config,
 )
 from rta_ablation.training.sb3_hooks import SharedInfoDummyVecEnv, TransitionRewriter
+from rta_ablation.training.schema import TrainingConfigError, apply_overrides, dump_yaml, to_dict
 
 logger = logging.getLogger(__name__)
 

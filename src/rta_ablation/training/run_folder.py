@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rta_ablation.training.config import RunConfig, load_yaml
+from rta_ablation.training.config import RunConfig
+from rta_ablation.training.schema import load_yaml
 from rta_ablation.user_code import import_modules
 
 CONFIG_FILE = "config.yaml"

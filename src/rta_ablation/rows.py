@@ -170,24 +170,29 @@ class EpisodeRow:
         return out
 
 
-EPISODE_COLUMNS: tuple[str, ...] = (
-    "env",
-    "algo",
-    "rta",
-    "config",
-    "seed",
-    "preset",
-    "phase",
-    "timestep",
-    "eval_rta",
-    "episode",
-    "eval_seed",
+EXPERIMENT_KEY: tuple[str, ...] = ("env", "algo", "rta", "config")
+"""Columns naming an episode's experiment: env × algorithm × RTA approach × configuration."""
+
+RUN_KEY: tuple[str, ...] = (*EXPERIMENT_KEY, "seed", "preset")
+"""Columns naming the run an episode belongs to: its experiment, training seed and preset."""
+
+EPISODE_KEY: tuple[str, ...] = (*RUN_KEY, "phase", "timestep", "eval_rta", "episode")
+"""Columns that identify one evaluation episode of a run."""
+
+EPISODE_METRICS: tuple[str, ...] = (
     "return",
     "length",
     "success",
     "interventions",
     "violations",
     "correction",
+)
+"""The per-episode metrics a report summarises."""
+
+EPISODE_COLUMNS: tuple[str, ...] = (
+    *EPISODE_KEY,
+    "eval_seed",
+    *EPISODE_METRICS,
     "infeasible",
     "termination_reason",
     "worst_constraint",

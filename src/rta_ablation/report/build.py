@@ -21,7 +21,7 @@ from rta_ablation.report.load import (
 )
 from rta_ablation.report.names import display_name, ordered
 from rta_ablation.report.paper import PAPER_BUDGETS, PaperResults, load_paper_results
-from rta_ablation.rows import NOMINAL_NOISE
+from rta_ablation.rows import EXPERIMENT_KEY, NOMINAL_NOISE
 from rta_ablation.user_code import file_label
 
 if TYPE_CHECKING:
@@ -615,7 +615,7 @@ def _write_noise_training(
     if noisy.empty:
         return []
     # The nominal curves of the same runs (the noisy rows' runs, by their identity columns).
-    keys = [c for c in (*stats.RUN_KEY, "seed", "variant", "run") if c in noisy and c in train]
+    keys = [c for c in (*EXPERIMENT_KEY, "seed", "variant", "run") if c in noisy and c in train]
     nominal = train.merge(noisy[keys].drop_duplicates(), on=keys, how="inner")
     rows = pd.concat([nominal.assign(noise=NOMINAL_NOISE), noisy], ignore_index=True)
     curves = stats.training_curves(rows, extra=("noise",))
@@ -630,7 +630,7 @@ def _write_noise_training(
         return entries
     from rta_ablation.report import figures
 
-    groups = curves[list(stats.RUN_KEY)].drop_duplicates()
+    groups = curves[list(EXPERIMENT_KEY)].drop_duplicates()
     for env, algo, rta, config in groups.itertuples(index=False):
         title = (
             f"Training under noise: {display_name('algo', algo)} {display_name('env', env)}, "

@@ -10,49 +10,27 @@ import pandas as pd
 
 from rta_ablation.rows import (
     ACTIONS_COLUMN,
+    EPISODE_KEY,
+    EPISODE_METRICS,
+    EXPERIMENT_KEY,
     FACTOR_PREFIX,
     FINAL_EVAL_FILE,
     NOISE_EVAL_GLOB,
+    RUN_KEY,
     TRAIN_EVAL_FILE,
     fill_actions,
     fill_nominal_noise,
 )
 
 REQUIRED_COLUMNS: tuple[str, ...] = (
-    "env",
-    "algo",
-    "rta",
-    "config",
-    "seed",
-    "phase",
-    "timestep",
-    "eval_rta",
-    "episode",
-    "return",
-    "length",
-    "success",
-    "interventions",
-    "violations",
-    "correction",
+    *(c for c in EPISODE_KEY if c != "preset"),
+    *EPISODE_METRICS,
 )
-"""Columns a report needs; the other `EPISODE_COLUMNS` are kept when present."""
+"""Columns a report needs (rows without a `preset` get ""); the other `EPISODE_COLUMNS` are
+kept when present."""
 
 ROW_FILES: tuple[str, ...] = (FINAL_EVAL_FILE, TRAIN_EVAL_FILE)
 """File names of the per-run row tables inside a results folder."""
-
-EPISODE_KEY: tuple[str, ...] = (
-    "env",
-    "algo",
-    "rta",
-    "config",
-    "seed",
-    "preset",
-    "phase",
-    "timestep",
-    "eval_rta",
-    "episode",
-)
-"""Columns that identify one evaluation episode."""
 
 PUNISHMENT_COLUMN = "punishment_scale"
 """The punishment level of a row's run (`RunConfig.punishment_scale`); rows without the
@@ -163,7 +141,7 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
     out = rows.copy()
     if "preset" not in out.columns:
         out["preset"] = ""
-    for col in ("env", "algo", "rta", "config", "phase", "preset"):
+    for col in (*EXPERIMENT_KEY, "phase", "preset"):
         out[col] = out[col].fillna("").astype(str)
     bad_phase = sorted(set(out["phase"]) - {"train", "final"})
     if bad_phase:
@@ -172,7 +150,7 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
     for col in ("seed", "timestep", "episode"):
         out[col] = pd.to_numeric(out[col], errors="raise").astype(np.int64)
     out["success"] = _to_bool(out["success"]).astype(float)
-    for col in ("return", "length", "interventions", "violations", "correction"):
+    for col in (c for c in EPISODE_METRICS if c != "success"):
         out[col] = pd.to_numeric(out[col], errors="raise").astype(float)
     key = list(EPISODE_KEY)
     settings = []
@@ -195,7 +173,7 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
         key.append("noise")
     if "variant" in out.columns:
         out["variant"] = out["variant"].fillna("").astype(str)
-        cell = ["env", "algo", "rta", "config", "seed", "preset", *settings]
+        cell = [*RUN_KEY, *settings]
         counts = out.groupby(cell)["variant"].nunique()
         if (counts > 1).any():
             clash = counts[counts > 1].index[0]

@@ -13,22 +13,10 @@ import rliable.metrics
 import scipy.stats
 
 from rta_ablation.report.names import PUNISHING_CONFIGS, ordered, trained_with_rta
+from rta_ablation.rows import EPISODE_METRICS, EXPERIMENT_KEY
 
-CELL_KEY: tuple[str, ...] = ("env", "algo", "rta", "config", "eval_rta")
+CELL_KEY: tuple[str, ...] = (*EXPERIMENT_KEY, "eval_rta")
 """One table cell: a run configuration evaluated with (True) or without (False) the RTA."""
-
-RUN_KEY: tuple[str, ...] = ("env", "algo", "rta", "config")
-"""One experiment: every seed of one env × algorithm × RTA approach × configuration."""
-
-SUMMARY_METRICS: tuple[str, ...] = (
-    "return",
-    "length",
-    "success",
-    "interventions",
-    "violations",
-    "correction",
-)
-"""Per-episode metrics summarised in the appendix tables."""
 
 Statistic = Callable[[np.ndarray], np.ndarray]
 """Maps bootstrap samples of shape (reps, runs, tasks) to one value per rep, shape (reps,)."""
@@ -354,7 +342,7 @@ def summarize_final(final: pd.DataFrame, plan: SeedPlan | None = None) -> pd.Dat
     Returns:
         One row per cell (`CELL_KEY`) with `n_seeds`, `planned_seeds`, `n_episodes`,
         `missing_seeds` (text), `complete` and `<metric>_mean`, `<metric>_std` for
-        `SUMMARY_METRICS`.
+        `EPISODE_METRICS`.
     """
     plan = plan or SeedPlan.from_rows(final)
     columns = [
@@ -364,13 +352,13 @@ def summarize_final(final: pd.DataFrame, plan: SeedPlan | None = None) -> pd.Dat
         "n_episodes",
         "missing_seeds",
         "complete",
-        *(f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")),
+        *(f"{m}_{s}" for m in EPISODE_METRICS for s in ("mean", "std")),
     ]
     if final.empty:
         return pd.DataFrame(columns=columns)
     grouped = final.groupby(list(CELL_KEY))
-    means = grouped[list(SUMMARY_METRICS)].mean()
-    stds = grouped[list(SUMMARY_METRICS)].std(ddof=0)
+    means = grouped[list(EPISODE_METRICS)].mean()
+    stds = grouped[list(EPISODE_METRICS)].std(ddof=0)
     records = []
     for key, group in grouped:
         env, algo = str(key[0]), str(key[1])
@@ -384,7 +372,7 @@ def summarize_final(final: pd.DataFrame, plan: SeedPlan | None = None) -> pd.Dat
             missing_seeds=", ".join(str(s) for s in plan.missing(env, algo, seeds)),
             complete=len(seeds) >= planned,
         )
-        for m in SUMMARY_METRICS:
+        for m in EPISODE_METRICS:
             record[f"{m}_mean"] = float(means.loc[key, m])
             record[f"{m}_std"] = float(stds.loc[key, m])
         records.append(record)
@@ -568,12 +556,12 @@ def paired_seed_drops(final: pd.DataFrame, metric: str) -> pd.DataFrame:
         Columns env, algo, rta, config, seed, with_rta, without_rta, drop.
     """
     scores = seed_means(final, metric)
-    wide = scores.pivot_table(index=[*RUN_KEY, "seed"], columns="eval_rta", values=metric)
+    wide = scores.pivot_table(index=[*EXPERIMENT_KEY, "seed"], columns="eval_rta", values=metric)
     for flag in (True, False):
         if flag not in wide.columns:
             wide[flag] = np.nan
     wide = wide.dropna(subset=[True, False]).reset_index()
-    out = wide[[*RUN_KEY, "seed"]].copy()
+    out = wide[[*EXPERIMENT_KEY, "seed"]].copy()
     out["with_rta"] = wide[True].to_numpy(dtype=float)
     out["without_rta"] = wide[False].to_numpy(dtype=float)
     out["drop"] = out["with_rta"] - out["without_rta"]
@@ -604,7 +592,7 @@ def dependence_test(
     rule = rule or DependenceRule()
     final = final[final["rta"] != "none"]
     drops = {m: paired_seed_drops(final, m) for m in ("success", "return")}
-    keys = final[list(RUN_KEY)].drop_duplicates()
+    keys = final[list(EXPERIMENT_KEY)].drop_duplicates()
     results = []
     for env, algo, rta, config in _sort_frame(keys).itertuples(index=False):
         intervals = {}
@@ -886,8 +874,8 @@ def noise_points(final: pd.DataFrame) -> pd.DataFrame:
     which = active[count == 1].argmax(axis=1)
     single["axis"] = np.asarray(axes, dtype=object)[which]
     single["level"] = values[count == 1][np.arange(len(single)), which]
-    present = single[[*RUN_KEY, "axis"]].drop_duplicates()
-    nominal = final[count == 0].merge(present, on=list(RUN_KEY))
+    present = single[[*EXPERIMENT_KEY, "axis"]].drop_duplicates()
+    nominal = final[count == 0].merge(present, on=list(EXPERIMENT_KEY))
     nominal["level"] = nominal["axis"].map(_nominal_level).astype(float)
     return pd.concat([single, nominal], ignore_index=True)
 

@@ -12,10 +12,10 @@ from typing import TYPE_CHECKING
 
 import pandas as pd
 
+from rta_ablation.report.estimators import Bootstrap, mean_statistic
 from rta_ablation.report.figures import save_png
 from rta_ablation.report.load import PARENT_COLUMN, load_rows
 from rta_ablation.report.names import display_name
-from rta_ablation.report.stats import mean_statistic, rng_for, stratified_bootstrap_ci
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -39,18 +39,15 @@ def summarise(rows: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFra
     if PARENT_COLUMN not in final.columns:
         final[PARENT_COLUMN] = ""
     final["arm"] = final.apply(arm, axis=1)
+    boot = Bootstrap(seed, reps)
     records = []
     keys = ["env", "rta", "arm", "eval_rta"]
     for metric in METRICS:
         per_seed = final.groupby([*keys, "seed"], as_index=False)[metric].mean()
         steps = final.groupby(keys)["timestep"].max()
         for (env, rta, name, eval_rta), part in per_seed.groupby(keys):
-            ci = stratified_bootstrap_ci(
-                part[metric].to_numpy(dtype=float),
-                mean_statistic,
-                rng=rng_for(seed, "retraining", metric, env, name, eval_rta),
-                reps=reps,
-            )
+            scores = part[metric].to_numpy(dtype=float)
+            ci = boot.interval(scores, mean_statistic, "retraining", metric, env, name, eval_rta)
             records.append(
                 {
                     "env": env,

@@ -6,8 +6,8 @@ import pandas as pd
 import pytest
 
 from rta_ablation.report import ReportDataError, build_report
+from rta_ablation.report.dependence import level_dependence
 from rta_ablation.report.names import PUNISHING_CONFIGS
-from rta_ablation.report.stats import level_dependence
 from rta_ablation.training.configurations import CONFIGURATIONS
 
 REPS = 200

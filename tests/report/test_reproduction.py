@@ -17,6 +17,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from rta_ablation.report.estimators import MeanStd
 from rta_ablation.report.load import ReportDataError
 from rta_ablation.report.paper import PaperResults
 from rta_ablation.report.reproduction import (
@@ -27,7 +28,6 @@ from rta_ablation.report.reproduction import (
     main,
     reproduction_cells,
 )
-from rta_ablation.report.stats import MeanStd
 
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "reproduction_page.py"
 NO_PAPER = PaperResults(values={})

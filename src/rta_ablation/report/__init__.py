@@ -1,6 +1,27 @@
 """Reports: appendix and dependence tables, rliable statistics and figures from evaluation rows."""
 
 from rta_ablation.report.build import ReportSettings, build_report
+from rta_ablation.report.curves import noise_curves, noise_points, training_curves
+from rta_ablation.report.dependence import (
+    DependenceResult,
+    DependenceRule,
+    dependence_frame,
+    dependence_test,
+    paired_seed_drops,
+)
+from rta_ablation.report.estimators import (
+    Interval,
+    MeanStd,
+    iqm,
+    iqm_statistic,
+    mean_statistic,
+    nested_bootstrap_ci,
+    pooled_mean_std,
+    probability_of_improvement,
+    probability_of_improvement_ci,
+    rng_for,
+    stratified_bootstrap_ci,
+)
 from rta_ablation.report.load import ReportDataError, load_rows, normalize_rows
 from rta_ablation.report.paper import PaperResults, load_paper_results, paper_results_path
 from rta_ablation.report.reproduction import (
@@ -9,31 +30,12 @@ from rta_ablation.report.reproduction import (
     reproduction_cells,
 )
 from rta_ablation.report.stats import (
-    DependenceResult,
-    DependenceRule,
-    Interval,
-    MeanStd,
     SeedPlan,
     aggregate_iqm_table,
-    dependence_frame,
-    dependence_test,
-    iqm,
-    iqm_statistic,
     iqm_table,
-    mean_statistic,
-    nested_bootstrap_ci,
-    noise_curves,
-    noise_points,
-    paired_seed_drops,
     poi_table,
-    pooled_mean_std,
-    probability_of_improvement,
-    probability_of_improvement_ci,
-    rng_for,
     seed_means,
-    stratified_bootstrap_ci,
     summarize_final,
-    training_curves,
 )
 from rta_ablation.report.tables import (
     Table,

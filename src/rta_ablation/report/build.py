@@ -11,6 +11,14 @@ from typing import TYPE_CHECKING
 import pandas as pd
 
 from rta_ablation.report import stats, tables
+from rta_ablation.report.curves import noise_curves, training_curves
+from rta_ablation.report.dependence import (
+    DependenceResult,
+    DependenceRule,
+    dependence_frame,
+    dependence_test,
+    level_dependence,
+)
 from rta_ablation.report.load import (
     DEFAULT_LEVEL,
     PARENT_COLUMN,
@@ -42,7 +50,7 @@ class ReportSettings:
     Attributes:
         compare_paper: print the paper's value beside ours where it has one.
         planned_seeds: seeds planned per env × algorithm (None: the most seen in any cell).
-        seed: seed of every bootstrap (one stream per cell, see `stats.rng_for`).
+        seed: seed of every bootstrap (one stream per cell, see `estimators.rng_for`).
         reps: bootstrap resamples.
         rule: the dependence rule.
         figures: draw figures (the slowest part).
@@ -53,7 +61,7 @@ class ReportSettings:
     planned_seeds: int | None = None
     seed: int = 0
     reps: int = 2000
-    rule: stats.DependenceRule = field(default_factory=stats.DependenceRule)
+    rule: DependenceRule = field(default_factory=DependenceRule)
     figures: bool = True
     preset: str | None = None
 
@@ -121,7 +129,7 @@ def build_report(
     seed: int = 0,
     *,
     reps: int = 2000,
-    rule: stats.DependenceRule | None = None,
+    rule: DependenceRule | None = None,
     figures: bool = True,
     preset: str | None = None,
 ) -> Path:
@@ -134,7 +142,7 @@ def build_report(
         planned_seeds: seeds planned per env × algorithm; cells with fewer are marked.
         seed: bootstrap seed; the same rows and seed give the same report.
         reps: bootstrap resamples.
-        rule: dependence rule (`stats.DependenceRule()` by default).
+        rule: dependence rule (`DependenceRule()` by default).
         figures: also draw the figures (PNG and PDF).
         preset: keep only rows of this training preset.
 
@@ -149,7 +157,7 @@ def build_report(
         planned_seeds=planned_seeds,
         seed=seed,
         reps=reps,
-        rule=rule or stats.DependenceRule(),
+        rule=rule or DependenceRule(),
         figures=figures,
         preset=preset,
     )
@@ -237,14 +245,14 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
 
     logger.info("summarising %d final-evaluation rows", len(final))
     summary = stats.summarize_final(final, plan)
-    dependence = stats.dependence_test(final, settings.rule, reps=reps, seed=seed)
+    dependence = dependence_test(final, settings.rule, reps=reps, seed=seed)
     iqm = stats.iqm_table(final, reps=reps, seed=seed)
     poi = stats.poi_table(final, reps=reps, seed=seed)
     aggregate = stats.aggregate_iqm_table(final, "success", reps=reps, seed=seed)
-    curves = stats.training_curves(train)
+    curves = training_curves(train)
     data_files = {
         "summary.csv": summary,
-        "dependence.csv": stats.dependence_frame(dependence),
+        "dependence.csv": dependence_frame(dependence),
         "iqm.csv": iqm,
         "poi.csv": poi,
         "aggregate_success.csv": aggregate,
@@ -347,7 +355,7 @@ def _write_report(rows: pd.DataFrame, out: Path, settings: ReportSettings) -> Pa
 
     if len(levels) > 1:
         level_final = all_rows[all_rows["phase"] == "final"].reset_index(drop=True)
-        level_frame = stats.level_dependence(level_final, settings.rule, reps=reps, seed=seed)
+        level_frame = level_dependence(level_final, settings.rule, reps=reps, seed=seed)
         level_frame.to_csv(out / LEVELS_FILE, index=False)
         sections = {
             LEVEL_SECTION: _write_levels(out, level_frame, settings, latex_inputs),
@@ -433,7 +441,7 @@ def _group_title(env: str, rta: str, algo: str) -> str:
 
 def _table1(
     summary: pd.DataFrame,
-    dependence: Sequence[stats.DependenceResult],
+    dependence: Sequence[DependenceResult],
     plan: stats.SeedPlan,
     settings: ReportSettings,
     paper: PaperResults | None,
@@ -578,7 +586,7 @@ NOISE_CURVES_FILE = "noise_curves.csv"
 def _write_noise_section(out: Path, final: pd.DataFrame, settings: ReportSettings) -> list[_Entry]:
     """The noise curves' table and (with figures) one figure per env × algorithm ×
     configuration evaluated under noise."""
-    curves = stats.noise_curves(final, reps=settings.reps, seed=settings.seed)
+    curves = noise_curves(final, reps=settings.reps, seed=settings.seed)
     curves.to_csv(out / NOISE_CURVES_FILE, index=False)
     entries = [
         _Entry(
@@ -618,7 +626,7 @@ def _write_noise_training(
     keys = [c for c in (*EXPERIMENT_KEY, "seed", "variant", "run") if c in noisy and c in train]
     nominal = train.merge(noisy[keys].drop_duplicates(), on=keys, how="inner")
     rows = pd.concat([nominal.assign(noise=NOMINAL_NOISE), noisy], ignore_index=True)
-    curves = stats.training_curves(rows, extra=("noise",))
+    curves = training_curves(rows, extra=("noise",))
     curves.to_csv(out / NOISE_TRAINING_FILE, index=False)
     entries = [
         _Entry(
@@ -645,7 +653,7 @@ def _write_noise_training(
 def _index_text(
     rows: pd.DataFrame,
     summary: pd.DataFrame,
-    dependence: Sequence[stats.DependenceResult],
+    dependence: Sequence[DependenceResult],
     plan: stats.SeedPlan,
     settings: ReportSettings,
     sections: dict[str, list[_Entry]],

@@ -7,8 +7,8 @@ import sys
 
 from rta_ablation.cli import command_help
 from rta_ablation.report.build import build_report
+from rta_ablation.report.dependence import DependenceRule
 from rta_ablation.report.load import ReportDataError
-from rta_ablation.report.stats import DependenceRule
 
 
 def register(

@@ -31,10 +31,10 @@ def plot_training_curves(
 ) -> Figure:
     """The paper's 4-panel figure: return and success, evaluated with and without the RTA.
 
-    One curve per configuration: mean over seeds with its 95% band (`stats.training_curves`).
+    One curve per configuration: mean over seeds with its 95% band (`curves.training_curves`).
 
     Args:
-        curves: output of `stats.training_curves` (metrics "return" and "success").
+        curves: output of `curves.training_curves` (metrics "return" and "success").
         env, rta, algo: the experiment group.
         plan: planned seeds, to label curves with fewer seeds "n/N seeds".
     """
@@ -56,7 +56,7 @@ def plot_noise_training_curves(
     one curve per noise setting ("nominal" among them) of one configuration.
 
     Args:
-        curves: output of `stats.training_curves` with `extra=("noise",)`.
+        curves: output of `curves.training_curves` with `extra=("noise",)`.
         env, rta, algo, config: the runs to draw.
     """
     part = curves[
@@ -91,7 +91,7 @@ def plot_config_comparison(
     The paper's configuration figure uses PPO, explicit simplex, evaluated without the RTA.
 
     Args:
-        curves: output of `stats.training_curves`.
+        curves: output of `curves.training_curves`.
         algo, rta: the algorithm and RTA approach.
         eval_rta: compare the evaluations with (True) or without (False) the RTA.
         plan: planned seeds, to label curves with fewer seeds.
@@ -122,7 +122,7 @@ def plot_rta_comparison(
     The paper's approach figure uses PPO, RTA punishment, evaluated without the RTA.
 
     Args:
-        curves: output of `stats.training_curves`.
+        curves: output of `curves.training_curves`.
         algo, config: the algorithm and configuration.
         eval_rta: compare the evaluations with (True) or without (False) the RTA.
         plan: planned seeds, to label curves with fewer seeds.
@@ -230,11 +230,11 @@ LEVEL_METRICS: tuple[tuple[str, str], ...] = (
 
 def plot_level_dependence(levels: pd.DataFrame, env: str, rta: str, algo: str) -> Figure:
     """Dependence against punishment level: the success and return drops with their 95%
-    intervals (`stats.level_dependence`), one line per configuration, the level on a log
+    intervals (`dependence.level_dependence`), one line per configuration, the level on a log
     axis.
 
     Args:
-        levels: output of `stats.level_dependence`.
+        levels: output of `dependence.level_dependence`.
         env, rta, algo: the experiment group.
     """
     part = levels[(levels["env"] == env) & (levels["rta"] == rta) & (levels["algo"] == algo)]
@@ -298,10 +298,10 @@ def plot_noise_curves(curves: pd.DataFrame, env: str, algo: str, config: str) ->
 
     One colour per RTA approach; solid lines evaluated with its RTA, dashed without (the
     interventions only with). Points are means over seeds with their 95% interval as a band
-    (`stats.noise_curves`); the filters keep their nominal model throughout.
+    (`curves.noise_curves`); the filters keep their nominal model throughout.
 
     Args:
-        curves: output of `stats.noise_curves`.
+        curves: output of `curves.noise_curves`.
         env, algo, config: the experiments to draw (every RTA approach of them).
     """
     part = curves[(curves["env"] == env) & (curves["algo"] == algo) & (curves["config"] == config)]

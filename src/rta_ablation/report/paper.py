@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from rta_ablation.report.stats import MeanStd
+from rta_ablation.report.estimators import MeanStd
 
 PAPER_SEEDS: tuple[int, ...] = (1630, 2241, 2320, 2990, 3281, 4930, 5640, 8005, 9348, 9462)
 """Training seeds of the paper (10 per experiment)."""

@@ -16,6 +16,7 @@ from typing import Any, NamedTuple
 import pandas as pd
 
 from rta_ablation.report.cli import non_negative_int, positive_int
+from rta_ablation.report.estimators import Bootstrap, mean_statistic
 from rta_ablation.report.load import ReportDataError, normalize_rows
 from rta_ablation.report.names import (
     ALGO_ORDER,
@@ -25,12 +26,6 @@ from rta_ablation.report.names import (
     trained_with_rta,
 )
 from rta_ablation.report.paper import PaperResults, load_paper_results
-from rta_ablation.report.stats import (
-    mean_statistic,
-    nested_bootstrap_ci,
-    rng_for,
-    stratified_bootstrap_ci,
-)
 from rta_ablation.report.trainings import trainings_table
 from rta_ablation.rows import ACTIONS_COLUMN, DETERMINISTIC_ACTIONS
 from rta_ablation.user_code import file_label
@@ -291,6 +286,7 @@ def reproduction_cells(
     """
     paper = paper if paper is not None else load_paper_results()
     final = final_rows(table).sort_values(["seed", "episode"], kind="stable")
+    boot = Bootstrap(seed, reps, confidence)
     final = final.assign(budget=final["timestep"].astype(int))
     records = []
     for key, group in final.groupby(list(CELL_COLUMNS), sort=False):
@@ -302,13 +298,7 @@ def reproduction_cells(
             if metric is None:
                 continue
             per_seed = group.groupby("seed")[metric].mean().dropna().to_numpy(dtype=float)
-            interval = stratified_bootstrap_ci(
-                per_seed,
-                mean_statistic,
-                rng=rng_for(seed, "reproduction", metric, *key),
-                reps=reps,
-                confidence=confidence,
-            )
+            interval = boot.interval(per_seed, mean_statistic, "reproduction", metric, *key)
             found = paper.lookup(
                 str(cell["algo"]),
                 str(cell["env"]),
@@ -379,6 +369,7 @@ def filter_contrasts(
     shared = ~final["config"].astype(str).map(trained_with_rta).astype(bool)
     on = final.loc[final["eval_rta"].astype(bool) & (final["rta"] != "none") & shared]
     pair_on = "eval_seed" if "eval_seed" in on.columns else "episode"
+    boot = Bootstrap(seed, reps, confidence)
     records = []
     for key, group in on.groupby(list(CONTRAST_KEY), sort=False):
         rtas = sorted({str(r) for r in group["rta"]}, key=lambda name: _rank(RTA_ORDER, name))
@@ -394,12 +385,7 @@ def filter_contrasts(
             for metric in CONTRAST_METRICS:
                 diff = pairs[f"{metric}_a"] - pairs[f"{metric}_b"]
                 per_seed = [diff[pairs["seed"] == s].dropna().to_numpy(float) for s in seeds]
-                interval = nested_bootstrap_ci(
-                    per_seed,
-                    rng=rng_for(seed, "contrast", metric, *key, rta_a, rta_b),
-                    reps=reps,
-                    confidence=confidence,
-                )
+                interval = boot.nested(per_seed, "contrast", metric, *key, rta_a, rta_b)
                 bounded = not (math.isnan(interval.lower) or math.isnan(interval.upper))
                 records.append(
                     {
@@ -446,7 +432,7 @@ def write_training_figures(table: pd.DataFrame, out_dir: str | Path) -> list[Cur
     For every (variant, env, algo) slice, the runs of the largest training budget are drawn,
     one figure per RTA approach and preset: return and success of the periodic evaluations,
     with and without the RTA, one curve per configuration (mean over seeds, 95% t band;
-    `stats.training_curves`) and a thin dashed curve per seed. Runs of shorter budgets
+    `curves.training_curves`) and a thin dashed curve per seed. Runs of shorter budgets
     (screens) are left out: their evaluation schedules differ.
 
     Args:
@@ -457,8 +443,8 @@ def write_training_figures(table: pd.DataFrame, out_dir: str | Path) -> list[Cur
     Returns:
         The figures written, in page order.
     """
+    from rta_ablation.report.curves import training_curves
     from rta_ablation.report.figures import overlay_seed_curves, plot_training_curves, save_png
-    from rta_ablation.report.stats import training_curves
 
     final = _phase_rows(table, "final")
     train = _phase_rows(table, "train")

@@ -8,9 +8,10 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
+from rta_ablation.report.dependence import DependenceResult, DependenceRule
 from rta_ablation.report.names import display_name, ordered
 from rta_ablation.report.paper import PaperResults
-from rta_ablation.report.stats import DependenceResult, DependenceRule, SeedPlan
+from rta_ablation.report.stats import SeedPlan
 
 PARTIAL_MARKER = "†"
 """Marks a row computed from fewer seeds than planned (explained in the table's footnote)."""
@@ -206,7 +207,7 @@ def dependence_table(
 
     Args:
         summary: output of `stats.summarize_final`.
-        results: output of `stats.dependence_test`, in the order to show.
+        results: output of `dependence.dependence_test`, in the order to show.
         plan: planned seeds.
         rule: the rule the results were computed with (stated in the notes).
         reps: bootstrap resamples used (stated in the notes).
@@ -309,7 +310,7 @@ def level_table(
     """Dependence on the RTA per punishment level: one row per configuration and level.
 
     Args:
-        levels: output of `stats.level_dependence`.
+        levels: output of `dependence.level_dependence`.
         env, rta, algo: the experiment group.
         rule: the rule the verdicts were computed with (stated in the notes).
         reps: bootstrap resamples used (stated in the notes).

@@ -97,17 +97,33 @@ def load_rows(source: str | Path) -> pd.DataFrame:
         rows = pd.concat(frames, ignore_index=True)
         unused = [c for c, default in SETTING_COLUMNS.items() if (rows[c] == default).all()]
         rows = rows.drop(columns=unused)
-    elif path.is_file():
-        name = path.name.lower()
-        if name.endswith((".csv", ".csv.gz")):
-            rows = pd.read_csv(path)
-        elif name.endswith((".parquet", ".pq")):
-            rows = pd.read_parquet(path)
-        else:
-            raise ReportDataError(f"{path}: expected a .csv, .csv.gz or .parquet table of rows")
     else:
-        raise ReportDataError(f"{path} does not exist")
+        rows = read_table(path)
     return normalize_rows(rows)
+
+
+def read_table(source: str | Path) -> pd.DataFrame:
+    """One stored table as it is: a collected table of rows, or `collect --runs-out`'s runs.
+
+    Args:
+        source: a `.csv`, `.csv.gz` or `.parquet` file (Parquet needs pyarrow).
+
+    Raises:
+        ReportDataError: the file is missing, of another format, or Parquet cannot be read.
+    """
+    path = Path(source)
+    if not path.is_file():
+        raise ReportDataError(f"{path} does not exist")
+    name = path.name.lower()
+    if name.endswith((".csv", ".csv.gz")):
+        return pd.read_csv(path)
+    if name.endswith((".parquet", ".pq")):
+        try:
+            return pd.read_parquet(path)
+        except ImportError as exc:
+            message = f"{path}: {exc} (Parquet needs pyarrow: pip install pyarrow)"
+            raise ReportDataError(message) from exc
+    raise ReportDataError(f"{path}: expected a .csv, .csv.gz or .parquet table of rows")
 
 
 def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:

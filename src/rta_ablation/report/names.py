@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 ENV_ORDER: tuple[str, ...] = ("pendulum", "docking2d", "docking3d")
 ALGO_ORDER: tuple[str, ...] = ("ppo", "sac")
@@ -13,6 +13,15 @@ RTA_ORDER: tuple[str, ...] = (
     "implicit_asif",
     "none",
 )
+REPRODUCTION_RTA_ORDER: tuple[str, ...] = (
+    "explicit_simplex",
+    "implicit_simplex",
+    "explicit_asif",
+    "implicit_asif",
+    "none",
+)
+"""The RTA approaches in the reproduction page's order: simplex before ASIF, explicit before
+implicit (the paper's `RTA_ORDER` puts both explicit filters first)."""
 CONFIG_ORDER: tuple[str, ...] = (
     "baseline",
     "baseline_punishment",
@@ -86,11 +95,12 @@ def ordered(kind: str, names: Iterable[str]) -> list[str]:
         names: names to sort (duplicates are dropped).
     """
     order = _ORDER[kind]
+    return sorted(set(names), key=lambda name: rank(order, name))
 
-    def key(name: str) -> tuple[int, str]:
-        return (order.index(name) if name in order else len(order), name)
 
-    return sorted(set(names), key=key)
+def rank(order: Sequence[str], name: str) -> tuple[int, str]:
+    """Sort key of a name: its place in `order`, unknown names after it, alphabetically."""
+    return (order.index(name) if name in order else len(order), name)
 
 
 def trained_with_rta(config: str) -> bool:

@@ -95,12 +95,14 @@ class Table:
     """A format-neutral table rendered by `to_latex` and `to_markdown`.
 
     Attributes:
-        title: caption.
+        title: caption (Markdown: a bold line above the table, none when empty).
         label: LaTeX label (also the file stem used by the report).
         header: column names.
         align: LaTeX column spec, one letter per column.
         rows: the body.
         notes: footnote paragraphs shown under the table.
+        markdown_align: Markdown aligns the columns as `align` says ("r" right, "c"
+            centred); otherwise every column has the plain rule `---`.
     """
 
     title: str
@@ -109,6 +111,7 @@ class Table:
     align: str
     rows: tuple[Row, ...]
     notes: tuple[str, ...] = field(default_factory=tuple)
+    markdown_align: bool = False
 
 
 def appendix_table(
@@ -487,9 +490,11 @@ def ordered_modes(values: Iterable[object]) -> list[bool]:
 
 def to_markdown(table: Table) -> str:
     """Render a table as GitHub-flavoured Markdown (title in bold, notes below)."""
-    lines = [f"**{table.title}**", ""]
+    lines = [f"**{table.title}**", ""] if table.title else []
     lines.append("| " + " | ".join(_md_escape(h) for h in table.header) + " |")
-    lines.append("|" + "|".join(" --- " for _ in table.header) + "|")
+    plain = ["---"] * len(table.header)
+    rules = [_MD_RULES[a] for a in table.align] if table.markdown_align else plain
+    lines.append("|" + "|".join(f" {rule} " for rule in rules) + "|")
     for row in table.rows:
         lines.append("| " + " | ".join(_md_cell(c) for c in row.cells) + " |")
     lines.append("")
@@ -653,7 +658,14 @@ def _decimals(cell: Cell) -> int:
     return max(0, cell.significant - 1 - math.floor(math.log10(largest)))
 
 
-def _fmt(value: float, digits: int) -> str:
+_MD_RULES = {"l": "---", "c": ":---:", "r": "---:"}
+"""The Markdown rule under a header of each LaTeX alignment."""
+
+
+def format_number(value: float, digits: int) -> str:
+    """Fixed-point text with `digits` decimals; "–" for NaN; never a negative zero."""
+    if math.isnan(value):
+        return "–"
     text = f"{value:.{digits}f}"
     if text.startswith("-") and float(text) == 0.0:
         text = text[1:]
@@ -701,12 +713,14 @@ def _number_text(cell: Cell, *, latex: bool) -> str:
     def num(value: float) -> str:
         if math.isnan(value):
             return dash
-        text = _fmt(value, decimals)
+        text = format_number(value, decimals)
         return f"${text}$" if latex else text
 
     if cell.std is not None:
         if latex and not math.isnan(cell.std):
-            return f"${_fmt(cell.mean, decimals)} \\pm {_fmt(cell.std, decimals)}$"
+            return (
+                f"${format_number(cell.mean, decimals)} \\pm {format_number(cell.std, decimals)}$"
+            )
         pm = "$\\pm$" if latex else "±"
         return f"{num(cell.mean)} {pm} {num(cell.std)}"
     if cell.interval is not None:

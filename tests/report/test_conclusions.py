@@ -11,26 +11,28 @@ import pandas as pd
 import pytest
 import scipy.stats
 
+from rta_ablation.cli import main
 from rta_ablation.report.conclusions import (
-    CONTRADICTS,
     DOES_NOT_HOLD,
     HOLDS,
     IN_PART,
-    INCONCLUSIVE,
     NOT_TESTED,
-    SUPPORTS,
-    TOO_FEW,
     Comparison,
-    Effect,
     build_page,
     conclusion_comparisons,
-    contrast_effect,
     grid_settings,
-    main,
-    paired_effect,
     select_rows,
-    spread_ratio,
     verdict,
+)
+from rta_ablation.report.effects import (
+    CONTRADICTS,
+    INCONCLUSIVE,
+    SUPPORTS,
+    TOO_FEW,
+    Effect,
+    contrast_effect,
+    paired_effect,
+    spread_ratio,
 )
 from rta_ablation.report.paper import PaperResults
 
@@ -238,7 +240,8 @@ def test_the_committed_page_regenerates_byte_for_byte(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     committed = (ROOT / "docs" / "conclusions.md").read_text(encoding="utf-8")
-    args = committed.rsplit("```", 2)[-2].split()[2:]
+    program, *args = committed.rsplit("```", 2)[-2].split()
+    assert (program, *args[:2]) == ("rta-ablate", "report", "conclusions")
     out_at = args.index("--out") + 1
     assert args[out_at] == "docs/conclusions.md"
     scratch = tmp_path / "page.md"
@@ -250,6 +253,7 @@ def test_the_committed_page_regenerates_byte_for_byte(
 
 
 def test_a_missing_table_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main([str(tmp_path / "none.csv"), "--out", str(tmp_path / "x.md")]) == 2
+    argv = ["report", "conclusions", str(tmp_path / "none.csv"), "--out", str(tmp_path / "x.md")]
+    assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "does not exist" in err[0]

@@ -17,19 +17,17 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from rta_ablation.cli import main
 from rta_ablation.report.estimators import MeanStd
-from rta_ablation.report.load import ReportDataError
+from rta_ablation.report.load import ReportDataError, read_table
 from rta_ablation.report.paper import PaperResults
 from rta_ablation.report.reproduction import (
     build_reproduction_page,
     filter_contrasts,
-    format_number,
-    load_table,
-    main,
     reproduction_cells,
 )
+from rta_ablation.report.tables import format_number
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "reproduction_page.py"
 NO_PAPER = PaperResults(values={})
 
 
@@ -323,7 +321,7 @@ def test_preamble_legend_and_footer() -> None:
         "Generated from `docs/data/ep.csv.gz` (sha256 `ab12`) by",
         "",
         "```",
-        "python scripts/reproduction_page.py docs/data/ep.csv.gz --out docs/reproduction.md "
+        "rta-ablate report reproduction docs/data/ep.csv.gz --out docs/reproduction.md "
         "--preamble docs/notes.md --reps 500 --seed 3",
         "```",
     ]
@@ -338,7 +336,7 @@ def test_bad_tables_are_reported() -> None:
 
 
 @pytest.mark.parametrize("name", ["rows.csv", "rows.csv.gz", "rows.parquet"])
-def test_load_table_formats(tmp_path: Path, name: str) -> None:
+def test_read_table_formats(tmp_path: Path, name: str) -> None:
     if name.endswith(".parquet"):
         pytest.importorskip("pyarrow")
     table = _table(_cell("explicit_simplex", "baseline", True, {1: [1.5, 2.5]}))
@@ -347,15 +345,15 @@ def test_load_table_formats(tmp_path: Path, name: str) -> None:
         table.to_parquet(path, index=False)
     else:
         table.to_csv(path, index=False)
-    loaded = load_table(path)
+    loaded = read_table(path)
     assert loaded["return"].tolist() == [1.5, 2.5]
     other = tmp_path / "rows.txt"
     other.write_text("env\n", encoding="utf-8")
     with pytest.raises(ReportDataError, match=r"expected a \.csv"):
-        load_table(other)
+        read_table(other)
 
 
-def test_script_writes_the_page_twice_identically(tmp_path: Path) -> None:
+def test_the_command_writes_the_page_twice_identically(tmp_path: Path) -> None:
     table = _table(
         _cell("explicit_simplex", "baseline", True, {1: [1, 2], 2: [3, 4]}),
         _cell("explicit_simplex", "baseline", False, {1: [0, 2], 2: [1, 1]}),
@@ -365,23 +363,31 @@ def test_script_writes_the_page_twice_identically(tmp_path: Path) -> None:
     notes = tmp_path / "notes.md"
     notes.write_text("Hand-written notes.\n", encoding="utf-8")
     out = tmp_path / "docs" / "reproduction.md"
-    argv = [str(source), "--out", str(out), "--preamble", str(notes), "--reps", "300"]
+    argv = ["report", "reproduction", str(source), "--out", str(out)]
+    argv += ["--preamble", str(notes), "--reps", "300"]
     assert main(argv) == 0
     first = out.read_bytes()
     digest = hashlib.sha256(source.read_bytes()).hexdigest()
     text = first.decode("utf-8")
     assert "Hand-written notes." in text and f"sha256 `{digest}`" in text
-    assert f"reproduction_page.py {source} --out {out} --preamble {notes} --reps 300" in text
+    command = f"rta-ablate report reproduction {source} --out {out} --preamble {notes} --reps 300"
+    assert command in text
     out.unlink()
     done = subprocess.run(
-        [sys.executable, str(SCRIPT), *argv], capture_output=True, text=True, check=False
+        [sys.executable, "-m", "rta_ablation.cli", *argv],
+        capture_output=True,
+        text=True,
+        check=False,
     )
     assert done.returncode == 0, done.stderr
     assert out.read_bytes() == first
 
 
-def test_script_reports_a_missing_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main([str(tmp_path / "none.csv"), "--out", str(tmp_path / "r.md")]) == 2
+def test_the_command_reports_a_missing_table(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["report", "reproduction", str(tmp_path / "none.csv"), "--out", str(tmp_path / "r.md")]
+    assert main(argv) == 2
     assert "does not exist" in capsys.readouterr().err
     assert not (tmp_path / "r.md").exists()
 
@@ -389,13 +395,12 @@ def test_script_reports_a_missing_table(tmp_path: Path, capsys: pytest.CaptureFi
 def test_the_committed_page_regenerates_byte_for_byte_from_the_committed_table(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from rta_ablation.report.reproduction import main as page_main
-
     root = Path(__file__).resolve().parents[2]
     committed = (root / "docs" / "reproduction.md").read_text(encoding="utf-8")
-    # The footer's own command (python scripts/reproduction_page.py ARGS), run from the
+    # The footer's own command (rta-ablate report reproduction ARGS), run from the
     # checkout's root, writing into a scratch file instead of the page.
-    args = committed.rsplit("```", 2)[-2].split()[2:]
+    program, *args = committed.rsplit("```", 2)[-2].split()
+    assert (program, *args[:2]) == ("rta-ablate", "report", "reproduction")
     out_at = args.index("--out") + 1
     assert args[out_at] == "docs/reproduction.md"
     scratch = tmp_path / "page.md"
@@ -409,7 +414,7 @@ def test_the_committed_page_regenerates_byte_for_byte_from_the_committed_table(
         assert Path(figures).parent == Path("docs")
         args[at] = str(tmp_path / Path(figures).name)
     monkeypatch.chdir(root)
-    assert page_main(args) == 0
+    assert main(args) == 0
     regenerated = scratch.read_text(encoding="utf-8").replace(str(scratch), "docs/reproduction.md")
     if figures is not None:
         regenerated = regenerated.replace(str(tmp_path / Path(figures).name), figures)

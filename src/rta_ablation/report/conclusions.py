@@ -17,31 +17,35 @@ budget, one evaluation reading), with a 95% interval over seeds:
    configurations, and shaping alone (`baseline_punishment`) against safe exploration alone
    (`rta_no_punishment`).
 
-Intervals are Student t intervals over seeds (paired where the agents are the same,
-Welch's otherwise; the F distribution for a ratio of variances). With two or three seeds a
-percentile bootstrap interval is about the range of the seeds and covers far less than
-95%; the t interval is wide there, as it should be.
-
-    python scripts/conclusions_page.py docs/data/reproduction_episodes.csv.gz \\
-        --grid configs/grid.yaml --out docs/conclusions.md
+Intervals are Student t intervals over seeds (`effects`: paired where the agents are the
+same, Welch's otherwise, F for a ratio of variances). `rta-ablate report conclusions TABLE
+--grid GRID --out PAGE` writes the page.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
+import shlex
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import scipy.stats
 import yaml
 
 from rta_ablation.envs.variants import TASK_VARIANTS
-from rta_ablation.report.load import ReportDataError
+from rta_ablation.report.effects import (
+    CONTRADICTS,
+    INCONCLUSIVE,
+    SUPPORTS,
+    TOO_FEW,
+    Effect,
+    contrast_effect,
+    paired_effect,
+    spread_ratio,
+)
+from rta_ablation.report.load import ReportDataError, read_table
 from rta_ablation.report.names import (
     ALGO_ORDER,
     ENV_ORDER,
@@ -49,33 +53,30 @@ from rta_ablation.report.names import (
     display_name,
     trained_with_rta,
 )
-from rta_ablation.report.paper import PAPER_BUDGETS, PaperResults, load_paper_results
-from rta_ablation.report.reproduction import (
+from rta_ablation.report.pages import (
+    REPORT_COMMAND,
     VARIANT_COLUMN,
     file_sha256,
     final_rows,
     generated_footer,
-    load_table,
     write_page,
 )
+from rta_ablation.report.paper import PAPER_BUDGETS, PaperResults, load_paper_results
+from rta_ablation.report.stats import CELL_KEY
 from rta_ablation.report.tables import Cell, Row, Table, number_cell, to_markdown
-from rta_ablation.rows import ACTION_MODES, DETERMINISTIC_ACTIONS
+from rta_ablation.rows import DETERMINISTIC_ACTIONS
 
-SCRIPT = "scripts/conclusions_page.py"
+PAGE = "conclusions"
+"""The page's sub-command of `rta-ablate report`."""
 DEFAULT_OUT = "docs/conclusions.md"
-CONFIDENCE = 0.95
+DEFAULT_GRID = "configs/grid.yaml"
+"""The grid whose setting selects the rows unless told otherwise."""
 SUCCESS_MARGIN = 0.05
 """Smallest success drop that counts as dependence (the report's `DependenceRule`)."""
 VIOLATION_MARGIN = 1.0
 """Violating steps per episode without the RTA above which an agent trained with it relies
 on it for safety (the paper's punishing agents have about 1)."""
 
-SUPPORTS, CONTRADICTS, INCONCLUSIVE, TOO_FEW = (
-    "supports",
-    "contradicts",
-    "inconclusive",
-    "too few seeds",
-)
 HOLDS, IN_PART, DOES_NOT_HOLD, NOT_TESTED = (
     "holds",
     "holds in part",
@@ -85,94 +86,6 @@ HOLDS, IN_PART, DOES_NOT_HOLD, NOT_TESTED = (
 
 RTA_CONFIGS: tuple[str, ...] = ("rta_no_punishment", "rta_punishment", "rta_corrected_action")
 """The paper's configurations trained with the RTA (NSA is not the paper's)."""
-
-
-@dataclass(frozen=True)
-class Effect:
-    """An effect over seeds with its interval.
-
-    Attributes:
-        point: the estimate (a difference, or a ratio when `null` is 1).
-        lower, upper: the `CONFIDENCE` interval; NaN with fewer than two seeds in a group.
-        seeds: seeds per group behind it.
-        null: the value of no effect (0 for differences, 1 for ratios).
-    """
-
-    point: float
-    lower: float
-    upper: float
-    seeds: tuple[int, ...]
-    null: float = 0.0
-
-    def outcome(self, margin: float = 0.0) -> str:
-        """`SUPPORTS` when the interval lies above `null + margin` (the claimed direction),
-        `CONTRADICTS` when it lies below `null`, else `INCONCLUSIVE` (`TOO_FEW` without an
-        interval)."""
-        if math.isnan(self.lower) or math.isnan(self.upper):
-            return TOO_FEW
-        if self.lower > self.null + margin:
-            return SUPPORTS
-        if self.upper < self.null:
-            return CONTRADICTS
-        return INCONCLUSIVE
-
-
-def _t_interval(point: float, se: float, df: float, seeds: tuple[int, ...]) -> Effect:
-    if not math.isfinite(df) or df <= 0 or not math.isfinite(se):
-        return Effect(point, math.nan, math.nan, seeds)
-    half = float(scipy.stats.t.ppf(0.5 + CONFIDENCE / 2, df)) * se
-    return Effect(point, point - half, point + half, seeds)
-
-
-def paired_effect(differences: Sequence[float] | np.ndarray) -> Effect:
-    """The mean of per-seed differences of the same agents, with its t interval."""
-    values = np.asarray(differences, dtype=float)
-    n = len(values)
-    point = float(values.mean()) if n else math.nan
-    if n < 2:
-        return Effect(point, math.nan, math.nan, (n,))
-    se = float(values.std(ddof=1)) / math.sqrt(n)
-    return _t_interval(point, se, n - 1, (n,))
-
-
-def contrast_effect(groups: Sequence[Sequence[float] | np.ndarray], signs: Sequence[int]) -> Effect:
-    """Σ sign·mean(group) over independent groups of seed scores, with Welch's t interval
-    (Welch–Satterthwaite degrees of freedom); e.g. signs (1, −1) is a difference of means."""
-    arrays = [np.asarray(g, dtype=float) for g in groups]
-    seeds = tuple(len(a) for a in arrays)
-    point = (
-        float(sum(s * a.mean() for s, a in zip(signs, arrays, strict=True)))
-        if all(seeds)
-        else math.nan
-    )
-    if min(seeds) < 2:
-        return Effect(point, math.nan, math.nan, seeds)
-    parts = [a.var(ddof=1) / len(a) for a in arrays]
-    se2 = float(sum(parts))
-    if se2 == 0.0:
-        return Effect(point, point, point, seeds)
-    df = se2**2 / sum(p**2 / (len(a) - 1) for p, a in zip(parts, arrays, strict=True))
-    return _t_interval(point, math.sqrt(se2), df, seeds)
-
-
-def spread_ratio(
-    other: Sequence[float] | np.ndarray, reference: Sequence[float] | np.ndarray
-) -> Effect:
-    """SD(other) / SD(reference) over seeds, with the F interval of the ratio of
-    variances (its square root); NaN bounds when a group has fewer than two seeds or a
-    reference without spread."""
-    a, b = np.asarray(other, dtype=float), np.asarray(reference, dtype=float)
-    seeds = (len(a), len(b))
-    if min(seeds) < 2:
-        return Effect(math.nan, math.nan, math.nan, seeds, null=1.0)
-    va, vb = float(a.var(ddof=1)), float(b.var(ddof=1))
-    if vb == 0.0:
-        return Effect(math.inf if va > 0 else math.nan, math.nan, math.nan, seeds, null=1.0)
-    ratio = va / vb
-    dfa, dfb = len(a) - 1, len(b) - 1
-    hi = float(scipy.stats.f.ppf(0.5 + CONFIDENCE / 2, dfa, dfb))
-    lo = float(scipy.stats.f.ppf(0.5 - CONFIDENCE / 2, dfa, dfb))
-    return Effect(math.sqrt(ratio), math.sqrt(ratio / hi), math.sqrt(ratio / lo), seeds, 1.0)
 
 
 @dataclass(frozen=True)
@@ -343,17 +256,14 @@ def select_rows(
         ).to_numpy()
         for i in np.flatnonzero(chosen):
             label = str(final[VARIANT_COLUMN].iat[i])
-            bare = label.removesuffix(suffix) if suffix and label.endswith(suffix) else None
-            if not suffix:
-                bare = label
+            bare = label.removesuffix(suffix) if label.endswith(suffix) else None
             keep[i] = bare is not None and _same_task(bare, env, variant)
     return final.loc[keep].reset_index(drop=True)
 
 
 def seed_scores(final: pd.DataFrame) -> pd.DataFrame:
-    """Mean return, success and violating steps per (env, algo, rta, config, eval_rta,
-    seed)."""
-    keys = ["env", "algo", "rta", "config", "eval_rta", "seed"]
+    """Mean return, success and violating steps per cell (`CELL_KEY`) and seed."""
+    keys = [*CELL_KEY, "seed"]
     if final.empty:
         return pd.DataFrame(columns=[*keys, *_METRICS])
     return final.groupby(keys, as_index=False)[list(_METRICS)].mean()
@@ -370,7 +280,7 @@ class _Scores:
         self.paper = paper
         self.index = {
             key: part.set_index("seed")[list(_METRICS)]
-            for key, part in scores.groupby(["env", "algo", "rta", "config", "eval_rta"])
+            for key, part in scores.groupby(list(CELL_KEY))
         }
 
     def seeds(self, env: str, algo: str, rta: str, config: str, eval_rta: bool) -> pd.DataFrame:
@@ -562,18 +472,6 @@ def _explicit_simplex(s: _Scores) -> list[Comparison]:
                 label = f"{_cfg(config)}: {display_name('rta', other)} vs Explicit Simplex"
                 effect = contrast_effect([drops(other), drops(es)], [1, -1])
                 paper = paper_drop(other) - paper_drop(es)
-                out.append(
-                    Comparison(
-                        3,
-                        env,
-                        algo,
-                        f"{label}, return drop",
-                        "return",
-                        effect,
-                        paper,
-                        effect.outcome(),
-                    )
-                )
                 spread = spread_ratio(
                     s.seeds(env, algo, other, config, False)["return"].to_numpy(),
                     s.seeds(env, algo, es, config, False)["return"].to_numpy(),
@@ -593,30 +491,20 @@ def _explicit_simplex(s: _Scores) -> list[Comparison]:
                 paper_violations = s.paper_mean(
                     env, algo, other, config, False, "interventions_violations"
                 ) - s.paper_mean(env, algo, es, config, False, "interventions_violations")
-                out.append(
-                    Comparison(
-                        3,
-                        env,
-                        algo,
-                        f"{label}, violating steps without RTA",
+                tested = [
+                    ("return drop", "return", effect, paper),
+                    (
+                        "violating steps without RTA",
                         "violating steps",
                         violations,
                         paper_violations,
-                        violations.outcome(),
-                    )
-                )
-                out.append(
-                    Comparison(
-                        3,
-                        env,
-                        algo,
-                        f"{label}, spread",
-                        "spread of return",
-                        spread,
-                        paper_spread,
-                        spread.outcome(),
-                    )
-                )
+                    ),
+                    ("spread", "spread of return", spread, paper_spread),
+                ]
+                out += [
+                    Comparison(3, env, algo, f"{label}, {what}", metric, e, p, e.outcome())
+                    for what, metric, e, p in tested
+                ]
     return out
 
 
@@ -757,19 +645,11 @@ def build_page(
         "",
         "## Verdicts",
         "",
-        "| # | the paper | the claim tested | comparisons (supports / contradicts / "
-        "inconclusive / too few) | verdict |",
-        "| --- | --- | --- | --- | --- |",
+        *to_markdown(_verdict_table(found)).split("\n"),
+        "## Coverage",
+        "",
+        *_coverage(scores, settings),
     ]
-    for c in CONCLUSIONS:
-        mine = [x for x in found if x.conclusion == c.number and x.primary]
-        counts = " / ".join(
-            str(sum(x.outcome == o for x in mine))
-            for o in (SUPPORTS, CONTRADICTS, INCONCLUSIVE, TOO_FEW)
-        )
-        decided = verdict([x for x in found if x.conclusion == c.number], c.number)
-        lines.append(f"| {c.number} | {c.paper_text} | {c.claim} | {counts} | **{decided}** |")
-    lines += ["", "## Coverage", "", *_coverage(scores, settings), ""]
     for c in CONCLUSIONS:
         mine = [x for x in found if x.conclusion == c.number]
         lines += [
@@ -801,76 +681,97 @@ def _settings_text(settings: dict[tuple[str, str], tuple[str, str]]) -> str:
     return "; ".join(parts)
 
 
+def _verdict_table(found: Sequence[Comparison]) -> Table:
+    """One row per conclusion: the paper's words, the claim, its outcomes and the verdict."""
+    rows = []
+    for c in CONCLUSIONS:
+        mine = [x for x in found if x.conclusion == c.number and x.primary]
+        counts = " / ".join(
+            str(sum(x.outcome == o for x in mine))
+            for o in (SUPPORTS, CONTRADICTS, INCONCLUSIVE, TOO_FEW)
+        )
+        decided = verdict([x for x in found if x.conclusion == c.number], c.number)
+        texts = (str(c.number), c.paper_text, c.claim, counts)
+        rows.append(Row((*(Cell(text=t) for t in texts), Cell(text=decided, bold=True))))
+    header = (
+        "#",
+        "the paper",
+        "the claim tested",
+        "comparisons (supports / contradicts / inconclusive / too few)",
+        "verdict",
+    )
+    return Table(title="", label="verdicts", header=header, align="lllll", rows=tuple(rows))
+
+
 def _coverage(scores: pd.DataFrame, settings: dict[tuple[str, str], tuple[str, str]]) -> list[str]:
-    lines = [
-        "Trained agents (seeds) per env × algorithm and configuration in the selected rows; "
-        "a configuration trained with the RTA counts per filter.",
-        "",
-        "| block | "
-        + " | ".join(f"`{c}`" for c in ("baseline", "baseline_punishment", *RTA_CONFIGS))
-        + " |",
-        "| --- |" + " --- |" * (2 + len(RTA_CONFIGS)),
-    ]
+    configs = ("baseline", "baseline_punishment", *RTA_CONFIGS)
+    rows = []
     for env in ENV_ORDER:
         for algo in ALGO_ORDER:
             if (env, algo) not in settings:
                 continue
             part = scores[(scores["env"] == env) & (scores["algo"] == algo)]
-            cells = []
-            for config in ("baseline", "baseline_punishment", *RTA_CONFIGS):
+            cells = [Cell(text=f"{display_name('env', env)}, {display_name('algo', algo)}")]
+            for config in configs:
                 sel = part[part["config"] == config]
                 if sel.empty:
-                    cells.append("–")
+                    text = "–"
                 elif not trained_with_rta(config):
                     n = sel["seed"].nunique()
-                    cells.append(f"{n} seed{'s' if n != 1 else ''}")
+                    text = f"{n} seed{'s' if n != 1 else ''}"
                 else:
                     per = sel.groupby("rta")["seed"].nunique()
-                    cells.append(
-                        ", ".join(
-                            f"{display_name('rta', r)} {per[r]}"
-                            for r in RTA_ORDER
-                            if r in per.index
-                        )
+                    text = ", ".join(
+                        f"{display_name('rta', r)} {per[r]}" for r in RTA_ORDER if r in per.index
                     )
-            lines.append(
-                f"| {display_name('env', env)}, {display_name('algo', algo)} | "
-                + " | ".join(cells)
-                + " |"
-            )
-    return lines
+                cells.append(Cell(text=text))
+            rows.append(Row(tuple(cells)))
+    header = ("block", *(f"`{c}`" for c in configs))
+    table = Table("", "coverage", header, "l" * len(header), tuple(rows))
+    return [
+        "Trained agents (seeds) per env × algorithm and configuration in the selected rows; "
+        "a configuration trained with the RTA counts per filter.",
+        "",
+        *to_markdown(table).split("\n"),
+    ]
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line of `scripts/conclusions_page.py`: read a table, write the page."""
-    parser = argparse.ArgumentParser(
-        prog=SCRIPT, description="Test the paper's five conclusions on an episode table."
+def conclusions_command(source: str, grid: str, actions: str, out: str) -> str:
+    """The command line that writes the page again."""
+    parts = [*REPORT_COMMAND.split(), PAGE, source, "--grid", grid, "--actions", actions]
+    return " ".join(shlex.quote(p) for p in [*parts, "--out", out])
+
+
+def write_conclusions_page(
+    source: str,
+    out: str = DEFAULT_OUT,
+    *,
+    grid: str = DEFAULT_GRID,
+    actions: str = DETERMINISTIC_ACTIONS,
+) -> str:
+    """Read an episode table, write its conclusions page (`rta-ablate report conclusions`).
+
+    Args:
+        source: the episode table (`rta-ablate collect`): .csv, .csv.gz or .parquet; its
+            path is written into the page's footer as given.
+        out: the page to write.
+        grid: the grid file whose setting selects the rows (`grid_settings`).
+        actions: the evaluation reading (`select_rows`).
+
+    Returns:
+        The page written.
+
+    Raises:
+        ReportDataError: the table or the grid cannot be read or used.
+        OSError: the page cannot be written.
+    """
+    page = build_page(
+        read_table(source),
+        grid_settings(grid),
+        actions=actions,
+        command=conclusions_command(source, grid, actions, out),
+        source_name=source,
+        source_sha256=file_sha256(source),
     )
-    parser.add_argument(
-        "table", help="episode table from `rta-ablate collect`: .csv, .csv.gz or .parquet"
-    )
-    parser.add_argument(
-        "--grid", default="configs/grid.yaml", help="grid whose setting selects the rows"
-    )
-    parser.add_argument(
-        "--actions", choices=ACTION_MODES, default=DETERMINISTIC_ACTIONS, help="evaluation reading"
-    )
-    parser.add_argument("--out", default=DEFAULT_OUT, help=f"page to write (default {DEFAULT_OUT})")
-    args = parser.parse_args(argv)
-    command = (
-        f"python {SCRIPT} {args.table} --grid {args.grid} --actions {args.actions} --out {args.out}"
-    )
-    try:
-        table = load_table(args.table)
-        page = build_page(
-            table,
-            grid_settings(args.grid),
-            actions=args.actions,
-            command=command,
-            source_name=args.table,
-            source_sha256=file_sha256(args.table),
-        )
-    except (ReportDataError, OSError) as exc:
-        print(f"{SCRIPT}: {exc}", file=sys.stderr)
-        return 2
-    return write_page(args.out, page)
+    write_page(out, page)
+    return page

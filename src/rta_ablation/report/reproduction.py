@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import argparse
-import hashlib
 import math
 import os
 import shlex
-import sys
 from collections.abc import Mapping, Sequence
 from itertools import combinations
 from pathlib import Path
@@ -15,38 +12,36 @@ from typing import Any, NamedTuple
 
 import pandas as pd
 
-from rta_ablation.report.cli import non_negative_int, positive_int
 from rta_ablation.report.estimators import Bootstrap, mean_statistic
-from rta_ablation.report.load import ReportDataError, normalize_rows
+from rta_ablation.report.load import read_table
 from rta_ablation.report.names import (
     ALGO_ORDER,
     CONFIG_ORDER,
     ENV_ORDER,
+    REPRODUCTION_RTA_ORDER,
     display_name,
+    rank,
     trained_with_rta,
 )
+from rta_ablation.report.pages import (
+    REPORT_COMMAND,
+    VARIANT_COLUMN,
+    file_sha256,
+    final_rows,
+    generated_footer,
+    phase_rows,
+    write_page,
+)
 from rta_ablation.report.paper import PaperResults, load_paper_results
+from rta_ablation.report.tables import Cell, Row, Table, to_markdown
 from rta_ablation.report.trainings import trainings_table
-from rta_ablation.rows import ACTIONS_COLUMN, DETERMINISTIC_ACTIONS
 from rta_ablation.user_code import file_label
 
-VARIANT_COLUMN = "variant"
-"""Optional column naming a task setting (e.g. "literal", "act3"); one page section per value."""
-
-RTA_ORDER: tuple[str, ...] = (
-    "explicit_simplex",
-    "implicit_simplex",
-    "explicit_asif",
-    "implicit_asif",
-    "none",
-)
-"""Order of the RTA approaches on the page (simplex before ASIF, explicit before implicit)."""
-
-SCRIPT = "scripts/reproduction_page.py"
-"""The entry script, as written in the page's footer."""
+PAGE = "reproduction"
+"""The page's sub-command of `rta-ablate report`."""
 
 DEFAULT_OUT = "docs/reproduction.md"
-"""Where the script writes the page unless told otherwise."""
+"""Where the page is written unless told otherwise."""
 
 DEFAULT_REPS = 2000
 """Bootstrap resamples per cell and metric."""
@@ -154,99 +149,6 @@ CONTRAST_COLUMNS: tuple[str, ...] = (
     "separated",
 )
 """Columns of `filter_contrasts`."""
-
-
-def load_table(path: str | Path) -> pd.DataFrame:
-    """Read a tidy episode table as written by `rta-ablate collect` (optionally gzipped).
-
-    Args:
-        path: a `.csv`, `.csv.gz` or `.parquet` file (Parquet needs pyarrow).
-
-    Returns:
-        The table as stored; `reproduction_cells` checks and normalises it.
-
-    Raises:
-        ReportDataError: the file is missing, of another format, or Parquet cannot be read.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise ReportDataError(f"{path} does not exist")
-    name = path.name.lower()
-    if name.endswith((".csv", ".csv.gz")):
-        return pd.read_csv(path)
-    if name.endswith(".parquet"):
-        try:
-            return pd.read_parquet(path)
-        except ImportError as exc:
-            message = f"{path}: {exc} (Parquet needs pyarrow: pip install pyarrow)"
-            raise ReportDataError(message) from exc
-    raise ReportDataError(f"{path}: expected a .csv, .csv.gz or .parquet episode table")
-
-
-def file_sha256(path: str | Path) -> str:
-    """Hex sha256 of a file's bytes (what `sha256sum FILE` prints)."""
-    digest = hashlib.sha256()
-    with Path(path).open("rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def final_rows(table: pd.DataFrame) -> pd.DataFrame:
-    """The table's final-evaluation rows, normalised, with a string `variant` column.
-
-    Each variant is normalised on its own, so the same episode of two variants is not taken
-    for a duplicate. Without a `variant` column every row gets the variant "".
-
-    Args:
-        table: episode rows with the columns `normalize_rows` requires.
-
-    Raises:
-        ReportDataError: the rows do not have the episode-row schema, or none is final.
-    """
-    final = _phase_rows(table, "final")
-    if final.empty:
-        raise ReportDataError("the table holds no final-evaluation rows (phase == 'final')")
-    return final
-
-
-def _with_action_mode(table: pd.DataFrame, variants: pd.Series) -> pd.Series:
-    """The variants with `+<mode>_actions` appended for rows evaluated with other than
-    deterministic actions (the `actions` column), unless the label says so already: the
-    two readings of one agent never pool in a cell."""
-    if ACTIONS_COLUMN not in table.columns:
-        return variants
-    modes = table[ACTIONS_COLUMN].fillna(DETERMINISTIC_ACTIONS).astype(str)
-    labels = [
-        variant
-        if mode == DETERMINISTIC_ACTIONS or f"+{mode}_actions" in variant
-        else f"{variant}+{mode}_actions"
-        for variant, mode in zip(variants, modes, strict=True)
-    ]
-    return pd.Series(labels, index=variants.index, dtype=str)
-
-
-def _phase_rows(table: pd.DataFrame, phase: str) -> pd.DataFrame:
-    """Normalised rows of one phase ("final" or "train"), one variant at a time."""
-    normalize_rows(table.head(0))  # the schema check, even where no row is of this phase
-    if VARIANT_COLUMN in table.columns:
-        variants = table[VARIANT_COLUMN].fillna("").astype(str)
-    else:
-        variants = pd.Series("", index=table.index)
-    variants = _with_action_mode(table, variants)
-    # One phase only: periodic rows of runs with different budgets share timesteps.
-    in_phase = table["phase"].astype(str) == phase if "phase" in table.columns else None
-    if in_phase is None and phase != "final":
-        return pd.DataFrame()
-    frames = []
-    for name in sorted(set(variants)):
-        chosen = variants == name if in_phase is None else (variants == name) & in_phase
-        if not chosen.any():
-            continue
-        part = normalize_rows(table.loc[chosen])
-        part[VARIANT_COLUMN] = name
-        frames.append(part)
-    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
 def reproduction_cells(
@@ -372,7 +274,9 @@ def filter_contrasts(
     boot = Bootstrap(seed, reps, confidence)
     records = []
     for key, group in on.groupby(list(CONTRAST_KEY), sort=False):
-        rtas = sorted({str(r) for r in group["rta"]}, key=lambda name: _rank(RTA_ORDER, name))
+        rtas = sorted(
+            {str(r) for r in group["rta"]}, key=lambda name: rank(REPRODUCTION_RTA_ORDER, name)
+        )
         by_rta = {
             rta: group.loc[group["rta"] == rta, ["seed", pair_on, *CONTRAST_METRICS]]
             for rta in rtas
@@ -446,8 +350,8 @@ def write_training_figures(table: pd.DataFrame, out_dir: str | Path) -> list[Cur
     from rta_ablation.report.curves import training_curves
     from rta_ablation.report.figures import overlay_seed_curves, plot_training_curves, save_png
 
-    final = _phase_rows(table, "final")
-    train = _phase_rows(table, "train")
+    final = phase_rows(table, "final")
+    train = phase_rows(table, "train")
     if final.empty or train.empty or "run" not in final.columns:
         return []
     budget = final.groupby([VARIANT_COLUMN, "run"])["timestep"].max().rename("budget")
@@ -477,9 +381,9 @@ def write_training_figures(table: pd.DataFrame, out_dir: str | Path) -> list[Cur
     written.sort(
         key=lambda f: (
             f.variant,
-            _rank(ENV_ORDER, f.env),
-            _rank(ALGO_ORDER, f.algo),
-            _rank(RTA_ORDER, f.rta),
+            rank(ENV_ORDER, f.env),
+            rank(ALGO_ORDER, f.algo),
+            rank(REPRODUCTION_RTA_ORDER, f.rta),
             f.preset,
         )
     )
@@ -575,20 +479,6 @@ def build_reproduction_page(
     return "\n".join(lines) + "\n"
 
 
-def generated_footer(source_name: str, source_sha256: str, command: str) -> list[str]:
-    """The lines that close a generated page: its table, the table's sha256, and the
-    command that writes the page again (tests run that command and compare the bytes)."""
-    return [
-        "---",
-        "",
-        f"Generated from `{source_name}` (sha256 `{source_sha256}`) by",
-        "",
-        "```",
-        command,
-        "```",
-    ]
-
-
 def regenerate_command(
     source_name: str,
     out_name: str = DEFAULT_OUT,
@@ -599,7 +489,7 @@ def regenerate_command(
     runs_name: str | None = None,
 ) -> str:
     """The command line that writes the page again (default options left out)."""
-    parts = ["python", SCRIPT, source_name, "--out", out_name]
+    parts = [*REPORT_COMMAND.split(), PAGE, source_name, "--out", out_name]
     if preamble_name is not None:
         parts += ["--preamble", preamble_name]
     if figures_name is not None:
@@ -613,80 +503,56 @@ def regenerate_command(
     return " ".join(shlex.quote(p) for p in parts)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line of `scripts/reproduction_page.py`: read a table, write the page.
+def write_reproduction_page(
+    source: str,
+    out: str = DEFAULT_OUT,
+    *,
+    preamble: str | None = None,
+    figures: str | None = None,
+    runs: str | None = None,
+    reps: int = DEFAULT_REPS,
+    seed: int = 0,
+) -> str:
+    """Read an episode table, write its reproduction page (`rta-ablate report reproduction`).
+
+    The paths are written into the page's footer as given, so give them relative to the
+    folder the footer's command is to run from.
 
     Args:
-        argv: arguments without the program name; `sys.argv[1:]` by default.
+        source: the episode table (`rta-ablate collect`): .csv, .csv.gz or .parquet.
+        out: the page to write.
+        preamble: a Markdown file inserted after the title.
+        figures: a folder for the training-curve PNGs of each slice's longest runs (shown on
+            the page; `write_training_figures`).
+        runs: a table of one row per run (`rta-ablate collect --runs-out`): each slice then
+            lists its trainings.
+        reps: bootstrap resamples.
+        seed: bootstrap seed.
 
     Returns:
-        0, or 2 when the table or the preamble cannot be read (the reason goes to stderr).
+        The page written.
+
+    Raises:
+        ReportDataError: a table cannot be read or used.
+        OSError: the preamble cannot be read, or a file cannot be written.
     """
-    parser = argparse.ArgumentParser(
-        prog=SCRIPT,
-        description="Write the reproduction page (ours beside the paper's) from an episode table.",
+    table = read_table(source)
+    page = build_reproduction_page(
+        table,
+        source_name=source,
+        source_sha256=file_sha256(source),
+        preamble=Path(preamble).read_text(encoding="utf-8") if preamble else "",
+        reps=reps,
+        seed=seed,
+        out_name=out,
+        preamble_name=preamble,
+        figures=write_training_figures(table, figures) if figures else (),
+        figures_name=figures,
+        runs=read_table(runs) if runs else None,
+        runs_name=runs,
     )
-    parser.add_argument(
-        "table", help="episode table from `rta-ablate collect`: .csv, .csv.gz or .parquet"
-    )
-    parser.add_argument("--out", default=DEFAULT_OUT, help=f"page to write (default {DEFAULT_OUT})")
-    parser.add_argument("--preamble", default=None, help="Markdown file inserted after the title")
-    parser.add_argument(
-        "--figures",
-        default=None,
-        help="folder for training-curve PNGs of each slice's longest runs (shown on the page)",
-    )
-    parser.add_argument(
-        "--runs",
-        default=None,
-        help="table of one row per run (`rta-ablate collect --runs-out`): each slice lists its "
-        "trainings' wall time and steps/s",
-    )
-    parser.add_argument("--reps", type=positive_int, default=DEFAULT_REPS, help="resamples")
-    parser.add_argument("--seed", type=non_negative_int, default=0, help="bootstrap seed")
-    args = parser.parse_args(argv)
-    try:
-        table = load_table(args.table)
-        preamble = Path(args.preamble).read_text(encoding="utf-8") if args.preamble else ""
-        figures = write_training_figures(table, args.figures) if args.figures else []
-        runs = load_table(args.runs) if args.runs else None
-        page = build_reproduction_page(
-            table,
-            source_name=args.table,
-            source_sha256=file_sha256(args.table),
-            preamble=preamble,
-            reps=args.reps,
-            seed=args.seed,
-            out_name=args.out,
-            preamble_name=args.preamble,
-            figures=figures,
-            figures_name=args.figures,
-            runs=runs,
-            runs_name=args.runs,
-        )
-    except (ReportDataError, OSError) as exc:
-        print(f"{SCRIPT}: {exc}", file=sys.stderr)
-        return 2
-    return write_page(args.out, page)
-
-
-def write_page(out: str | Path, page: str) -> int:
-    """Write a generated page (LF line ends), say where, and return the exit code 0."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page, encoding="utf-8", newline="\n")
-    print(f"{len(page.splitlines())} lines -> {out}")
-    return 0
-
-
-def format_number(value: float, digits: int) -> str:
-    """Fixed-point text with `digits` decimals; "–" for NaN; never a negative zero."""
-    if math.isnan(value):
-        return "–"
-    text = f"{value:.{digits}f}"
-    if text.startswith("-") and float(text) == 0.0:
-        text = text[1:]
-    return text
+    write_page(out, page)
+    return page
 
 
 def _legend(reps: int, seed: int) -> list[str]:
@@ -726,57 +592,52 @@ def _legend(reps: int, seed: int) -> list[str]:
 def _slice_table(part: pd.DataFrame) -> list[str]:
     """Markdown table of one (variant, env, algo) slice; `part` is in page order."""
     header = ["RTA", "configuration", "eval RTA", "seeds", "episodes", "steps", "preset"]
-    align = ["---"] * len(header)
     for column in PAGE_COLUMNS:
         header += [column.label, "paper"]
-        align += ["---:", "---:"]
-    lines = [_md_row(header), _md_row(align)]
+    rows = []
     marks = 0
     compared = 0
     row_key = ["rta", "config", "preset", "budget", "eval_rta"]
     for key, row in part.groupby(row_key, sort=False):
-        rta, config, preset, _, eval_rta = key
+        rta, config, preset, budget, eval_rta = key
         by_metric = {str(r["metric"]): r for r in row.to_dict("records")}
         first = row.iloc[0]
-        steps = f"{int(first['budget']):,}"
-        cells = [
+        texts = [
             display_name("rta", str(rta)),
             display_name("config", str(config)),
             "on" if eval_rta else "off",
             f"{int(first['n_seeds'])}: {first['seeds']}",
             str(int(first["n_episodes"])),
-            steps,
+            f"{int(budget):,}",
             str(preset) or "–",
         ]
+        cells = [Cell(text=t) for t in texts]
         for column in PAGE_COLUMNS:
             metric = column.metric(bool(eval_rta))
             record = by_metric.get(metric) if metric is not None else None
             if record is None:
-                cells += ["", ""]
+                cells += [Cell(), Cell()]
                 continue
-            ours, theirs = _metric_cells(record, DIGITS[str(metric)])
-            cells += [ours, theirs]
+            cells += _metric_cells(record, DIGITS[str(metric)])
             bounds = (float(record["paper"]), float(record["lower"]), float(record["upper"]))
             compared += int(not any(math.isnan(b) for b in bounds))
             marks += int(bool(record["outside"]))
-        lines.append(_md_row(cells))
+        rows.append(Row(tuple(cells)))
     summary = f"{MARK}: {marks} of {compared} paper means with an interval of ours lie outside it."
-    lines += ["", summary, ""]
-    return lines
+    return _markdown_lines(header, 7, rows, summary)
 
 
 def _contrast_table(part: pd.DataFrame) -> list[str]:
     """Markdown table of the filter contrasts of one (variant, env, algo) slice."""
     header = ["configuration", "steps", "preset", "filters (A − B)", "seeds", "pairs"]
     header += [_CONTRAST_LABELS[m] for m in CONTRAST_METRICS]
-    align = ["---"] * 6 + ["---:"] * len(CONTRAST_METRICS)
-    lines = [_md_row(header), _md_row(align)]
+    rows = []
     separated = 0
     row_key = ["config", "preset", "budget", "rta_a", "rta_b"]
     for (config, preset, budget, rta_a, rta_b), row in part.groupby(row_key, sort=False):
         by_metric = {str(r["metric"]): r for r in row.to_dict("records")}
         first = row.iloc[0]
-        cells = [
+        texts = [
             display_name("config", str(config)),
             f"{int(budget):,}",
             str(preset) or "–",
@@ -784,48 +645,42 @@ def _contrast_table(part: pd.DataFrame) -> list[str]:
             f"{int(first['n_seeds'])}: {first['seeds']}",
             str(int(first["n_pairs"])),
         ]
+        cells = [Cell(text=t) for t in texts]
         for metric in CONTRAST_METRICS:
             record = by_metric[metric]
-            digits = DIGITS[metric]
-            text = format_number(float(record["difference"]), digits)
-            lower, upper = float(record["lower"]), float(record["upper"])
-            if not (math.isnan(lower) or math.isnan(upper)):
-                text += f" [{format_number(lower, digits)}, {format_number(upper, digits)}]"
-            if record["separated"]:
-                text += f" {SEPARATED_MARK}"
-            cells.append(text)
+            mark = SEPARATED_MARK if record["separated"] else ""
+            cells.append(_interval_cell(record, "difference", DIGITS[metric], mark))
         separated += int(any(by_metric[m]["separated"] for m in ("interventions", "correction")))
-        lines.append(_md_row(cells))
+        rows.append(Row(tuple(cells)))
     pairs = part.groupby(row_key, sort=False).ngroups
-    lines += [
-        "",
+    summary = (
         f"{SEPARATED_MARK}: the interval excludes 0. {separated} of {pairs} filter pairs differ "
-        "in interventions or correction.",
-        "",
-    ]
-    return lines
+        "in interventions or correction."
+    )
+    return _markdown_lines(header, 6, rows, summary)
 
 
-def _metric_cells(record: Mapping[str, Any], digits: int) -> tuple[str, str]:
+def _markdown_lines(header: Sequence[str], texts: int, rows: Sequence[Row], note: str) -> list[str]:
+    """The lines of a page table: `texts` left-aligned columns, then right-aligned numbers,
+    and a note below."""
+    align = "l" * texts + "r" * (len(header) - texts)
+    table = Table("", "", tuple(header), align, tuple(rows), (note,), markdown_align=True)
+    return to_markdown(table).split("\n")
+
+
+def _metric_cells(record: Mapping[str, Any], digits: int) -> list[Cell]:
     """Our "mean [lower, upper]" and the paper's mean with its mark."""
-    mean, lower, upper = (float(record[k]) for k in ("mean", "lower", "upper"))
-    ours = format_number(mean, digits)
-    if not (math.isnan(lower) or math.isnan(upper)):
-        ours += f" [{format_number(lower, digits)}, {format_number(upper, digits)}]"
     paper = float(record["paper"])
-    theirs = "" if math.isnan(paper) else format_number(paper, digits)
-    if record["outside"]:
-        theirs += f" {MARK}"
-    return ours, theirs
+    mark = MARK if record["outside"] else ""
+    theirs = Cell(mean=None if math.isnan(paper) else paper, digits=digits, marker=mark)
+    return [_interval_cell(record, "mean", digits), theirs]
 
 
-def _md_row(cells: Sequence[str]) -> str:
-    return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
-
-
-def _rank(order: Sequence[str], name: str) -> tuple[int, str]:
-    """Known names in `order`, unknown ones after them alphabetically."""
-    return (order.index(name) if name in order else len(order), name)
+def _interval_cell(record: Mapping[str, Any], column: str, digits: int, mark: str = "") -> Cell:
+    """`record[column]` with the record's [lower, upper] where both bounds are known."""
+    lower, upper = float(record["lower"]), float(record["upper"])
+    interval = None if math.isnan(lower) or math.isnan(upper) else (lower, upper)
+    return Cell(mean=float(record[column]), interval=interval, digits=digits, marker=mark)
 
 
 _METRIC_ORDER: tuple[str, ...] = tuple(DIGITS)
@@ -834,26 +689,26 @@ _METRIC_ORDER: tuple[str, ...] = tuple(DIGITS)
 def _page_order(record: Mapping[str, Any]) -> tuple[Any, ...]:
     return (
         str(record[VARIANT_COLUMN]),
-        _rank(ENV_ORDER, str(record["env"])),
-        _rank(ALGO_ORDER, str(record["algo"])),
-        _rank(RTA_ORDER, str(record["rta"])),
-        _rank(CONFIG_ORDER, str(record["config"])),
+        rank(ENV_ORDER, str(record["env"])),
+        rank(ALGO_ORDER, str(record["algo"])),
+        rank(REPRODUCTION_RTA_ORDER, str(record["rta"])),
+        rank(CONFIG_ORDER, str(record["config"])),
         -int(record["budget"]),
         str(record["preset"]),
         not record["eval_rta"],
-        _rank(_METRIC_ORDER, str(record["metric"])),
+        rank(_METRIC_ORDER, str(record["metric"])),
     )
 
 
 def _contrast_order(record: Mapping[str, Any]) -> tuple[Any, ...]:
     return (
         str(record[VARIANT_COLUMN]),
-        _rank(ENV_ORDER, str(record["env"])),
-        _rank(ALGO_ORDER, str(record["algo"])),
-        _rank(CONFIG_ORDER, str(record["config"])),
+        rank(ENV_ORDER, str(record["env"])),
+        rank(ALGO_ORDER, str(record["algo"])),
+        rank(CONFIG_ORDER, str(record["config"])),
         -int(record["budget"]),
         str(record["preset"]),
-        _rank(RTA_ORDER, str(record["rta_a"])),
-        _rank(RTA_ORDER, str(record["rta_b"])),
-        _rank(CONTRAST_METRICS, str(record["metric"])),
+        rank(REPRODUCTION_RTA_ORDER, str(record["rta_a"])),
+        rank(REPRODUCTION_RTA_ORDER, str(record["rta_b"])),
+        rank(CONTRAST_METRICS, str(record["metric"])),
     )

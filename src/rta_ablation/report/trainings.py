@@ -7,9 +7,24 @@ import math
 import pandas as pd
 
 from rta_ablation.report.names import display_name, ordered
+from rta_ablation.report.tables import Cell, Row, Table, to_markdown
 
 TRAINING_KEY: tuple[str, ...] = ("config", "seed", "preset", "timesteps", "started")
 """Runs that share a training (one agent evaluated with several filters) share these."""
+
+TRAININGS_HEADER: tuple[str, ...] = (
+    "configuration",
+    "filter(s)",
+    "seed",
+    "preset",
+    "steps",
+    "wall (min)",
+    "training (min)",
+    "evaluation (min)",
+    "training steps/s",
+    "resumed at",
+)
+"""Columns of `trainings_table`."""
 
 
 def training_rows(runs: pd.DataFrame, variant: str, env: str, algo: str) -> pd.DataFrame:
@@ -46,17 +61,28 @@ def trainings_table(runs: pd.DataFrame, variant: str, env: str, algo: str) -> li
     rows = training_rows(runs, variant, env, algo)
     if rows.empty:
         return []
-    lines = [
-        "| configuration | filter(s) | seed | preset | steps | wall (min) | training (min) "
-        "| evaluation (min) | training steps/s | resumed at |",
-        "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | --- |",
-    ]
+    body = []
     for r in rows.itertuples(index=False):
         resumed = str(r.resumed_at) if isinstance(r.resumed_at, str) and r.resumed_at else "–"
-        lines.append(
-            f"| {display_name('config', str(r.config))} | {r.filters} | {int(r.seed)} | "
-            f"{r.preset} | {int(r.timesteps):,} | {_minutes(r.wall_time_s)} | "
-            f"{_minutes(r.train_time_s)} | {_minutes(r.eval_time_s)} | "
-            f"{float(r.steps_per_s):.0f} | {resumed} |"
+        texts = (
+            display_name("config", str(r.config)),
+            str(r.filters),
+            str(int(r.seed)),
+            str(r.preset),
+            f"{int(r.timesteps):,}",
+            _minutes(r.wall_time_s),
+            _minutes(r.train_time_s),
+            _minutes(r.eval_time_s),
+            f"{float(r.steps_per_s):.0f}",
+            resumed,
         )
-    return [*lines, ""]
+        body.append(Row(tuple(Cell(text=t) for t in texts)))
+    table = Table(
+        title="",
+        label="",
+        header=TRAININGS_HEADER,
+        align="llrlrrrrrl",
+        rows=tuple(body),
+        markdown_align=True,
+    )
+    return to_markdown(table).split("\n")

@@ -118,9 +118,12 @@ def test_cli_builds_a_report(tmp_path, tiny_rows, capsys):
 
 
 def test_cli_reports_unusable_input(tmp_path, capsys):
-    args = _parser().parse_args(["report", str(tmp_path / "absent"), "--out", str(tmp_path)])
-    assert report_cli.run(args) == 2
-    assert "does not exist" in capsys.readouterr().err
+    from rta_ablation.cli import main
+
+    assert main(["report", str(tmp_path / "absent"), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("rta-ablate report: error: ")
+    assert "does not exist" in err[0]
 
 
 def test_cli_rejects_bad_numbers(tmp_path):

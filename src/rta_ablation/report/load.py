@@ -11,49 +11,27 @@ import pandas as pd
 from rta_ablation.errors import UserError
 from rta_ablation.rows import (
     ACTIONS_COLUMN,
+    EPISODE_KEY,
+    EPISODE_METRICS,
+    EXPERIMENT_KEY,
     FACTOR_PREFIX,
     FINAL_EVAL_FILE,
     NOISE_EVAL_GLOB,
+    RUN_KEY,
     TRAIN_EVAL_FILE,
     fill_actions,
     fill_nominal_noise,
 )
 
 REQUIRED_COLUMNS: tuple[str, ...] = (
-    "env",
-    "algo",
-    "rta",
-    "config",
-    "seed",
-    "phase",
-    "timestep",
-    "eval_rta",
-    "episode",
-    "return",
-    "length",
-    "success",
-    "interventions",
-    "violations",
-    "correction",
+    *(c for c in EPISODE_KEY if c != "preset"),
+    *EPISODE_METRICS,
 )
-"""Columns a report needs; the other `EPISODE_COLUMNS` are kept when present."""
+"""Columns a report needs (rows without a `preset` get ""); the other `EPISODE_COLUMNS` are
+kept when present."""
 
 ROW_FILES: tuple[str, ...] = (FINAL_EVAL_FILE, TRAIN_EVAL_FILE)
 """File names of the per-run row tables inside a results folder."""
-
-EPISODE_KEY: tuple[str, ...] = (
-    "env",
-    "algo",
-    "rta",
-    "config",
-    "seed",
-    "preset",
-    "phase",
-    "timestep",
-    "eval_rta",
-    "episode",
-)
-"""Columns that identify one evaluation episode."""
 
 PUNISHMENT_COLUMN = "punishment_scale"
 """The punishment level of a row's run (`RunConfig.punishment_scale`); rows without the
@@ -120,17 +98,33 @@ def load_rows(source: str | Path) -> pd.DataFrame:
         rows = pd.concat(frames, ignore_index=True)
         unused = [c for c, default in SETTING_COLUMNS.items() if (rows[c] == default).all()]
         rows = rows.drop(columns=unused)
-    elif path.is_file():
-        name = path.name.lower()
-        if name.endswith((".csv", ".csv.gz")):
-            rows = pd.read_csv(path)
-        elif name.endswith((".parquet", ".pq")):
-            rows = pd.read_parquet(path)
-        else:
-            raise ReportDataError(f"{path}: expected a .csv, .csv.gz or .parquet table of rows")
     else:
-        raise ReportDataError(f"{path} does not exist")
+        rows = read_table(path)
     return normalize_rows(rows)
+
+
+def read_table(source: str | Path) -> pd.DataFrame:
+    """One stored table as it is: a collected table of rows, or `collect --runs-out`'s runs.
+
+    Args:
+        source: a `.csv`, `.csv.gz` or `.parquet` file (Parquet needs pyarrow).
+
+    Raises:
+        ReportDataError: the file is missing, of another format, or Parquet cannot be read.
+    """
+    path = Path(source)
+    if not path.is_file():
+        raise ReportDataError(f"{path} does not exist")
+    name = path.name.lower()
+    if name.endswith((".csv", ".csv.gz")):
+        return pd.read_csv(path)
+    if name.endswith((".parquet", ".pq")):
+        try:
+            return pd.read_parquet(path)
+        except ImportError as exc:
+            message = f"{path}: {exc} (Parquet needs pyarrow: pip install pyarrow)"
+            raise ReportDataError(message) from exc
+    raise ReportDataError(f"{path}: expected a .csv, .csv.gz or .parquet table of rows")
 
 
 def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
@@ -164,7 +158,7 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
     out = rows.copy()
     if "preset" not in out.columns:
         out["preset"] = ""
-    for col in ("env", "algo", "rta", "config", "phase", "preset"):
+    for col in (*EXPERIMENT_KEY, "phase", "preset"):
         out[col] = out[col].fillna("").astype(str)
     bad_phase = sorted(set(out["phase"]) - {"train", "final"})
     if bad_phase:
@@ -173,7 +167,7 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
     for col in ("seed", "timestep", "episode"):
         out[col] = pd.to_numeric(out[col], errors="raise").astype(np.int64)
     out["success"] = _to_bool(out["success"]).astype(float)
-    for col in ("return", "length", "interventions", "violations", "correction"):
+    for col in (c for c in EPISODE_METRICS if c != "success"):
         out[col] = pd.to_numeric(out[col], errors="raise").astype(float)
     key = list(EPISODE_KEY)
     settings = []
@@ -196,7 +190,7 @@ def normalize_rows(rows: pd.DataFrame) -> pd.DataFrame:
         key.append("noise")
     if "variant" in out.columns:
         out["variant"] = out["variant"].fillna("").astype(str)
-        cell = ["env", "algo", "rta", "config", "seed", "preset", *settings]
+        cell = [*RUN_KEY, *settings]
         counts = out.groupby(cell)["variant"].nunique()
         if (counts > 1).any():
             clash = counts[counts > 1].index[0]

@@ -1,9 +1,9 @@
 """A grid's estimated cost with the old code paths and with the new ones, from one process.
 
-The old paths stay selectable: SB3's own SAC gradient update (`algorithms.LEAN_SAC_UPDATE`
-False) and evaluation episodes played one after another (`evaluation.batched: false`). Each
-pass calibrates the cost model twice in this process, once per SAC update, one right after
-the other, and prices the grid:
+The old paths stay selectable: SB3's own SAC gradient update
+(`algorithms.FastPaths(lean_sac_update=False)`) and evaluation episodes played one after
+another (`evaluation.batched: false`). Each pass calibrates the cost model twice in this
+process, once per SAC update, one right after the other, and prices the grid:
 
 - before: SB3's SAC update, sequential evaluation;
 - after: the lean SAC update, batched evaluation (the defaults).
@@ -41,11 +41,7 @@ def plans(path: Path) -> tuple[Any, Any]:
 
 def calibrate(lean: bool) -> StepCosts:
     """The per-unit costs of this machine with the given SAC update."""
-    algorithms.LEAN_SAC_UPDATE = lean
-    try:
-        return calibration.measure()
-    finally:
-        algorithms.LEAN_SAC_UPDATE = True
+    return calibration.measure(paths=algorithms.FastPaths(lean_sac_update=lean))
 
 
 def hours(est: Estimate) -> float:

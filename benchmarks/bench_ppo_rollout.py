@@ -25,8 +25,7 @@ from rta_ablation.training.run import build_learner
 
 def rollout_seconds(config: object, steps: int, lean: bool) -> float:
     """Wall seconds of one rollout of `steps` steps from a fresh learner."""
-    algorithms.LEAN_FORWARD = lean
-    learner = build_learner(config)  # type: ignore[arg-type]
+    learner = build_learner(config, algorithms.FastPaths(lean_forward=lean))  # type: ignore[arg-type]
     model = learner.model
     model.n_steps = steps
     model.rollout_buffer.buffer_size = steps

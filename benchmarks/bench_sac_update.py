@@ -56,8 +56,7 @@ def _config(args: argparse.Namespace, preset: str, **overrides: Any) -> Any:
 
 def filled_model(config: Any, lean: bool, fill: int) -> Any:
     """A model whose replay buffer holds `fill` random steps (no update yet)."""
-    algorithms.LEAN_SAC_UPDATE = lean
-    learner = build_learner(config)
+    learner = build_learner(config, algorithms.FastPaths(lean_sac_update=lean))
     model = learner.model
     model.learn(fill, callback=learner.rewriter)
     model.set_logger(Logger(None, []))
@@ -74,8 +73,7 @@ def update_ms(model: Any, updates: int, per_call: int, batch_size: int) -> float
 
 def training_rates(config: Any, lean: bool) -> tuple[float, float]:
     """(steps/s with evaluations, steps/s of training alone) of a fresh learner."""
-    algorithms.LEAN_SAC_UPDATE = lean
-    learner = build_learner(config)
+    learner = build_learner(config, algorithms.FastPaths(lean_sac_update=lean))
     evaluator = Evaluator(
         [RunLabels.of(config)],
         [make_rta_env(config)],

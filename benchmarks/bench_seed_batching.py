@@ -75,21 +75,17 @@ each of shape (K, batch, action dim)."""
 
 def build_models(env: str, seeds: Sequence[int], lean: bool = True) -> list[SAC]:
     """Models of the spinup preset built by the project, with full synthetic buffers."""
-    previous = algorithms.LEAN_SAC_UPDATE
-    algorithms.LEAN_SAC_UPDATE = lean
-    try:
-        models = []
-        for seed in seeds:
-            config, _ = resolve_config(RunSpec(env=env, algo="sac", preset="spinup", seed=seed))
-            vec_env = DummyVecEnv([partial(make_plain_env, config)])
-            model = algorithms.build_model(config, vec_env)
-            assert isinstance(model, SAC) and isinstance(model, LeanSAC) is lean
-            model.set_logger(Logger(None, []))
-            fill_buffer(model, np.random.default_rng(10_000 + seed))
-            models.append(model)
-        return models
-    finally:
-        algorithms.LEAN_SAC_UPDATE = previous
+    paths = algorithms.FastPaths(lean_sac_update=lean)
+    models = []
+    for seed in seeds:
+        config, _ = resolve_config(RunSpec(env=env, algo="sac", preset="spinup", seed=seed))
+        vec_env = DummyVecEnv([partial(make_plain_env, config)])
+        model = algorithms.build_model(config, vec_env, paths=paths)
+        assert isinstance(model, SAC) and isinstance(model, LeanSAC) is lean
+        model.set_logger(Logger(None, []))
+        fill_buffer(model, np.random.default_rng(10_000 + seed))
+        models.append(model)
+    return models
 
 
 def fill_buffer(model: SAC, rng: np.random.Generator) -> None:

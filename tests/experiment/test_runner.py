@@ -232,7 +232,7 @@ def test_progress_eta_from_the_workers_step_reports(tmp_path: Path) -> None:
     import io
 
     from rta_ablation.experiment.runner import Progress, progress_path
-    from rta_ablation.training.evaluation import read_progress, write_progress
+    from rta_ablation.training.progress import read_progress, write_progress
 
     plan = plan_grid(
         load_grid(_write_grid(tmp_path, seeds=[1, 2, 3, 4], total=1000)), tmp_path / "r"
@@ -295,7 +295,7 @@ def test_a_training_reports_its_steps_to_the_progress_file(tiny_grid: Path, tmp_
         [tmp_path / "runs" / a.folder for a in training.agents],
         progress_file=report,
     )
-    from rta_ablation.training.evaluation import read_progress
+    from rta_ablation.training.progress import read_progress
 
     found = read_progress(report)
     assert found is not None

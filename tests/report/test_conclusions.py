@@ -17,6 +17,7 @@ from rta_ablation.report.conclusions import (
     HOLDS,
     IN_PART,
     NOT_TESTED,
+    UNDECIDED,
     Comparison,
     build_page,
     conclusion_comparisons,
@@ -84,9 +85,13 @@ def test_outcomes_and_verdicts() -> None:
     assert verdict([c(2, SUPPORTS), c(2, SUPPORTS), c(2, CONTRADICTS, False)], 2) == HOLDS
     assert verdict([c(2, SUPPORTS), c(2, INCONCLUSIVE)], 2) == IN_PART
     assert verdict([c(2, INCONCLUSIVE), c(2, CONTRADICTS)], 2) == DOES_NOT_HOLD
-    # Conclusion 1 claims "sometimes": one dependent experiment is enough.
+    # Intervals that all hold "no effect" decide nothing.
+    assert verdict([c(2, INCONCLUSIVE), c(2, INCONCLUSIVE)], 2) == UNDECIDED
+    # Conclusion 1 claims "sometimes": one dependent experiment is enough, and it fails
+    # only when every experiment is clearly independent of its RTA.
     assert verdict([c(1, SUPPORTS), c(1, INCONCLUSIVE), c(1, INCONCLUSIVE)], 1) == HOLDS
-    assert verdict([c(1, INCONCLUSIVE)], 1) == DOES_NOT_HOLD
+    assert verdict([c(1, INCONCLUSIVE), c(1, CONTRADICTS)], 1) == UNDECIDED
+    assert verdict([c(1, CONTRADICTS), c(1, CONTRADICTS)], 1) == DOES_NOT_HOLD
 
 
 def _rows(

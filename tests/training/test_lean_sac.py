@@ -25,9 +25,8 @@ _SHORT = {"total_timesteps": 300, "sac.learning_starts": 50, "evaluation.every":
 
 
 def _trained(monkeypatch: pytest.MonkeyPatch, lean: bool, **spec: Any) -> Any:
-    monkeypatch.setattr(algorithms, "LEAN_SAC_UPDATE", lean)
     config, _ = resolve_config(RunSpec(algo="sac", seed=5, **spec))
-    learner = build_learner(config)
+    learner = build_learner(config, algorithms.FastPaths(lean_sac_update=lean))
     model = learner.model
     assert isinstance(model, LeanSAC) is lean
     if not lean:

@@ -355,14 +355,14 @@ def test_lean_rollout_forward_changes_nothing(tmp_path: Path, monkeypatch, prese
     )
     outcomes = []
     for lean in (True, False):
-        monkeypatch.setattr(algorithms, "LEAN_FORWARD", lean)
         result = train(
             _spec(
                 tmp_path / str(lean),
                 rta="explicit_simplex",
                 preset=preset,
                 overrides={**overrides, "task_variant": "act3"},
-            )
+            ),
+            algorithms.FastPaths(lean_forward=lean),
         )
         model = load_model(result.config, result.run_dir / "model.zip")
         params = np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])

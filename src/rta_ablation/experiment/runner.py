@@ -165,7 +165,7 @@ class Progress:
 
     def refresh(self, running: Iterable[Training], queued: Iterable[Training]) -> None:
         """Read the running trainings' progress files (from `results`) and count the queue."""
-        from rta_ablation.training.evaluation import read_progress
+        from rta_ablation.training.progress import read_progress
 
         running = list(running)
         self.in_flight = [t.training_id for t in running]

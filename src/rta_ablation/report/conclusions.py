@@ -77,10 +77,11 @@ VIOLATION_MARGIN = 1.0
 """Violating steps per episode without the RTA above which an agent trained with it relies
 on it for safety (the paper's punishing agents have about 1)."""
 
-HOLDS, IN_PART, DOES_NOT_HOLD, NOT_TESTED = (
+HOLDS, IN_PART, DOES_NOT_HOLD, UNDECIDED, NOT_TESTED = (
     "holds",
     "holds in part",
     "does not hold",
+    "inconclusive",
     "not tested",
 )
 
@@ -138,7 +139,8 @@ CONCLUSIONS: tuple[Conclusion, ...] = (
         f"the success drop's interval lies above {SUCCESS_MARGIN} and the return drop's above "
         f"0 (the report's dependence rule); its safety does when the violating steps' "
         f"interval lies above {VIOLATION_MARGIN:g} per episode. Holds when at least one "
-        "tested experiment depends on its RTA either way, does not hold when none does. The "
+        "tested experiment depends on its RTA either way, does not hold when every one "
+        "clearly does not (each interval on the other side), inconclusive otherwise. The "
         "paper's column for violating steps is its value without RTA.",
     ),
     Conclusion(
@@ -194,12 +196,18 @@ def verdict(comparisons: Sequence[Comparison], conclusion: int) -> str:
     outcomes = [c.outcome for c in comparisons if c.primary and c.outcome != TOO_FEW]
     if not outcomes:
         return NOT_TESTED
-    supports = outcomes.count(SUPPORTS)
+    supports, contradicts = outcomes.count(SUPPORTS), outcomes.count(CONTRADICTS)
     if conclusion == 1:  # "sometimes": one dependent experiment is enough
-        return HOLDS if supports else DOES_NOT_HOLD
+        if supports:
+            return HOLDS
+        # It fails only if every experiment is clearly independent of its RTA.
+        return DOES_NOT_HOLD if contradicts == len(outcomes) else UNDECIDED
     if supports == len(outcomes):
         return HOLDS
-    return IN_PART if supports else DOES_NOT_HOLD
+    if supports:
+        return IN_PART
+    # Intervals that hold the value of no effect are no evidence against the claim.
+    return DOES_NOT_HOLD if contradicts else UNDECIDED
 
 
 def grid_settings(path: str | Path) -> dict[tuple[str, str], tuple[str, str]]:
@@ -641,7 +649,10 @@ def build_page(
         "margin. The outcome of a comparison: `supports` (the interval lies on the claimed "
         "side), `contradicts` (on the other side), `inconclusive` (it holds the value of no "
         "effect), `too few seeds` (a group has fewer than two). Rows in parentheses are "
-        "context, not counted.",
+        "context, not counted. The verdict of a conclusion: `holds` (every counted comparison "
+        "supports it), `holds in part` (some do), `does not hold` (none does and some "
+        "contradict it), `inconclusive` (every counted comparison is inconclusive: no "
+        "evidence either way), `not tested` (no comparison has runs on both sides).",
         "",
         "## Verdicts",
         "",

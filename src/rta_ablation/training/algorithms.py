@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,14 +25,35 @@ from rta_ablation.training.sb3_hooks import (
 _ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
 
-def model_class(config: RunConfig) -> type[BaseAlgorithm]:
+@dataclass(frozen=True)
+class FastPaths:
+    """The implementations a model is built with that give bitwise SB3's own results
+    (tested); all on by default. Benchmarks and tests turn one off to compare.
+
+    Attributes:
+        lean_sac_update: SAC trains with `lean_sac.LeanSAC`'s gradient update: SB3's
+            arithmetic and random draws without its per-step overhead, the same parameters
+            after the same steps. False: SB3's `SAC.train()`.
+        lean_forward: PPO rollouts use `sb3_hooks.install_lean_forward`: the same operations
+            as SB3's policy forward pass without its module-call overhead. False: SB3's.
+    """
+
+    lean_sac_update: bool = True
+    lean_forward: bool = True
+
+
+FAST = FastPaths()
+"""Every fast path on: what runs use."""
+
+
+def model_class(config: RunConfig, paths: FastPaths = FAST) -> type[BaseAlgorithm]:
     """The SB3 class that trains (and loads) the run's model."""
     check_algo(config.algo)
     if config.algo == "ppo":
         assert config.ppo is not None
         return SpinupPPO if config.ppo.style == "spinup" else PPO
     assert config.sac is not None
-    if LEAN_SAC_UPDATE:
+    if paths.lean_sac_update:
         return LeanSAC if config.sac.start_steps is None else LeanStartStepsSAC
     return SAC if config.sac.start_steps is None else StartStepsSAC
 
@@ -90,23 +112,15 @@ They only check values (never change them) and cost about a quarter of a small p
 forward pass, which is most of a rollout step; a test checks identical runs either way."""
 
 
-LEAN_FORWARD = True
-"""Collect PPO rollouts with `sb3_hooks.install_lean_forward`: the same operations as SB3's
-policy forward pass without its module-call overhead; bitwise the same rollouts (tested)."""
-
-
-LEAN_SAC_UPDATE = True
-"""Train SAC with `lean_sac.LeanSAC`'s gradient update: SB3's arithmetic and random draws
-without its per-step overhead; the same parameters after the same steps (tested). False
-selects SB3's `SAC.train()`."""
-
-
 def _set_distribution_checks() -> None:
     th.distributions.Distribution.set_default_validate_args(VALIDATE_DISTRIBUTIONS)
 
 
 def build_model(
-    config: RunConfig, env: VecEnv, configuration: Configuration | None = None
+    config: RunConfig,
+    env: VecEnv,
+    configuration: Configuration | None = None,
+    paths: FastPaths = FAST,
 ) -> BaseAlgorithm:
     """A fresh model for the run, seeded with the run's seed, on the CPU.
 
@@ -115,9 +129,10 @@ def build_model(
         env: its training env, vectorised.
         configuration: the run's configuration when the caller has it (a resolved run);
             None looks it up by name.
+        paths: the fast paths to build with (see `FastPaths`).
     """
     _set_distribution_checks()
-    cls = model_class(config)
+    cls = model_class(config, paths)
     if config.algo == "ppo":
         assert config.ppo is not None
         kwargs = _ppo_kwargs(config.ppo, env.num_envs)
@@ -127,7 +142,7 @@ def build_model(
         if (configuration or get_configuration(config.configuration)).estimated_transitions:
             kwargs["replay_buffer_class"] = EstimatedTransitionReplayBuffer
     model = cls("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0, **kwargs)
-    if config.algo == "ppo" and LEAN_FORWARD:
+    if config.algo == "ppo" and paths.lean_forward:
         install_lean_forward(model.policy)
     return model
 

@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import logging
-import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -31,6 +29,7 @@ from rta_ablation.training.factory import (
     noisy_plant,
     reward_terms,
 )
+from rta_ablation.training.progress import write_progress
 from rta_ablation.training.sb3_hooks import deterministic_actor, deterministic_rows
 
 logger = logging.getLogger(__name__)
@@ -782,23 +781,3 @@ class PeriodicEvaluation(BaseCallback):
             eta,
             metrics,
         )
-
-
-def write_progress(path: Path, steps: int, total: int, elapsed_s: float) -> None:
-    """Write a training's progress as JSON (`read_progress` reads it), atomically."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    data = {"steps": int(steps), "total": int(total), "elapsed_s": float(elapsed_s)}
-    try:
-        tmp.write_text(json.dumps(data), encoding="utf-8")
-        os.replace(tmp, path)
-    except OSError:  # progress is a courtesy: never fail a training over it
-        tmp.unlink(missing_ok=True)
-
-
-def read_progress(path: Path) -> tuple[int, int, float] | None:
-    """(steps, total, elapsed seconds) from a progress file; None if absent or unreadable."""
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        return int(data["steps"]), int(data["total"]), float(data["elapsed_s"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None

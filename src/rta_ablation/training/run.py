@@ -34,7 +34,7 @@ from rta_ablation.rows import (
     write_rows,
 )
 from rta_ablation.training import checkpoint
-from rta_ablation.training.algorithms import build_model, load_model
+from rta_ablation.training.algorithms import FAST, FastPaths, build_model, load_model
 from rta_ablation.training.config import NoiseConfig, RunConfig, run_id
 from rta_ablation.training.configurations import learning_components
 from rta_ablation.training.evaluation import Evaluator, PeriodicEvaluation, evaluate_under_noise
@@ -101,11 +101,12 @@ def _resolved(run: RunConfig | ResolvedRun) -> ResolvedRun:
     return run if isinstance(run, ResolvedRun) else resolve(run)
 
 
-def build_learner(run: RunConfig | ResolvedRun) -> Learner:
+def build_learner(run: RunConfig | ResolvedRun, paths: FastPaths = FAST) -> Learner:
     """Build the model, training env and rewriting callback of a run (nothing is written).
 
     Args:
         run: the resolved run, or a config, which is resolved here.
+        paths: the fast paths to build the model with (`algorithms.FastPaths`).
 
     Raises:
         TrainingConfigError: bad names in a config.
@@ -117,7 +118,7 @@ def build_learner(run: RunConfig | ResolvedRun) -> Learner:
     train_env = make_train_env(config, configuration)
     components = learning_components(reward_terms(train_env), config.punished)
     env = SharedInfoDummyVecEnv([lambda: Monitor(train_env)])
-    model = build_model(config, env, configuration)
+    model = build_model(config, env, configuration, paths)
     if config.init_from is not None:
         start_from_parent(model, config)
     scales = dict.fromkeys(config.punished, config.punishment_scale)
@@ -130,7 +131,7 @@ def build_learner(run: RunConfig | ResolvedRun) -> Learner:
     return Learner(config, model, rewriter, train_env, components)
 
 
-def train(spec: RunSpec) -> RunResult:
+def train(spec: RunSpec, paths: FastPaths = FAST) -> RunResult:
     """Train, evaluate and save the run `spec` into `spec.out_dir / name`.
 
     Raises:
@@ -139,10 +140,12 @@ def train(spec: RunSpec) -> RunResult:
     """
     resolved = resolve_run(spec)
     run_dir = Path(spec.out_dir) / (spec.name or resolved.config.run_name)
-    return train_config(resolved, run_dir)
+    return train_config(resolved, run_dir, paths=paths)
 
 
-def train_config(run: RunConfig | ResolvedRun, run_dir: Path, preset_file: str = "") -> RunResult:
+def train_config(
+    run: RunConfig | ResolvedRun, run_dir: Path, preset_file: str = "", paths: FastPaths = FAST
+) -> RunResult:
     """Train one run (resolved, or a config resolved here) into the new folder `run_dir`.
 
     The folder is built beside `run_dir` under a temporary name and renamed when complete,
@@ -152,7 +155,7 @@ def train_config(run: RunConfig | ResolvedRun, run_dir: Path, preset_file: str =
         TrainingConfigError: bad names in `config`, before training starts.
         RunExistsError: `run_dir` exists already.
     """
-    return train_shared([run], [Path(run_dir)], preset_file=preset_file)[0]
+    return train_shared([run], [Path(run_dir)], preset_file=preset_file, paths=paths)[0]
 
 
 _SHARED_KEYS = ("rta", "rta_profile", "rta_params")
@@ -189,6 +192,7 @@ def train_shared(
     preset_file: str = "",
     progress_file: Path | None = None,
     take_over: bool = False,
+    paths: FastPaths = FAST,
 ) -> list[RunResult]:
     """Train once for runs that share their training and write one folder per run.
 
@@ -210,6 +214,7 @@ def train_shared(
             an observer such as the grid runner; None writes none.
         take_over: the caller holds the training's lock (the grid runner): temporary
             folders of earlier attempts are taken over even when their process seems alive.
+        paths: the fast paths to build the model with (`algorithms.FastPaths`).
 
     Raises:
         TrainingConfigError: bad names, or runs that cannot share a training.
@@ -231,7 +236,7 @@ def train_shared(
     names = ", ".join(d.name for d in run_dirs)
     try:
         logger.info("training %s (%d steps)", names, first.total_timesteps)
-        results = _train_into(resolved, tmps, preset_file, progress_file, resume)
+        results = _train_into(resolved, tmps, preset_file, progress_file, resume, paths)
         for tmp, run_dir in zip(tmps, run_dirs, strict=True):
             if run_dir.exists():
                 raise RunExistsError(f"run folder {run_dir} appeared during training; kept it")
@@ -278,10 +283,11 @@ def _fresh(
     tmp: Path,
     sb3_logger: Any,
     progress_file: Path | None,
+    paths: FastPaths,
 ) -> _Training:
     configs = [r.config for r in runs]
     first = configs[0]
-    learner = build_learner(runs[0])
+    learner = build_learner(runs[0], paths)
     model = learner.model
     model.set_logger(sb3_logger)
     e = first.evaluation
@@ -342,6 +348,7 @@ def _train_into(
     preset_file: str,
     progress_file: Path | None,
     resume: Path | None,
+    paths: FastPaths,
 ) -> list[RunResult]:
     """Train (from scratch or from the checkpoint `resume`), evaluate and fill the
     temporary run folders."""
@@ -351,7 +358,7 @@ def _train_into(
     tb_dir = tmps[0] / TENSORBOARD_DIR
     sb3_logger = configure(str(tb_dir), ["tensorboard"])
     run = _resumed(configs, tmps[0], sb3_logger, resume) if resume is not None else None
-    run = run or _fresh(runs, tmps[0], sb3_logger, progress_file)
+    run = run or _fresh(runs, tmps[0], sb3_logger, progress_file, paths)
     model, periodic, saver = run.model, run.periodic, run.checkpointer
     if first.algo == "ppo" and not run.resumed and first.trained_timesteps != first.total_timesteps:
         logger.info(

@@ -10,6 +10,7 @@ import pytest
 
 from rta_ablation.training import (
     RunConfig,
+    RunSpec,
     TrainingConfigError,
     load_yaml,
     resolve_config,
@@ -104,3 +105,21 @@ def test_bad_values_fail_before_training_naming_the_key(rta, overrides, match) -
     )
     with pytest.raises(TrainingConfigError, match=match):
         resolve_config(spec)
+
+
+def test_train_takes_the_task_variant_on_its_command_line() -> None:
+    import argparse
+
+    from rta_ablation.training.cli import _overrides, register
+
+    parser = argparse.ArgumentParser(prog="rta-ablate")
+    register(parser.add_subparsers(dest="command", required=True))
+    argv = ["train", "--env", "docking2d", "--algo", "ppo", "--config", "baseline"]
+    args = parser.parse_args([*argv, "--seed", "1", "--task-variant", "act3"])
+    overrides = _overrides(args)
+    assert overrides == {"task_variant": "act3"}
+    config, _ = resolve_config(RunSpec(env="docking2d", algo="ppo", overrides=overrides))
+    assert config.task_variant == "act3"
+    assert config.env_overrides["speed_limit_offset"] == 20.0
+    with pytest.raises(SystemExit):  # an unknown variant is refused, naming the choices
+        parser.parse_args([*argv, "--seed", "1", "--task-variant", "text"])

@@ -11,9 +11,16 @@ import yaml
 
 from rta_ablation.commands import add_import_option, command_help
 from rta_ablation.envs.registration import ENV_IDS
+from rta_ablation.envs.variants import TASK_VARIANTS
 from rta_ablation.rows import ACTION_MODES, rows_to_csv
 from rta_ablation.rta.designs import PROFILES
-from rta_ablation.training.config import ALGORITHMS, NoiseConfig, check_noise_names, parse_noise
+from rta_ablation.training.config import (
+    ALGORITHMS,
+    NoiseConfig,
+    RunConfig,
+    check_noise_names,
+    parse_noise,
+)
 from rta_ablation.training.configurations import CONFIGURATIONS
 from rta_ablation.training.evaluation import summarize
 from rta_ablation.training.factory import rta_choices
@@ -77,6 +84,13 @@ def register(subparsers: Any) -> None:
     tr.add_argument(
         "--rta-profile",
         help=f"filter design profile: one of {', '.join(PROFILES)} (default: paper)",
+    )
+    tr.add_argument(
+        "--task-variant",
+        choices=list(TASK_VARIANTS),
+        help="named env parameters: literal (the paper's text) or act3 (its environments' "
+        "authors' reward code, scaled observations; what configs/grid.yaml uses); default: "
+        f"{RunConfig.task_variant}",
     )
     tr.add_argument(
         "--init-from",
@@ -151,6 +165,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         "eval_episodes": "evaluation.episodes",
         "final_episodes": "evaluation.final_episodes",
         "rta_profile": "rta_profile",
+        "task_variant": "task_variant",
         "threads": "torch_threads",
     }
     for attr, key in shortcuts.items():

@@ -3,6 +3,8 @@
 name: pendulum
 preset: sb3
 rta_profile: paper
+# Keeps the finished runs' ids (literal was the default then; the pendulum's task is the same).
+task_variant: literal
 seeds: [1630, 2241, 2320, 2990, 3281, 4930, 5640, 8005, 9348, 9462]
 blocks:
   - env: pendulum

@@ -5,6 +5,10 @@
 name: smoke
 preset: sb3
 rta_profile: paper
+# literal, not the default act3: under act3 the explicit filters keep only the published
+# barrier, looser than the task's speed limit (docs/rta.md), while this grid's test checks
+# that every simplex filter keeps every constraint. Tiny budgets learn no docking anyway.
+task_variant: literal
 seeds: [1630, 2241]
 overrides:
   total_timesteps: 1024

@@ -5,6 +5,8 @@
 name: nsa_pendulum
 preset: sb3
 rta_profile: paper
+# Keeps the finished runs' ids (literal was the default then; the pendulum's task is the same).
+task_variant: literal
 overrides:
   total_timesteps: 2000
   evaluation.every: 250

@@ -5,6 +5,8 @@
 name: pendulum_filters
 preset: sb3
 rta_profile: paper
+# Keeps the finished runs' ids (literal was the default then; the pendulum's task is the same).
+task_variant: literal
 seeds: [1630, 2241]
 overrides:
   total_timesteps: 100000

@@ -97,7 +97,8 @@ def test_the_grid_stored_beside_the_results_loads_back_to_the_same_plan(grid: st
 
 def test_run_ids_of_the_study_envs_are_those_of_finished_results_folders() -> None:
     """Folder names are how a resumed grid finds its finished runs: these are the tiny
-    grid's before runs recorded their imports, and listing modules changes none of them."""
+    grid's before runs recorded their imports, and listing modules changes none of them.
+    They were trained when `literal` was the default task variant: naming it keeps them."""
     expected = [
         ("pendulum_ppo_implicit_simplex_rta_punishment_sb3_seed1-9a3080fea464", "9a3080fea464"),
         ("pendulum_ppo_implicit_simplex_rta_punishment_sb3_seed2-376827330a07", "376827330a07"),
@@ -106,9 +107,14 @@ def test_run_ids_of_the_study_envs_are_those_of_finished_results_folders() -> No
         ("docking2d_ppo_implicit_asif_baseline_sb3_seed1-a8570976944d", "0572c0a5d7aa"),
         ("docking2d_ppo_implicit_asif_baseline_sb3_seed2-4cdaa60a829d", "334545fbc944"),
     ]
-    for grid in (TINY_GRID, {**TINY_GRID, "imports": ["tests.user_code_example"]}):
+    literal = {**TINY_GRID, "task_variant": "literal"}
+    for grid in (literal, {**literal, "imports": ["tests.user_code_example"]}):
         plan = plan_grid(parse_grid(grid))
         assert [(a.folder, a.training_id) for a in plan.agents] == expected
+    # Without a variant the runs are act3's: another task, other ids.
+    fresh = plan_grid(parse_grid(TINY_GRID)).agents
+    assert {a.config.task_variant for a in fresh} == {"act3"}
+    assert not {a.folder for a in fresh} & {folder for folder, _ in expected}
     assert plan.agents[0].config.imports == ("tests.user_code_example",)
 
 

@@ -194,7 +194,7 @@ def test_status_and_collect(tiny_grid: Path, tmp_path: Path, capsys) -> None:
     # 6 agents x (1 periodic + 1 final evaluation) x (with + without RTA) x 1 episode.
     assert len(table) == 6 * 2 * 2
     # The grid changes one env parameter: the label says so, runs of other tasks never mix.
-    assert set(table["variant"]) == {"literal+max_steps=10"}
+    assert set(table["variant"]) == {"act3+max_steps=10"}
     # Every run at the paper's punishment level: no level column.
     assert "punishment_scale" not in table.columns
     for out in (tmp_path / "all.csv", tmp_path / "all.parquet", tmp_path / "all.csv.gz"):

@@ -145,7 +145,7 @@ def test_a_two_worker_grid_then_report_and_resume(
         (user.ENV_ID, user.FILTER_NAME, "rta_punishment"),
     ]
     assert len(final) == 3 * 2 * 2
-    assert set(table["variant"]) == {"literal+max_steps=10"}
+    assert set(table["variant"]) == {"act3+max_steps=10"}
     assert {load_run_config(run).imports for run in runs_dir(results).iterdir()} == {(MODULE,)}
 
     # Figures are left out for time; tests/report/test_figures.py saves one under such a name.

@@ -109,7 +109,8 @@ def _pendulum_expectation(state: np.ndarray, u: np.ndarray, step: int) -> dict[s
 
 
 def _docking_expectation(state: np.ndarray, u: np.ndarray, step: int) -> dict[str, Any]:
-    """The predicted 2D docking transition by hand (Euler CWH, TIGHT_DOCKING's 30 steps)."""
+    """The predicted 2D docking transition by hand (Euler CWH, TIGHT_DOCKING's 30 steps, the
+    literal task)."""
     a, b = discretize(*cwh_continuous(2, 0.001027, 12.0), 1.0, "euler")
     nxt = a @ state + b @ np.clip(u, -1.0, 1.0)
     d_before, d_after = float(np.linalg.norm(state[:2])), float(np.linalg.norm(nxt[:2]))
@@ -181,9 +182,9 @@ def test_pendulum_buffer_holds_one_estimated_transition_per_intervention() -> No
 
 @pytest.mark.parametrize("rta", ["implicit_simplex", "explicit_simplex", "implicit_asif"])
 def test_docking_buffer_holds_one_estimated_transition_per_intervention(rta: str) -> None:
-    learner, log, states = _collect(
-        200, env="docking2d", rta=rta, overrides=sac_overrides(200, env_overrides=TIGHT_DOCKING)
-    )
+    # The hand expectation is the literal task's: raw observations, limit from the origin.
+    overrides = sac_overrides(200, task_variant="literal", env_overrides=TIGHT_DOCKING)
+    learner, log, states = _collect(200, env="docking2d", rta=rta, overrides=overrides)
     assert learner.components == ("proximity", "terminal")
     _check_buffer(learner, log, states, _docking_expectation)
 

@@ -34,10 +34,11 @@ from rta_ablation.envs.registration import (
     make_env,
     register_envs,
 )
-from rta_ablation.envs.variants import TASK_VARIANTS, variant_overrides
+from rta_ablation.envs.variants import DEFAULT_TASK_VARIANT, TASK_VARIANTS, variant_overrides
 from rta_ablation.envs.wrappers import ScaleObservation, docking_scale
 
 __all__ = [
+    "DEFAULT_TASK_VARIANT",
     "ENV_IDS",
     "INTERVENTION_TERM",
     "TASK_VARIANTS",

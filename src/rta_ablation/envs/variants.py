@@ -5,6 +5,10 @@ The paper's text and the public code of its environments' authors differ on the 
 authors with normalised observations. A variant is only a set of env parameter defaults;
 a run's own `env_overrides` win over it, and the resolved values are written into every
 run's config.yaml.
+
+The env classes' own parameter defaults (what `gym.make` and `make_env` build) are the
+paper's text; a run's task variant, `DEFAULT_TASK_VARIANT` unless it names one, sets the
+parameters it trains and evaluates under.
 """
 
 from __future__ import annotations
@@ -35,6 +39,10 @@ TASK_VARIANTS: Mapping[str, Mapping[str, Mapping[str, Any]]] = MappingProxyType(
     }
 )
 """Variant name → env short name → env parameter defaults."""
+
+DEFAULT_TASK_VARIANT = "act3"
+"""The task variant of a run or grid that names none: the reading under which the paper's
+docking results reproduce (docs/reproduction.md). `literal` stays available by name."""
 
 
 def variant_overrides(variant: str, env: str) -> dict[str, Any]:

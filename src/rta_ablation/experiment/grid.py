@@ -12,7 +12,7 @@ from typing import Any
 import yaml
 
 from rta_ablation.envs.registration import ENV_CHOICES, ENV_IDS, UnknownEnvError, env_name
-from rta_ablation.envs.variants import TASK_VARIANTS
+from rta_ablation.envs.variants import DEFAULT_TASK_VARIANT, TASK_VARIANTS
 from rta_ablation.errors import UserError
 from rta_ablation.experiment.store import runs_dir
 from rta_ablation.rta import RTAConfigError, available_filters, check_filter
@@ -105,8 +105,8 @@ class GridSpec:
         blocks: the sub-grids.
         preset: hyperparameter preset of every run (`sb3`, `spinup` or a YAML path).
         rta_profile: filter design profile (`paper` or `act3`).
-        task_variant: named env parameters of every run (`literal` or `act3`; see
-            `rta_ablation.envs.TASK_VARIANTS`); a block can change it in its `overrides`.
+        task_variant: named env parameters of every run (`act3`, the default, or `literal`;
+            see `rta_ablation.envs.TASK_VARIANTS`); a block can change it in its `overrides`.
         overrides: dotted-key changes for every run (e.g. `total_timesteps`,
             `evaluation.every`); none means the preset's paper budgets.
         results_dir: where results go; None means `results/<name>`.
@@ -119,7 +119,7 @@ class GridSpec:
     blocks: tuple[GridBlock, ...]
     preset: str = "sb3"
     rta_profile: str = "paper"
-    task_variant: str = "literal"
+    task_variant: str = DEFAULT_TASK_VARIANT
     overrides: Mapping[str, Any] = field(default_factory=dict)
     results_dir: str | None = None
     imports: tuple[str, ...] = field(default=(), metadata={OMITTED_WHEN_EMPTY: True})
@@ -399,7 +399,7 @@ def parse_grid(data: Any) -> GridSpec:
     for key in ("preset", "rta_profile", "task_variant"):
         if key in data and not isinstance(data[key], str):
             raise _fail(key, f"must be a string, got {data[key]!r}")
-    if data.get("task_variant", "literal") not in TASK_VARIANTS:
+    if data.get("task_variant", DEFAULT_TASK_VARIANT) not in TASK_VARIANTS:
         raise _fail(
             "task_variant",
             f"unknown value {data['task_variant']!r}; valid: {list(TASK_VARIANTS)}",
@@ -417,7 +417,7 @@ def parse_grid(data: Any) -> GridSpec:
         blocks=tuple(blocks),
         preset=data.get("preset", "sb3"),
         rta_profile=data.get("rta_profile", "paper"),
-        task_variant=data.get("task_variant", "literal"),
+        task_variant=data.get("task_variant", DEFAULT_TASK_VARIANT),
         overrides=_overrides("overrides", data.get("overrides")),
         results_dir=results_dir,
         imports=imports,

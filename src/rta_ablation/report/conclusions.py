@@ -34,7 +34,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from rta_ablation.envs.variants import TASK_VARIANTS
+from rta_ablation.envs.variants import DEFAULT_TASK_VARIANT, TASK_VARIANTS
 from rta_ablation.report.effects import (
     CONTRADICTS,
     INCONCLUSIVE,
@@ -223,7 +223,7 @@ def grid_settings(path: str | Path) -> dict[tuple[str, str], tuple[str, str]]:
         raise ReportDataError(f"{path}: cannot read the grid: {exc}") from None
     if not isinstance(data, dict) or not isinstance(data.get("blocks"), list):
         raise ReportDataError(f"{path}: not a grid file (no blocks list)")
-    variant = str(data.get("task_variant", "literal"))
+    variant = str(data.get("task_variant", DEFAULT_TASK_VARIANT))
     if variant not in TASK_VARIANTS:
         raise ReportDataError(f"{path}: task_variant {variant!r}; valid: {list(TASK_VARIANTS)}")
     out: dict[tuple[str, str], tuple[str, str]] = {}

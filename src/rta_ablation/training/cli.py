@@ -88,9 +88,9 @@ def register(subparsers: Any) -> None:
     tr.add_argument(
         "--task-variant",
         choices=list(TASK_VARIANTS),
-        help="named env parameters: literal (the paper's text) or act3 (its environments' "
-        "authors' reward code, scaled observations; what configs/grid.yaml uses); default: "
-        f"{RunConfig.task_variant}",
+        help="named env parameters: act3 (its environments' authors' reward code, scaled "
+        "observations; the reading under which the paper's docking results reproduce) or "
+        f"literal (the paper's text); default: {RunConfig.task_variant}",
     )
     tr.add_argument(
         "--init-from",

@@ -10,6 +10,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from rta_ablation.envs.variants import DEFAULT_TASK_VARIANT
 from rta_ablation.rows import ACTION_MODES, DETERMINISTIC_ACTIONS, NOMINAL_NOISE, NoiseLevel
 from rta_ablation.training.schema import (
     OMITTED_WHEN_DEFAULT,
@@ -445,8 +446,9 @@ class RunConfig:
         env_overrides: fields of the env's parameter dataclass to change (train and eval).
             A saved config holds them resolved: the task variant's values, then these.
         task_variant: named set of env parameters (`rta_ablation.envs.TASK_VARIANTS`):
-            "literal" (the paper's text) or "act3" (its environments' authors' reward code,
-            normalised observations); see docs/reproduction.md.
+            "act3" (default, `DEFAULT_TASK_VARIANT`: its environments' authors' reward code,
+            normalised observations; the reading under which the paper's docking results
+            reproduce) or "literal" (the paper's text); see docs/reproduction.md.
         rta_params: filter parameters passed to `rta_ablation.rta.make` (e.g.
             `{admissible: design}`); see docs/rta.md.
         imports: modules imported before any name of the run is resolved (they can register
@@ -480,7 +482,7 @@ class RunConfig:
     rta_profile: str = "paper"
     torch_threads: int = 1
     env_overrides: dict[str, Any] = field(default_factory=dict)
-    task_variant: str = "literal"
+    task_variant: str = DEFAULT_TASK_VARIANT
     rta_params: dict[str, Any] = field(default_factory=dict)
     imports: tuple[str, ...] = field(default=(), metadata={OMITTED_WHEN_EMPTY: True})
     punishment_scale: float = field(

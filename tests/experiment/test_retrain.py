@@ -11,6 +11,7 @@ import yaml
 
 from rta_ablation.experiment.cost import makespan
 from rta_ablation.experiment.grid import Agent, GridError, Training, parse_grid, plan_grid
+from rta_ablation.experiment.groups import Task
 from rta_ablation.experiment.runner import DONE, FAILED, Progress, _drive, run_grid
 from rta_ablation.experiment.store import failures, finished_runs, runs_dir
 from rta_ablation.training.config import run_id
@@ -110,19 +111,21 @@ def _training(tid: str, after: tuple[str, ...] = ()) -> Training:
     return Training(tid, (agent,), after)  # type: ignore[arg-type]
 
 
-def _drive_with(statuses: dict[str, str], todo: list[Training], capacity: int):
+def _drive_with(
+    statuses: dict[str, str], todo: list[Training], capacity: int, tasks: list[Task] | None = None
+):
     started: list[str] = []
     blocked: list[tuple[str, str]] = []
 
-    def submit(training: Training) -> Future[str]:
-        started.append(training.training_id)
-        future: Future[str] = Future()
-        future.set_result(statuses.get(training.training_id, DONE))
+    def submit(task: Task) -> Future[list[str]]:
+        started.extend(t.training_id for t in task)
+        future: Future[list[str]] = Future()
+        future.set_result([statuses.get(t.training_id, DONE) for t in task])
         return future
 
     progress = Progress(total=len(todo), workers=capacity, stream=open("/dev/null", "w"))
     _drive(
-        todo,
+        tasks if tasks is not None else [(t,) for t in todo],
         submit,
         progress,
         capacity,
@@ -146,6 +149,14 @@ def test_the_driver_starts_children_after_their_parents_and_skips_those_of_failu
     assert sorted(started) == ["other", "parent"]
     assert blocked == [("child", "parent"), ("grandchild", "child")]
     assert (progress.failed, progress.blocked, progress.done) == (1, 2, 1)
+
+
+def test_the_driver_counts_a_group_task_training_by_training() -> None:
+    a, b, c = _training("a"), _training("b"), _training("c", ("a",))
+    statuses = {"b": FAILED}
+    started, blocked, progress = _drive_with(statuses, [a, b, c], 2, tasks=[(a, b), (c,)])
+    assert started == ["a", "b", "c"] and not blocked  # c waits for a, which finished
+    assert (progress.done, progress.failed) == (2, 1)
 
 
 def test_the_cost_model_waits_for_parents() -> None:

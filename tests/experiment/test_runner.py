@@ -239,8 +239,8 @@ def test_progress_eta_from_the_workers_step_reports(tmp_path: Path) -> None:
     )
     a, b, c, d = plan.trainings
     (tmp_path / "r" / "locks").mkdir(parents=True)
-    # Two running trainings at 10 steps/s, half and a quarter done: 50 s and 75 s left. Two
-    # queued ones of 1000 steps at that rate: 200 s. 325 s of work on 2 workers: 2m42s.
+    # Two running trainings at 10 steps/s, half and a quarter done: 1250 steps left. Two
+    # queued ones of 1000 steps: 3250 steps at their joint 20 steps/s: 2m42s.
     write_progress(progress_path(tmp_path / "r", a.training_id), 500, 1000, 50.0)
     write_progress(progress_path(tmp_path / "r", b.training_id), 250, 1000, 25.0)
     assert read_progress(progress_path(tmp_path / "r", a.training_id)) == (500, 1000, 50.0)
@@ -257,7 +257,9 @@ def test_progress_eta_from_the_workers_step_reports(tmp_path: Path) -> None:
     assert read_progress(progress_path(tmp_path / "r", b.training_id)) is None
     progress.refresh([a, b, c], [d])
     assert list(progress.steps) == [a.training_id]
-    assert progress.eta() == "1m15s"  # (50 s + 100 s) / 2
+    # a: 500 steps left at 10/s; c, running without a report, 1000 at their mean rate;
+    # d: 1000 queued; 2500 steps at 20 steps/s.
+    assert progress.eta() == "2m05s"
 
 
 def _write_grid(tmp_path: Path, seeds: list[int], total: int) -> Path:

@@ -12,7 +12,15 @@ from typing import Any
 
 from rta_ablation.commands import add_import_option, command_help
 from rta_ablation.experiment.cost import Assumptions
-from rta_ablation.experiment.grid import GridError, Plan, Training, describe, load_grid, plan_grid
+from rta_ablation.experiment.grid import (
+    DEFAULT_SEEDS_PER_PROCESS,
+    GridError,
+    Plan,
+    Training,
+    describe,
+    load_grid,
+    plan_grid,
+)
 from rta_ablation.experiment.runner import BACKENDS, pending, run_grid
 from rta_ablation.experiment.store import (
     PLAN_FILE,
@@ -44,6 +52,15 @@ def register(subparsers: Any) -> None:
         default=None,
         help="parallel trainings (default: 1 locally; on Ray, the cluster's CPUs, which this "
         "caps); with --dry-run, those of the wall time estimate (default 1)",
+    )
+    run.add_argument(
+        "--seeds-per-process",
+        type=int,
+        default=None,
+        metavar="K",
+        help="train up to K seeds of a SAC cell together in one worker process, their "
+        "gradient updates stacked (default: the grid's seeds_per_process, else "
+        f"{DEFAULT_SEEDS_PER_PROCESS}; 1 trains every training alone)",
     )
     run.add_argument(
         "--backend",
@@ -124,6 +141,8 @@ def run_command(args: argparse.Namespace) -> int:
     """`rta-ablate run`: validate the whole grid, then run (or describe) it."""
     if args.workers is not None and args.workers < 1:
         raise GridError(f"--workers must be >= 1, got {args.workers}")
+    if args.seeds_per_process is not None and args.seeds_per_process < 1:
+        raise GridError(f"--seeds-per-process must be >= 1, got {args.seeds_per_process}")
     cost_flags = [
         flag
         for flag, given in (
@@ -140,7 +159,10 @@ def run_command(args: argparse.Namespace) -> int:
     import_modules(args.imports)
     spec = load_grid(args.grid)
     imports = tuple(dict.fromkeys([*spec.imports, *args.imports]))
-    plan = plan_grid(dataclasses.replace(spec, imports=imports), args.results)
+    spec = dataclasses.replace(spec, imports=imports)
+    if args.seeds_per_process is not None:
+        spec = dataclasses.replace(spec, seeds_per_process=args.seeds_per_process)
+    plan = plan_grid(spec, args.results)
     if args.dry_run:
         print(describe(plan))
         todo = pending(plan)

@@ -10,6 +10,7 @@ free worker. Nothing here trains or times anything.
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -18,6 +19,7 @@ from typing import NamedTuple, TypeVar
 
 from rta_ablation.errors import UserError
 from rta_ablation.experiment.grid import NO_RTA, GridBlock, Plan, Training
+from rta_ablation.experiment.groups import Task, group_tasks
 from rta_ablation.training.config import RunConfig
 from rta_ablation.training.configurations import get_configuration
 
@@ -30,6 +32,24 @@ _T = TypeVar("_T")
 
 CALIBRATED_NET_ARCH = (64, 64)
 """Hidden layers of the networks the calibration times (every preset's)."""
+
+
+STACKED_UPDATE_SPEEDUP = ((1, 1.0), (2, 1.55), (4, 1.85), (8, 2.2))
+"""(K, speed-up per agent-update) of K SAC agents' gradient steps stacked in one process
+(`training.stacked_sac`) over K lean updates: medians measured by
+`benchmarks/bench_seed_batching.py` on the 2-core machines (docs/training.md, "Seeds
+trained together"); between two K linear, beyond the last as the last."""
+
+
+def stacked_speedup(k: int) -> float:
+    """The speed-up of a SAC training's gradient steps in a group of `k` (1: alone)."""
+    points = STACKED_UPDATE_SPEEDUP
+    if k <= points[0][0]:
+        return points[0][1]
+    for (k0, s0), (k1, s1) in itertools.pairwise(points):
+        if k <= k1:
+            return s0 + (s1 - s0) * (k - k0) / (k1 - k0)
+    return points[-1][1]
 
 
 class CostModelError(UserError, ValueError):
@@ -473,6 +493,8 @@ class Estimate:
         assumptions: the assumptions of the estimate.
         other_nets: trainings whose networks differ from the calibrated 64×64 (priced as
             64×64).
+        seeds_per_process: the group size priced (`groups`).
+        groups: tasks of more than one training (SAC seeds trained together).
     """
 
     blocks: tuple[Line, ...]
@@ -483,6 +505,8 @@ class Estimate:
     workers: int
     assumptions: Assumptions
     other_nets: int = 0
+    seeds_per_process: int = 1
+    groups: int = 0
 
 
 def _block_label(index: int, block: GridBlock) -> str:
@@ -496,14 +520,37 @@ def _net_archs(config: RunConfig) -> tuple[tuple[int, ...], ...]:
     return (config.sac.net_arch,)
 
 
-def _line(label: str, trainings: Sequence[Training], costs: Sequence[Cost], workers: int) -> Line:
+def _line(
+    label: str,
+    trainings: Sequence[Training],
+    costs: Sequence[Cost],
+    workers: int,
+    tasks: Sequence[Task] = (),
+) -> Line:
+    """The line of `trainings`; its wall time runs the tasks (`groups`) that hold them, a
+    group as one job (its trainings share one worker)."""
     total = sum(costs, Cost())
     steps = sum(t.agents[0].config.total_timesteps for t in trainings)
+    cost_of = {t.training_id: c for t, c in zip(trainings, costs, strict=True)}
+    mine = [task for task in (tasks or [(t,) for t in trainings]) if task[0].training_id in cost_of]
     # Trainings of other lines a training waits for count as finished.
-    position = {t.training_id: i for i, t in enumerate(trainings)}
-    after = [[position[p] for p in t.after if p in position] for t in trainings]
-    wall = makespan((c.total_s for c in costs), workers, after)
+    position = {t.training_id: i for i, task in enumerate(mine) for t in task}
+    after = [sorted({position[p] for t in task for p in t.after if p in position}) for task in mine]
+    durations = [
+        sum(cost_of[t.training_id].total_s for t in task if t.training_id in cost_of)
+        for task in mine
+    ]
+    wall = makespan(durations, workers, after)
     return Line(label, len(trainings), steps, total, wall)
+
+
+def _grouped(cost: Cost, config: RunConfig, size: int) -> Cost:
+    """A training's cost when it trains in a group of `size` (SAC gradient steps stacked)."""
+    if size <= 1 or config.algo != "sac":
+        return cost
+    return Cost(
+        cost.updates_s / stacked_speedup(size), cost.rollouts_s, cost.evaluation_s, cost.setup_s
+    )
 
 
 def estimate(
@@ -512,6 +559,7 @@ def estimate(
     workers: int = 1,
     assumptions: Assumptions | None = None,
     pending: Sequence[Training] | None = None,
+    seeds_per_process: int | None = None,
 ) -> Estimate:
     """The CPU time and wall time of `plan` on `workers` workers.
 
@@ -521,44 +569,62 @@ def estimate(
         workers: trainings run in parallel, one per core.
         assumptions: the model's assumptions (default: the upper bounds).
         pending: the trainings still to run; None or all of them gives no `remaining` line.
+        seeds_per_process: the group size to price (`groups`); None means the grid's.
     """
     a = assumptions or Assumptions()
+    k = plan.spec.seeds_per_process if seeds_per_process is None else seeds_per_process
+    tasks = group_tasks(plan.trainings, k)
+    size = {t.training_id: len(task) for task in tasks for t in task}
     cost_of = {
-        t.training_id: work_cost(training_work([g.config for g in t.agents], a), costs)
+        t.training_id: _grouped(
+            work_cost(training_work([g.config for g in t.agents], a), costs),
+            t.agents[0].config,
+            size[t.training_id],
+        )
         for t in plan.trainings
     }
     blocks = []
     for i, block in enumerate(plan.spec.blocks):
         chosen = [t for t in plan.trainings if t.agents[0].block == i]
         label = _block_label(i, block)
-        blocks.append(_line(label, chosen, [cost_of[t.training_id] for t in chosen], workers))
+        blocks.append(
+            _line(label, chosen, [cost_of[t.training_id] for t in chosen], workers, tasks)
+        )
     groups: dict[tuple[str, str], list[Training]] = {}
     for t in plan.trainings:
         c = t.agents[0].config
         groups.setdefault((c.env, c.algo), []).append(t)
     kinds = tuple(
-        _line(f"{env} {algo}", chosen, [cost_of[t.training_id] for t in chosen], workers)
+        _line(f"{env} {algo}", chosen, [cost_of[t.training_id] for t in chosen], workers, tasks)
         for (env, algo), chosen in groups.items()
     )
     every = [cost_of[t.training_id] for t in plan.trainings]
-    total = _line("total", plan.trainings, every, workers)
+    total = _line("total", plan.trainings, every, workers, tasks)
     remaining = None
     if pending is not None and len(pending) < len(plan.trainings):
-        remaining = _line("remaining", pending, [cost_of[t.training_id] for t in pending], workers)
+        left = group_tasks(pending, k)
+        remaining = _line(
+            "remaining", pending, [cost_of[t.training_id] for t in pending], workers, left
+        )
     other = sum(
         1
         for t in plan.trainings
         if any(arch != CALIBRATED_NET_ARCH for arch in _net_archs(t.agents[0].config))
+    )
+    longest = max(
+        (sum(cost_of[t.training_id].total_s for t in task) for task in tasks), default=0.0
     )
     return Estimate(
         blocks=tuple(blocks),
         kinds=kinds,
         total=total,
         remaining=remaining,
-        longest_s=max((c.total_s for c in every), default=0.0),
+        longest_s=longest,
         workers=workers,
         assumptions=a,
         other_nets=other,
+        seeds_per_process=k,
+        groups=sum(1 for task in tasks if len(task) > 1),
     )
 
 
@@ -630,9 +696,9 @@ def format_estimate(est: Estimate, source: str) -> str:
         f"saving runs): {_amount(t.setup_s / size)}"
     )
     lines.append(
-        "wall time: one training per worker core, started in the runner's order, no Ray or "
-        "start-up\n  overhead; the last trainings to start set the tail, and no worker count "
-        f"beats the longest\n  training ({duration(est.longest_s)})"
+        "wall time: one task (a training, or a group of seeds) per worker core, started in "
+        "the runner's order,\n  no Ray or start-up overhead; the last tasks to start set the "
+        f"tail, and no worker count beats\n  the longest task ({duration(est.longest_s)})"
     )
     a = est.assumptions
     episode = (
@@ -649,6 +715,13 @@ def format_estimate(est: Estimate, source: str) -> str:
         f"assumes: evaluation episodes {episode} (--episode-fraction);\n  {epochs} "
         "(--epoch-fraction)"
     )
+    if est.groups:
+        lines.append(
+            f"seeds per process: up to {est.seeds_per_process}; {est.groups} group(s) of SAC "
+            "seeds train together, their gradient steps priced at the measured stacked "
+            "speed-up\n  (STACKED_UPDATE_SPEEDUP); --seeds-per-process 1 prices every "
+            "training alone"
+        )
     if est.other_nets:
         lines.append(
             f"note: {est.other_nets} training(s) use networks other than 64x64, priced as 64x64"

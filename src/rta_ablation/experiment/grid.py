@@ -33,6 +33,11 @@ from rta_ablation.user_code import REFERENCE_FORM, UserCodeError, import_modules
 ALGOS = ("ppo", "sac")
 NO_RTA = "none"
 
+DEFAULT_SEEDS_PER_PROCESS = 8
+"""Seeds of a SAC cell trained together in one process unless a grid says otherwise: the
+stacked update's gain per agent levels off from 8 (docs/training.md, "Seeds trained
+together")."""
+
 
 class GridError(UserError, ValueError):
     """A grid file is missing, malformed, or names an unknown key or value."""
@@ -112,6 +117,10 @@ class GridSpec:
         results_dir: where results go; None means `results/<name>`.
         imports: modules imported before the rest of the file is checked (they can register
             envs and filters); every run records them.
+        seeds_per_process: the most trainings of one cell (SAC; the same in all but the
+            seed) trained together in one process, their gradient updates stacked
+            (`rta_ablation.training.group`); 1 trains every training alone. The default is
+            `DEFAULT_SEEDS_PER_PROCESS` (docs/training.md, "Seeds trained together").
     """
 
     name: str
@@ -123,6 +132,7 @@ class GridSpec:
     overrides: Mapping[str, Any] = field(default_factory=dict)
     results_dir: str | None = None
     imports: tuple[str, ...] = field(default=(), metadata={OMITTED_WHEN_EMPTY: True})
+    seeds_per_process: int = DEFAULT_SEEDS_PER_PROCESS
 
 
 @dataclass(frozen=True)
@@ -408,6 +418,9 @@ def parse_grid(data: Any) -> GridSpec:
         raise _fail(
             "rta_profile", f"unknown value {data['rta_profile']!r}; valid: ['paper', 'act3']"
         )
+    k = data.get("seeds_per_process", DEFAULT_SEEDS_PER_PROCESS)
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise _fail("seeds_per_process", f"must be an integer >= 1, got {k!r}")
     results_dir = data.get("results_dir")
     if results_dir is not None and not isinstance(results_dir, str):
         raise _fail("results_dir", f"must be a path string, got {results_dir!r}")
@@ -421,6 +434,7 @@ def parse_grid(data: Any) -> GridSpec:
         overrides=_overrides("overrides", data.get("overrides")),
         results_dir=results_dir,
         imports=imports,
+        seeds_per_process=k,
     )
 
 
@@ -461,7 +475,7 @@ def _block_preset(path: str, value: Any) -> str | None:
     return value
 
 
-def _training_view(config: RunConfig) -> dict[str, Any]:
+def training_view(config: RunConfig) -> dict[str, Any]:
     """What a training depends on: the RTA only if the configuration trains with it."""
     data = identity_dict(config)
     if not CONFIGURATIONS[config.configuration].rta_in_training:
@@ -540,7 +554,7 @@ def plan_grid(spec: GridSpec, results_dir: str | Path | None = None) -> Plan:
                 agents[run_id] = Agent(
                     config,
                     run_id,
-                    stable_hash(_training_view(config)),
+                    stable_hash(training_view(config)),
                     f"{config.run_name}-{run_id}",
                     block=i,
                     parent=parent.run_id if parent is not None else None,
@@ -619,6 +633,16 @@ def describe(plan: Plan) -> str:
         f"total: {len(plan.agents)} agents, {len(plan.trainings)} trainings, "
         f"{steps:,} training steps"
     )
+    from rta_ablation.experiment.groups import group_tasks
+
+    tasks = group_tasks(plan.trainings, plan.spec.seeds_per_process)
+    together = [task for task in tasks if len(task) > 1]
+    if together:
+        lines.append(
+            f"seeds per process: up to {plan.spec.seeds_per_process}: "
+            f"{sum(len(t) for t in together)} SAC trainings in {len(together)} groups, "
+            f"{len(tasks)} tasks in all"
+        )
     waiting = sum(1 for t in plan.trainings if t.after)
     if waiting:
         lines.append(

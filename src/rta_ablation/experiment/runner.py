@@ -17,6 +17,15 @@ from typing import Any, TextIO
 
 from rta_ablation.errors import MissingDependencyError
 from rta_ablation.experiment.grid import Plan, Training, grid_to_yaml
+from rta_ablation.experiment.groups import (
+    BUSY,
+    DONE,
+    FAILED,
+    SKIPPED,
+    Task,
+    execute_task,
+    group_tasks,
+)
 from rta_ablation.experiment.store import (
     GRID_FILE,
     LOCKS_DIR,
@@ -31,7 +40,6 @@ from rta_ablation.experiment.store import (
 logger = logging.getLogger(__name__)
 
 BACKENDS = ("local", "ray")
-DONE, SKIPPED, BUSY, FAILED = "done", "skipped", "busy", "failed"
 
 
 class ParentFailedError(RuntimeError):
@@ -121,11 +129,11 @@ def training_steps(training: Training) -> int:
 class Progress:
     """Counts of the grid's trainings and an ETA, written to a stream.
 
-    The ETA comes from training steps when workers report them (`steps`): each running
-    training's remaining steps at its own rate, and the queued trainings' steps at the
-    running ones' mean rate, spread over the workers. Before any report it falls back to
-    the mean duration of the finished trainings. Final evaluations are not in the step
-    rates, so the ETA is a little short for runs with long final evaluations.
+    The ETA comes from training steps when workers report them (`steps`): the running and
+    queued trainings' remaining steps at the running trainings' joint rate. Before any
+    report it falls back to the mean duration of the finished trainings. Final evaluations
+    are not in the step rates, so the ETA is a little short for runs with long final
+    evaluations.
     """
 
     total: int
@@ -142,6 +150,7 @@ class Progress:
     steps: dict[str, tuple[int, int, float]] = field(default_factory=dict)
     in_flight: list[str] = field(default_factory=list)
     queued_steps: int = 0
+    silent_steps: int = 0
     started: float = field(default_factory=time.monotonic)
     _last: float = -1e9
     _changed: float = field(default_factory=time.monotonic)
@@ -154,10 +163,15 @@ class Progress:
             return "0s"
         reports = [(d, t, e) for d, t, e in self.steps.values() if d and e]
         if reports:
+            # All steps left at the running trainings' joint rate (trainings of one group
+            # share a worker: their rates add up to its), a running training without a
+            # report at their mean rate.
             rates = [done / elapsed for done, _, elapsed in reports]
-            running = sum(max(t - d, 0) / r for (d, t, _), r in zip(reports, rates, strict=True))
-            queued = self.queued_steps / (sum(rates) / len(rates))
-            return _duration((running + queued) / max(self.workers, 1))
+            silent = len(self.in_flight) - len(reports)
+            left_steps = sum(max(t - d, 0) for d, t, _ in reports)
+            left_steps += self.silent_steps + self.queued_steps
+            rate = sum(rates) + max(silent, 0) * sum(rates) / len(rates)
+            return _duration(left_steps / rate)
         if not self.durations:
             return "?"
         seconds = sum(self.durations) / len(self.durations) * left / max(self.workers, 1)
@@ -178,6 +192,9 @@ class Progress:
             if found is not None:
                 steps[training.training_id] = found
         self.steps = steps
+        self.silent_steps = sum(
+            training_steps(t) for t in running if not (steps.get(t.training_id) or (0,))[0]
+        )
 
     def finished(self, training_id: str) -> None:
         """Count a training out of the running ones (before the line that reports it)."""
@@ -239,30 +256,31 @@ class GridOutcome:
     blocked: int = 0
 
 
-Submit = Callable[[Training], "Future[str]"]
+Submit = Callable[[Task], "Future[list[str]]"]
 Block = Callable[[Training, Training], None]
 
 
 def _drive(
-    todo: list[Training],
+    todo: list[Task],
     submit: Submit,
     progress: Progress,
     capacity: int,
     poll: float,
     block: Block | None = None,
 ) -> None:
-    """Keep `capacity` trainings in flight; re-queue those locked by another runner until
+    """Keep `capacity` tasks in flight; re-queue trainings locked by another runner until
     that runner finishes them (or dies and leaves a stale lock).
 
-    A training starts only once the trainings of `todo` it comes `after` have finished
-    (trainings outside `todo` are finished already); when one fails, the trainings that
-    depend on it, directly or not, are dropped and passed to `block(training, failed)`.
+    A task starts only once the trainings of `todo` its trainings come `after` have
+    finished (trainings outside `todo` are finished already); when one fails, the tasks
+    that depend on it, directly or not, are dropped and their trainings passed to
+    `block(training, failed)`. (Tasks of several trainings wait for none: see `groups`.)
     """
     queue = list(todo)
-    by_id = {t.training_id: t for t in todo}
-    waits = {t.training_id: {p for p in t.after if p in by_id} for t in todo}
-    busy: list[Training] = []
-    flight: dict[Future[str], tuple[Training, float]] = {}
+    by_id = {t.training_id: t for task in todo for t in task}
+    waits = {_key(task): {p for t in task for p in t.after if p in by_id} for task in todo}
+    busy: list[Task] = []
+    flight: dict[Future[list[str]], tuple[Task, float]] = {}
 
     def release(training: Training) -> None:
         for left in waits.values():
@@ -272,23 +290,28 @@ def _drive(
         stack = [failed.training_id]
         while stack:
             tid = stack.pop()
-            for child in [t for t in queue if tid in t.after]:
+            for child in [task for task in queue if any(tid in t.after for t in task)]:
                 queue.remove(child)
-                progress.blocked += 1
-                if block is not None:
-                    block(child, by_id[tid])
-                stack.append(child.training_id)
+                for training in child:
+                    progress.blocked += 1
+                    if block is not None:
+                        block(training, by_id[tid])
+                    stack.append(training.training_id)
+
+    def running() -> list[Training]:
+        return [t for task, _ in flight.values() for t in task]
 
     while queue or busy or flight:
         while len(flight) < capacity:
-            ready = next((t for t in queue if not waits[t.training_id]), None)
+            ready = next((task for task in queue if not waits[_key(task)]), None)
             if ready is None:
                 break
             queue.remove(ready)
             flight[submit(ready)] = (ready, time.monotonic())
-        started = len(flight) != progress.running
-        progress.running, progress.waiting = len(flight), len(busy)
-        progress.refresh([t for t, _ in flight.values()], [*queue, *busy])
+        in_flight = running()
+        started = len(in_flight) != progress.running
+        progress.running, progress.waiting = len(in_flight), sum(len(t) for t in busy)
+        progress.refresh(in_flight, [t for task in [*queue, *busy] for t in task])
         progress.show(force=started, ended=False)  # a line when the trainings in flight change
         if not flight:
             if not busy:
@@ -299,29 +322,36 @@ def _drive(
             continue
         finished, _ = wait(list(flight), timeout=poll, return_when=FIRST_COMPLETED)
         for future in finished:
-            training, t0 = flight.pop(future)
-            progress.finished(training.training_id)
+            task, t0 = flight.pop(future)
             try:
-                status = future.result()
+                statuses = future.result()
             except Exception as exc:
-                logger.error("training %s: worker failed: %s", training.training_id, exc)
-                status = FAILED
-            if status == DONE:
-                progress.done += 1
-                progress.durations.append(time.monotonic() - t0)
-                release(training)
-            elif status == SKIPPED:
-                progress.skipped += 1
-                release(training)
-            elif status == BUSY:
-                busy.append(training)
-            else:
-                progress.failed += 1
-                drop_children(training)
-            progress.show(force=status != BUSY)
-        if not flight and busy and not any(not waits[t.training_id] for t in queue):
+                names = ", ".join(t.training_id for t in task)
+                logger.error("training %s: worker failed: %s", names, exc)
+                statuses = [FAILED] * len(task)
+            for training, status in zip(task, statuses, strict=True):
+                progress.finished(training.training_id)
+                if status == DONE:
+                    progress.done += 1
+                    progress.durations.append((time.monotonic() - t0) / len(task))
+                    release(training)
+                elif status == SKIPPED:
+                    progress.skipped += 1
+                    release(training)
+                elif status == BUSY:
+                    busy.append((training,))
+                    waits[_key(busy[-1])] = set()
+                else:
+                    progress.failed += 1
+                    drop_children(training)
+            progress.show(force=any(status != BUSY for status in statuses))
+        if not flight and busy and not any(not waits[_key(task)] for task in queue):
             time.sleep(poll)
             queue, busy = [*busy, *queue], []
+
+
+def _key(task: Task) -> tuple[str, ...]:
+    return tuple(t.training_id for t in task)
 
 
 def _init_worker() -> None:
@@ -389,6 +419,7 @@ def run_grid(
         results=results,
     )
     progress.skipped = len(plan.trainings) - len(todo)
+    tasks = group_tasks(todo, plan.spec.seeds_per_process)
     progress.show(force=True)
 
     def block(training: Training, failed: Training) -> None:
@@ -408,8 +439,8 @@ def run_grid(
         pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
         try:
             _drive(
-                todo,
-                lambda t: pool.submit(execute_training, t, results),
+                tasks,
+                lambda task: pool.submit(execute_task, task, results),
                 progress,
                 workers,
                 poll,
@@ -421,7 +452,7 @@ def run_grid(
         pool.shutdown(wait=True)
     else:
         try:
-            _run_ray(ray, todo, results, workers, address, progress, poll, block)
+            _run_ray(ray, tasks, results, workers, address, progress, poll, block)
         except KeyboardInterrupt:
             raise _interrupted(progress, plan) from None
     progress.running = progress.waiting = 0
@@ -456,7 +487,7 @@ def _import_ray() -> Any:
 
 def _run_ray(
     ray: Any,
-    todo: Iterable[Training],
+    todo: Iterable[Task],
     results: Path,
     workers: int | None,
     address: str | None,
@@ -477,7 +508,7 @@ def _run_ray(
     try:
         _drive(
             list(todo),
-            lambda t: remote.remote(t, str(results)).future(),
+            lambda task: remote.remote(task, str(results)).future(),
             progress,
             capacity,
             poll,
@@ -488,6 +519,6 @@ def _run_ray(
             ray.shutdown()
 
 
-def _ray_task(training: Training, results: str) -> str:
+def _ray_task(task: Task, results: str) -> list[str]:
     _init_worker()
-    return execute_training(training, Path(results))
+    return execute_task(task, Path(results))

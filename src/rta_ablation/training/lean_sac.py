@@ -244,25 +244,40 @@ class FlatAdam:
 
     def step(self) -> None:
         """One Adam step of every parameter: `optimizer.step()`'s arithmetic."""
-        group = self.optimizer.param_groups[0]
-        beta1, beta2 = group["betas"]
-        adam_update(
-            [self.param],
-            [self.grad],
-            [self.exp_avg],
-            [self.exp_avg_sq],
-            [],
-            [self.step_count],
-            foreach=False,
-            amsgrad=False,
-            beta1=beta1,
-            beta2=beta2,
-            lr=group["lr"],
-            weight_decay=group["weight_decay"],
-            eps=group["eps"],
-            maximize=group["maximize"],
+        adam_step(
+            self.optimizer, self.param, self.grad, self.exp_avg, self.exp_avg_sq, self.step_count
         )
         self.steps.fill_(self.step_count)
+
+
+def adam_step(
+    optimizer: th.optim.Optimizer,
+    param: th.Tensor,
+    grad: th.Tensor,
+    exp_avg: th.Tensor,
+    exp_avg_sq: th.Tensor,
+    step_count: th.Tensor,
+) -> None:
+    """PyTorch's single-tensor Adam on flat buffers with the settings of the optimizer's
+    one group (elementwise: one call does what `optimizer.step()` does per tensor)."""
+    group = optimizer.param_groups[0]
+    beta1, beta2 = group["betas"]
+    adam_update(
+        [param],
+        [grad],
+        [exp_avg],
+        [exp_avg_sq],
+        [],
+        [step_count],
+        foreach=False,
+        amsgrad=False,
+        beta1=beta1,
+        beta2=beta2,
+        lr=group["lr"],
+        weight_decay=group["weight_decay"],
+        eps=group["eps"],
+        maximize=group["maximize"],
+    )
 
 
 class _Networks(NamedTuple):
@@ -519,17 +534,26 @@ def _action_log_prob(
     (as a column)."""
     latent = _mlp(nets.latent_pi, obs)
     mean = _mlp(nets.mu, latent)
-    log_std = th.clamp(_mlp(nets.log_std, latent), LOG_STD_MIN, LOG_STD_MAX)
-    # SB3 multiplies exp(log σ) by a tensor of ones first: exact, so left out.
-    std = log_std.exp()
+    log_std = _mlp(nets.log_std, latent)
     # Normal.rsample: one normal_() draw of the batch's shape, then loc + eps · scale.
     eps = th.empty(mean.shape, dtype=mean.dtype, device=mean.device).normal_()
+    return squashed_sample(mean, log_std, eps, epsilon)
+
+
+def squashed_sample(
+    mean: th.Tensor, log_std: th.Tensor, eps: th.Tensor, epsilon: float
+) -> tuple[th.Tensor, th.Tensor]:
+    """SB3's squashed-Gaussian sample from the noise `eps` and its log π, summed over the
+    last dimension (kept, as a column: the values and gradients of SB3's sums then
+    `reshape(-1, 1)`)."""
+    log_std = th.clamp(log_std, LOG_STD_MIN, LOG_STD_MAX)
+    # SB3 multiplies exp(log σ) by a tensor of ones first: exact, so left out.
+    std = log_std.exp()
     gaussian = mean + eps * std
     actions = th.tanh(gaussian)
     log_prob = -((gaussian - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI
-    # Sums kept as columns: the values and gradients of SB3's sums then `reshape(-1, 1)`.
-    log_prob = log_prob.sum(dim=1, keepdim=True) - th.sum(
-        th.log(1 - actions**2 + epsilon), dim=1, keepdim=True
+    log_prob = log_prob.sum(dim=-1, keepdim=True) - th.sum(
+        th.log(1 - actions**2 + epsilon), dim=-1, keepdim=True
     )
     return actions, log_prob
 

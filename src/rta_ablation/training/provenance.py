@@ -47,6 +47,12 @@ class Provenance:
         env_id: the versioned Gymnasium id of the run's env.
         checkpoints: `checkpoint_every`, checkpoints written, their wall time (s) and last
             size (bytes), and the steps of the checkpoints the training resumed from.
+        group: for a training trained in a group with others in one process
+            (`training.group`): its `size`, this training's `index`, whether the gradient
+            updates were `stacked`, and `agent_steps_per_s`, all members' steps per second
+            of the group's training time. The times above are then the group's: training
+            time is the group's without any member's evaluations, wall time runs from the
+            group's start. Empty for a training alone.
     """
 
     versions: dict[str, str]
@@ -67,6 +73,7 @@ class Provenance:
     learning_components: tuple[str, ...]
     env_id: str = ""
     checkpoints: dict[str, Any] = dataclasses.field(default_factory=dict)
+    group: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
 def installed_versions(names: Sequence[str]) -> dict[str, str]:

@@ -220,41 +220,20 @@ def train_shared(
         TrainingConfigError: bad names, or runs that cannot share a training.
         RunExistsError: a run folder exists already.
     """
-    if len(runs) != len(run_dirs) or not runs:
-        raise TrainingConfigError("train_shared needs one run folder per config, at least one")
-    resolved = [_resolved(r) for r in runs]
-    _check_shareable(resolved)
-    configs = [r.config for r in resolved]
-    run_dirs = [Path(d) for d in run_dirs]
-    for run_dir in run_dirs:
-        if run_dir.exists():
-            raise RunExistsError(f"run folder {run_dir} exists already; finished runs are kept")
-    first = configs[0]
-    preset_file = preset_file or resolved[0].preset_file
-    run_ids = [run_id(c) for c in configs]
-    tmps, resume = checkpoint.take_up_partials(run_dirs, run_ids, take_over)
-    names = ", ".join(d.name for d in run_dirs)
+    prepared = prepare(runs, run_dirs, take_over)
+    names = ", ".join(d.name for d in prepared.run_dirs)
     try:
-        logger.info("training %s (%d steps)", names, first.total_timesteps)
-        results = _train_into(resolved, tmps, preset_file, progress_file, resume, paths)
-        for tmp, run_dir in zip(tmps, run_dirs, strict=True):
-            if run_dir.exists():
-                raise RunExistsError(f"run folder {run_dir} appeared during training; kept it")
-            for name in (checkpoint.CHECKPOINT_FILE, checkpoint.OWNER_FILE):
-                (tmp / name).unlink(missing_ok=True)
-            os.rename(tmp, run_dir)
+        logger.info("training %s (%d steps)", names, prepared.runs[0].config.total_timesteps)
+        session = open_session(prepared, preset_file, progress_file, paths)
+        learn(session)
+        results = close_session(session)
+        commit(prepared)
     except BaseException:
-        # Interrupted or failed: a folder with a checkpoint stays, released by this process,
-        # so that the same command resumes from it (once the cause of a failure is fixed);
-        # one without goes.
-        kept = (tmps[0] / checkpoint.CHECKPOINT_FILE).is_file()
-        for tmp in tmps:
-            if kept:
-                (tmp / checkpoint.OWNER_FILE).unlink(missing_ok=True)
-            else:
-                shutil.rmtree(tmp, ignore_errors=True)
+        abandon(prepared)
         raise
-    out = [dataclasses.replace(r, run_dir=d) for r, d in zip(results, run_dirs, strict=True)]
+    out = [
+        dataclasses.replace(r, run_dir=d) for r, d in zip(results, prepared.run_dirs, strict=True)
+    ]
     logger.info(
         "finished %s: %.0fs wall, %.0f steps/s",
         names,
@@ -262,6 +241,69 @@ def train_shared(
         out[0].provenance.steps_per_s,
     )
     return out
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A training's runs, resolved and checked, with the temporary folders it writes.
+
+    Attributes:
+        runs: the resolved runs (one per folder).
+        run_dirs: their final folders.
+        tmps: the temporary folders they are built in.
+        resume: the checkpoint to resume from, None for a fresh start.
+    """
+
+    runs: tuple[ResolvedRun, ...]
+    run_dirs: tuple[Path, ...]
+    tmps: tuple[Path, ...]
+    resume: Path | None
+
+
+def prepare(
+    runs: Sequence[RunConfig | ResolvedRun], run_dirs: Sequence[Path], take_over: bool = False
+) -> Prepared:
+    """Resolve and check a training's runs and take up its temporary folders (see
+    `train_shared`).
+
+    Raises:
+        TrainingConfigError: bad names, or runs that cannot share a training.
+        RunExistsError: a run folder exists already.
+    """
+    if len(runs) != len(run_dirs) or not runs:
+        raise TrainingConfigError("train_shared needs one run folder per config, at least one")
+    resolved = tuple(_resolved(r) for r in runs)
+    _check_shareable(resolved)
+    dirs = tuple(Path(d) for d in run_dirs)
+    for run_dir in dirs:
+        if run_dir.exists():
+            raise RunExistsError(f"run folder {run_dir} exists already; finished runs are kept")
+    tmps, resume = checkpoint.take_up_partials(
+        dirs, [run_id(r.config) for r in resolved], take_over
+    )
+    return Prepared(resolved, dirs, tuple(tmps), resume)
+
+
+def commit(prepared: Prepared) -> None:
+    """Rename a finished training's temporary folders into place (checkpoint removed)."""
+    for tmp, run_dir in zip(prepared.tmps, prepared.run_dirs, strict=True):
+        if run_dir.exists():
+            raise RunExistsError(f"run folder {run_dir} appeared during training; kept it")
+        for name in (checkpoint.CHECKPOINT_FILE, checkpoint.OWNER_FILE):
+            (tmp / name).unlink(missing_ok=True)
+        os.rename(tmp, run_dir)
+
+
+def abandon(prepared: Prepared) -> None:
+    """After a failure or an interruption: temporary folders with a checkpoint stay,
+    released by this process, so that the same command resumes from them (once the cause
+    of a failure is fixed); those without go."""
+    kept = (prepared.tmps[0] / checkpoint.CHECKPOINT_FILE).is_file()
+    for tmp in prepared.tmps:
+        if kept:
+            (tmp / checkpoint.OWNER_FILE).unlink(missing_ok=True)
+        else:
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 @dataclass
@@ -342,24 +384,60 @@ def _resumed(
     )
 
 
-def _train_into(
-    runs: Sequence[ResolvedRun],
-    tmps: Sequence[Path],
-    preset_file: str,
-    progress_file: Path | None,
-    resume: Path | None,
-    paths: FastPaths,
-) -> list[RunResult]:
-    """Train (from scratch or from the checkpoint `resume`), evaluate and fill the
-    temporary run folders."""
+@dataclass
+class Session:
+    """A training under way in this process: its runs, folders and live parts.
+
+    Attributes:
+        prepared: the runs and their temporary folders.
+        preset_file: the preset YAML recorded in the provenance.
+        training: the model and callbacks, fresh or taken up from a checkpoint.
+        t0: when this process took the training up (`time.perf_counter`).
+        group: what the provenance records of a group the training is trained in
+            (`training.group`); empty for a training alone.
+    """
+
+    prepared: Prepared
+    preset_file: str
+    training: _Training
+    t0: float
+    group: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def configs(self) -> list[RunConfig]:
+        return [r.config for r in self.prepared.runs]
+
+    @property
+    def callbacks(self) -> list[Any]:
+        """The callbacks of every `learn` call, in order (the checkpointer last)."""
+        run = self.training
+        return [run.rewriter, run.periodic, *([run.checkpointer] if run.checkpointer else [])]
+
+    def learn_budget(self) -> tuple[int, bool]:
+        """(`total_timesteps`, `reset_num_timesteps`) of the `learn` call that trains the
+        rest of the budget (SB3 adds the steps done to the budget when not resetting)."""
+        first = self.configs[0]
+        model = self.training.model
+        if self.training.resumed:
+            return first.total_timesteps - model.num_timesteps, False
+        return first.total_timesteps, True
+
+
+def open_session(
+    prepared: Prepared,
+    preset_file: str = "",
+    progress_file: Path | None = None,
+    paths: FastPaths = FAST,
+) -> Session:
+    """Build the training's model and callbacks, or take them up from its checkpoint."""
+    t0 = time.perf_counter()
+    runs, tmps = prepared.runs, prepared.tmps
     configs = [r.config for r in runs]
     first = configs[0]
-    t0 = time.perf_counter()
-    tb_dir = tmps[0] / TENSORBOARD_DIR
-    sb3_logger = configure(str(tb_dir), ["tensorboard"])
+    sb3_logger = configure(str(tmps[0] / TENSORBOARD_DIR), ["tensorboard"])
+    resume = prepared.resume
     run = _resumed(configs, tmps[0], sb3_logger, resume) if resume is not None else None
     run = run or _fresh(runs, tmps[0], sb3_logger, progress_file, paths)
-    model, periodic, saver = run.model, run.periodic, run.checkpointer
     if first.algo == "ppo" and not run.resumed and first.trained_timesteps != first.total_timesteps:
         logger.info(
             "PPO trains whole rollouts of %d steps: %d steps for the budget of %d",
@@ -367,23 +445,41 @@ def _train_into(
             first.trained_timesteps,
             first.total_timesteps,
         )
-    if run.phase == checkpoint.TRAINING:
-        callbacks = [run.rewriter, periodic, *([saver] if saver is not None else [])]
-        if run.resumed:  # SB3 adds the steps done to the budget
-            model.learn(
-                first.total_timesteps - model.num_timesteps,
-                callback=CallbackList(callbacks),
-                reset_num_timesteps=False,
-            )
-        else:
-            model.learn(first.total_timesteps, callback=CallbackList(callbacks))
-    train_s = run.wall_before + time.perf_counter() - t0 - periodic.seconds
+    return Session(prepared, preset_file or runs[0].preset_file, run, t0)
+
+
+def learn(session: Session) -> None:
+    """Train the rest of the session's budget (nothing when its checkpoint was taken after
+    training)."""
+    if session.training.phase != checkpoint.TRAINING:
+        return
+    total, reset = session.learn_budget()
+    session.training.model.learn(
+        total, callback=CallbackList(session.callbacks), reset_num_timesteps=reset
+    )
+
+
+def close_session(session: Session, train_s: float | None = None) -> list[RunResult]:
+    """Evaluate the trained model and fill the temporary run folders.
+
+    Args:
+        session: a session whose training has ended.
+        train_s: the training's wall time without evaluations in this process, when it is
+            not the session's time so far less its periodic evaluations (a group's members
+            record the group's, `training.group`).
+    """
+    run, configs, tmps = session.training, session.configs, session.prepared.tmps
+    first = configs[0]
+    model, periodic, saver = run.model, run.periodic, run.checkpointer
+    if train_s is None:
+        train_s = time.perf_counter() - session.t0 - periodic.seconds
+    train_s += run.wall_before
     e = first.evaluation
     evaluator = periodic.evaluator
     final = evaluator.evaluate(model, "final", model.num_timesteps, e.final_episodes)
     noisy, noise_s = evaluate_under_noise(configs, model, e.noise, e.final_episodes)
     model.logger.close()
-    wall_s = run.wall_before + time.perf_counter() - t0
+    wall = run.wall_before + time.perf_counter() - session.t0
     provenance = Provenance(
         versions=package_versions(),
         **git_state(),
@@ -392,17 +488,19 @@ def _train_into(
         python=sys.version.split()[0],
         started=run.started,
         finished=datetime.now(timezone.utc).isoformat(),
-        wall_time_s=wall_s,
+        wall_time_s=wall,
         train_time_s=train_s,
         eval_time_s=periodic.seconds + noise_s,
         timesteps=model.num_timesteps,
         steps_per_s=model.num_timesteps / max(train_s, 1e-9),
         torch_threads=first.torch_threads,
-        preset_file=preset_file,
+        preset_file=session.preset_file,
         learning_components=run.rewriter.components,
         env_id=env_id(model.get_env().envs[0]),  # type: ignore[union-attr]
         checkpoints=saver.summary() if saver is not None else {"checkpoint_every": 0},
+        group=dict(session.group),
     )
+    tb_dir = tmps[0] / TENSORBOARD_DIR
     results = []
     for config, tmp, train_rows, final_rows, noise_train, noise_rows in zip(
         configs, tmps, periodic.rows, final, periodic.noise_rows, noisy, strict=True

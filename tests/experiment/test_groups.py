@@ -1,0 +1,138 @@
+"""The grid's tasks: SAC seeds of a cell grouped per process (`experiment.groups`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from rta_ablation.experiment.cost import StepCosts, estimate, stacked_speedup
+from rta_ablation.experiment.grid import GridError, parse_grid, plan_grid
+from rta_ablation.experiment.groups import group_tasks
+from rta_ablation.experiment.runner import run_grid
+from rta_ablation.experiment.store import runs_dir
+from tests.experiment.conftest import rta_cli
+
+TINY_SAC = {
+    "sac.start_steps": 100,
+    "sac.learning_starts": 100,
+    "sac.train_freq": 50,
+    "sac.gradient_steps": 5,
+    "sac.batch_size": 32,
+    "sac.net_arch": [16],
+}
+SAC_GRID: dict[str, Any] = {
+    "name": "groups",
+    "seeds": [1, 2, 3],
+    "preset": "spinup",
+    "seeds_per_process": 2,
+    "overrides": {
+        "total_timesteps": 300,
+        "evaluation.every": 150,
+        "evaluation.episodes": 1,
+        "evaluation.final_episodes": 2,
+        "env_overrides": {"max_steps": 50},
+    },
+    "blocks": [
+        {
+            "env": "docking2d",
+            "algo": "sac",
+            "rta": ["explicit_simplex", "implicit_asif"],
+            "config": "baseline",
+            "overrides": TINY_SAC,
+        },
+        {
+            "env": "docking2d",
+            "algo": "sac",
+            "rta": "explicit_simplex",
+            "config": "rta_punishment",
+            "overrides": TINY_SAC,
+        },
+        {
+            "env": "pendulum",
+            "algo": "ppo",
+            "rta": "implicit_simplex",
+            "config": "baseline",
+            "overrides": {"ppo.n_steps": 150, "ppo.n_epochs": 1},
+        },
+    ],
+}
+
+
+def _plan(tmp_path: Path, **changes: Any) -> Any:
+    return plan_grid(parse_grid({**SAC_GRID, **changes}), tmp_path / "results")
+
+
+def _ids(tasks: list[Any]) -> list[list[int]]:
+    return [[t.agents[0].config.seed for t in task] for task in tasks]
+
+
+def test_the_seeds_of_a_cell_are_split_into_even_groups(tmp_path: Path) -> None:
+    plan = _plan(tmp_path)
+    tasks = group_tasks(plan.trainings, 2)
+    # Per SAC cell, 3 seeds as 2 + 1, in the grid's order; PPO trainings alone.
+    assert _ids(tasks) == [[1, 2], [3], [1, 2], [3], [1], [2], [3]]
+    assert all(len({t.agents[0].config.configuration for t in task}) == 1 for task in tasks)
+    assert _ids(group_tasks(plan.trainings, 1)) == [[s] for s in [1, 2, 3] * 3]
+    assert _ids(group_tasks(plan.trainings, 8))[:2] == [[1, 2, 3], [1, 2, 3]]
+    ten = _plan(tmp_path, seeds=list(range(10)))
+    assert [len(t) for t in group_tasks(ten.trainings, 8)][:2] == [5, 5]
+
+
+def test_seeds_per_process_is_checked(tmp_path: Path) -> None:
+    for bad in (0, -1, "2", 1.5, True):
+        with pytest.raises(GridError, match="seeds_per_process: must be an integer >= 1"):
+            parse_grid({**SAC_GRID, "seeds_per_process": bad})
+    grid = tmp_path / "g.yaml"
+    grid.write_text(yaml.safe_dump(SAC_GRID), encoding="utf-8")
+    done = rta_cli("run", str(grid), "--dry-run", "--seeds-per-process", "0", cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "rta-ablate run: error: --seeds-per-process must be >= 1, got 0"
+    ]
+
+
+def test_the_cost_model_prices_the_groups(tmp_path: Path) -> None:
+    from rta_ablation.experiment.calibration import stored_calibration
+
+    costs: StepCosts = stored_calibration().costs
+    plan = _plan(tmp_path)
+    alone = estimate(plan, costs, seeds_per_process=1)
+    grouped = estimate(plan, costs)
+    assert grouped.seeds_per_process == 2 and grouped.groups == 2 and alone.groups == 0
+    sac_alone = next(line for line in alone.kinds if line.label == "docking2d sac")
+    sac_grouped = next(line for line in grouped.kinds if line.label == "docking2d sac")
+    # 4 of the 6 SAC trainings train in pairs: their gradient steps at the pair's speed-up.
+    expected = sac_alone.cost.updates_s * (4 / 6 / stacked_speedup(2) + 2 / 6)
+    assert sac_grouped.cost.updates_s == pytest.approx(expected)
+    assert sac_grouped.cost.evaluation_s == pytest.approx(sac_alone.cost.evaluation_s)
+    assert stacked_speedup(1) == 1.0 and stacked_speedup(3) > stacked_speedup(2)
+    assert stacked_speedup(64) == stacked_speedup(8)
+
+
+def test_a_grid_trains_its_groups_and_resumes_nothing(tmp_path: Path) -> None:
+    grid = {**SAC_GRID, "blocks": SAC_GRID["blocks"][:1], "seeds": [1, 2]}
+    plan = plan_grid(parse_grid(grid), tmp_path / "results")
+    outcome = run_grid(plan, workers=1, poll=0.1)
+    assert (outcome.done, outcome.failed) == (2, 0)
+    base = runs_dir(plan.results_dir)
+    groups = []
+    for agent in plan.agents:
+        provenance = json.loads((base / agent.folder / "provenance.json").read_text())
+        groups.append(provenance["group"])
+    assert {g["size"] for g in groups} == {2} and {g["index"] for g in groups} == {0, 1}
+    assert all(g["stacked"] for g in groups)
+    again = run_grid(plan_grid(parse_grid(grid), tmp_path / "results"), poll=0.1)
+    assert (again.done, again.skipped) == (0, 2)
+    dry = rta_cli("run", str(_write(tmp_path, grid)), "--dry-run", "--no-calibrate", cwd=tmp_path)
+    assert dry.returncode == 0, dry.stderr
+    assert "seeds per process: up to 2: 2 SAC trainings in 1 groups, 1 tasks in all" in dry.stdout
+
+
+def _write(tmp_path: Path, grid: dict[str, Any]) -> Path:
+    path = tmp_path / "grid.yaml"
+    path.write_text(yaml.safe_dump({**grid, "results_dir": str(tmp_path / "results")}))
+    return path

@@ -211,9 +211,11 @@ def _lean_reference(models: list[Any], seeds: list[int], calls: int, steps: int)
     return lean, reference
 
 
-@pytest.mark.parametrize("batched", [False, True])
-def test_stack_is_each_lean_update(batched: bool) -> None:
-    models = _models([1, 2, 3])
+@pytest.mark.parametrize(
+    ("batched", "ent_coef"), [(False, 0.2), (True, 0.2), (False, "auto"), (True, "auto")]
+)
+def test_stack_is_each_lean_update(batched: bool, ent_coef: Any) -> None:
+    models = _models([1, 2, 3], **{"sac.ent_coef": ent_coef})
     lean, reference = _lean_reference(models, [11, 12, 13], calls=3, steps=20)
     stack, draws = SeedStack(models, batched=batched), _Draws([11, 12, 13])
     for _ in range(3):
@@ -230,6 +232,14 @@ def test_stack_is_each_lean_update(batched: bool) -> None:
             if not batched:
                 assert all(th.equal(mine[i]["exp_avg"], theirs[i]["exp_avg"]) for i in mine)
         assert model._n_updates == ref._n_updates == 60
+        if ent_coef == "auto":
+            alpha = model.ent_coef_optimizer.state_dict()["state"][0]
+            theirs_alpha = ref.ent_coef_optimizer.state_dict()["state"][0]
+            assert float(alpha["step"]) == float(theirs_alpha["step"]) == 60
+            if batched:  # (a few ulps at most: α's gradient is a mean over the batch)
+                assert th.allclose(model.log_ent_coef, ref.log_ent_coef, rtol=1e-5)
+            else:
+                assert th.equal(model.log_ent_coef, ref.log_ent_coef)
         # Each agent drew its own numbers: its streams end where the lean update's do.
         assert th.equal(draws.states[k]["torch"], reference.states[k]["torch"])
         assert np.array_equal(draws.states[k]["numpy"][1], reference.states[k]["numpy"][1])
@@ -251,7 +261,9 @@ def test_batched_products_differ_by_rounding_and_not_by_partners() -> None:
 
 def test_why_not_stackable_names_the_reason() -> None:
     assert why_not_stackable(_models([1, 2])) == ""
-    assert "entropy" in why_not_stackable(_models([1], **{"sac.ent_coef": "auto"}))
+    auto = _models([2], **{"sac.ent_coef": "auto"})
+    assert why_not_stackable(auto) == ""
+    assert "entropy" in why_not_stackable(_models([1]) + auto)
     assert "shape" in why_not_stackable(_models([1]) + _models([2], **{"sac.net_arch": [32]}))
     with pytest.raises(ValueError, match="cannot stack"):
-        SeedStack(_models([1], **{"sac.ent_coef": "auto"}))
+        SeedStack(_models([1]) + auto)

@@ -84,8 +84,10 @@ def why_not_stackable(models: Sequence[Any]) -> str:
     for model in models:
         if not isinstance(model, LeanSAC) or not model._lean_eligible:
             return f"{type(model).__name__} does not use the lean SAC update"
-        if model.ent_coef_optimizer is not None:
-            return "the entropy coefficient is learned (ent_coef='auto'); stacking needs it fixed"
+        if (model.ent_coef_optimizer is None) != (first.ent_coef_optimizer is None):
+            return "some agents learn their entropy coefficient and some do not"
+        if model.ent_coef_optimizer is not None and not _plain_alpha(model):
+            return "an entropy coefficient's optimizer is not a plain Adam"
         if model.target_update_interval != 1:
             return "target_update_interval is not 1"
         buffer = model.replay_buffer
@@ -110,6 +112,14 @@ def why_not_stackable(models: Sequence[Any]) -> str:
     if len(steps) != 1:
         return "the agents' Adam step counts differ"
     return ""
+
+
+def _plain_alpha(model: LeanSAC) -> bool:
+    optimizer = model.ent_coef_optimizer
+    if type(optimizer) is not th.optim.Adam or len(optimizer.param_groups) != 1:
+        return False
+    group = optimizer.param_groups[0]
+    return not any(group.get(key) for key in ("amsgrad", "fused", "capturable", "differentiable"))
 
 
 def _layout_key(nets: _Networks) -> tuple[Any, ...]:
@@ -216,6 +226,7 @@ class SeedStack:
             )
             for s in base
         )
+        self.alpha = _Alpha(models) if models[0].ent_coef_optimizer is not None else None
         self.epsilon = models[0].actor.action_dist.epsilon
         self.tau = models[0].tau
         self.action_dim = int(first.mu[-1][0].shape[0])
@@ -303,6 +314,8 @@ class SeedStack:
         samples, noises = [], []
         for i, model in enumerate(models):
             optimizers = [model.actor.optimizer, model.critic.optimizer]
+            if model.ent_coef_optimizer is not None:
+                optimizers.append(model.ent_coef_optimizer)
             model._update_learning_rate(optimizers)
             assert isinstance(model.replay_buffer, ReplayBuffer)
             with draws(i):
@@ -320,8 +333,13 @@ class SeedStack:
             raise ValueError("the stacked agents' learning rates differ")
         batches = [th.stack([getattr(s, name) for s in samples], dim=1) for name in _BATCH_FIELDS]
         noise = th.stack(noises, dim=2)  # (steps, 2, K, batch, action dim)
-        ent_coef = th.stack([m.ent_coef_tensor.reshape(()) for m in models]).view(k, 1, 1)
+        if self.alpha is None:
+            ent_coef = th.stack([m.ent_coef_tensor.reshape(()) for m in models]).view(k, 1, 1)
+        else:  # each step's, from `_Alpha.step`
+            ent_coef = th.ones(k, 1, 1)
         self._load(nets)
+        if self.alpha is not None:
+            self.alpha.load()
         with warnings.catch_warnings():
             # The 1-wide output layers' stacked biases are strided views of the flat
             # gradient buffer; autograd accumulates into them in place all the same.
@@ -340,11 +358,14 @@ class SeedStack:
         models = self.models
         first = nets[0]
         critic_losses, actor_losses = [], []
+        alpha = self.alpha
         tau = self.tau
 
         for step in range(gradient_steps):
             obs, next_obs = observations[step], next_observations[step]
             actions_pi, log_prob = self._action_log_prob(obs, noise[step, 0])
+            if alpha is not None:  # the coefficient before its step, as SB3's
+                ent_coef = alpha.step(log_prob)
 
             with th.no_grad():
                 next_actions, next_log_prob = self._action_log_prob(next_obs, noise[step, 1])
@@ -380,12 +401,96 @@ class SeedStack:
         self._store(nets)
         critic_mean = th.stack(critic_losses).double().mean(dim=0)
         actor_mean = th.stack(actor_losses).double().mean(dim=0)
+        if alpha is not None:
+            alpha.store()
+            coefs, alpha_losses = alpha.logged()
         for i, model in enumerate(models):
             model._n_updates += gradient_steps
             model.logger.record("train/n_updates", model._n_updates, exclude="tensorboard")
-            model.logger.record("train/ent_coef", float(model.ent_coef_tensor))
+            if alpha is None:
+                model.logger.record("train/ent_coef", float(model.ent_coef_tensor))
+            else:
+                model.logger.record("train/ent_coef", float(coefs[i]))
+                model.logger.record("train/ent_coef_loss", float(alpha_losses[i]))
             model.logger.record("train/actor_loss", float(actor_mean[i]))
             model.logger.record("train/critic_loss", float(critic_mean[i]))
+
+
+class _Alpha:
+    """The agents' learned entropy coefficients (log α, SB3's `ent_coef="auto"`) stacked,
+    with their Adam moments: copied in from the models for one call and back after it."""
+
+    def __init__(self, models: Sequence[LeanSAC]) -> None:
+        self.models = tuple(models)
+        k = len(models)
+        self.log_alpha = th.zeros(k, requires_grad=True)
+        self.exp_avg = th.zeros(k)
+        self.exp_avg_sq = th.zeros(k)
+        self.step_count = th.zeros(())
+        self.target = th.tensor([float(m.target_entropy) for m in models]).view(k, 1, 1)
+        self.coefs: list[th.Tensor] = []
+        self.losses: list[th.Tensor] = []
+
+    def _state(self, model: LeanSAC) -> dict[str, Any]:
+        assert model.ent_coef_optimizer is not None and model.log_ent_coef is not None
+        return model.ent_coef_optimizer.state.setdefault(model.log_ent_coef, {})
+
+    def load(self) -> None:
+        steps = set()
+        with th.no_grad():
+            for i, model in enumerate(self.models):
+                assert model.log_ent_coef is not None
+                self.log_alpha[i] = model.log_ent_coef.detach().reshape(())
+                state = self._state(model)
+                steps.add(float(state["step"]) if "step" in state else 0.0)
+                for name in ("exp_avg", "exp_avg_sq"):
+                    value = state.get(name)
+                    getattr(self, name)[i] = 0.0 if value is None else value.reshape(())
+        if len(steps) != 1:
+            raise ValueError("the stacked agents' entropy-coefficient Adam steps differ")
+        self.step_count.fill_(steps.pop())
+        self.coefs, self.losses = [], []
+
+    def step(self, log_prob: th.Tensor) -> th.Tensor:
+        """One step of every agent's coefficient (SB3's loss and Adam); the coefficients
+        before it, shaped (K, 1, 1)."""
+        k = self.log_alpha.shape[0]
+        coef = th.exp(self.log_alpha.detach()).view(k, 1, 1)
+        loss = -(self.log_alpha.view(k, 1, 1) * (log_prob + self.target).detach()).mean(dim=(1, 2))
+        self.coefs.append(coef.view(k))
+        self.losses.append(loss.detach())
+        self.log_alpha.grad = None
+        loss.sum().backward()
+        assert self.log_alpha.grad is not None
+        optimizer = self.models[0].ent_coef_optimizer
+        assert optimizer is not None
+        with th.no_grad():
+            adam_step(
+                optimizer,
+                self.log_alpha,
+                self.log_alpha.grad,
+                self.exp_avg,
+                self.exp_avg_sq,
+                self.step_count,
+            )
+        return coef
+
+    def store(self) -> None:
+        with th.no_grad():
+            for i, model in enumerate(self.models):
+                assert model.log_ent_coef is not None
+                model.log_ent_coef.copy_(self.log_alpha[i].reshape(model.log_ent_coef.shape))
+                state = self._state(model)
+                shape = model.log_ent_coef.shape
+                state["step"] = self.step_count.clone()
+                state["exp_avg"] = self.exp_avg[i].reshape(shape).clone()
+                state["exp_avg_sq"] = self.exp_avg_sq[i].reshape(shape).clone()
+
+    def logged(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per agent, the mean coefficient and loss of the call (SB3's logged means)."""
+        coefs = np.mean([c.numpy() for c in self.coefs], axis=0)
+        losses = np.mean([loss.numpy() for loss in self.losses], axis=0)
+        return coefs, losses
 
 
 _BATCH_FIELDS = ("observations", "actions", "next_observations", "discounts", "rewards")

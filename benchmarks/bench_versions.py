@@ -38,6 +38,7 @@ import sys
 import tempfile
 import time
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -109,15 +110,16 @@ def short_budget(kind: Kind, args: argparse.Namespace) -> int:
     return int(args.sac_steps)
 
 
-def tiny_grid(kind: Kind, grid: dict[str, Any], budget: int) -> dict[str, Any]:
-    """A one-training grid file for `kind`, with the grid's top-level settings."""
+def tiny_grid(kind: Kind, grid: dict[str, Any], budget: int, seeds: int = 1) -> dict[str, Any]:
+    """A grid file of `seeds` trainings of `kind` (the grid's first seeds), with the grid's
+    top-level settings."""
     config = FILTER_REPRESENTATIVE if kind.trained_with else SHARED_REPRESENTATIVE
     rtas = [kind.trained_with] if kind.trained_with else list(kind.eval_rtas)
     out: dict[str, Any] = {k: grid[k] for k in ("rta_profile", "task_variant") if k in grid}
     out.update(
         name="bench",
         preset=kind.preset,
-        seeds=[grid["seeds"][0]],
+        seeds=list(grid["seeds"][:seeds]),
         overrides={"total_timesteps": budget, "evaluation.final_episodes": 1},
         blocks=[{"env": kind.env, "algo": kind.algo, "rta": rtas, "config": config}],
     )
@@ -132,11 +134,13 @@ def eval_rows(results: Path) -> list[str]:
     return sorted(lines)
 
 
-def start_checkout(src: Path, grid_file: Path, results: Path, workers: int) -> Any:
+def start_checkout(
+    src: Path, grid_file: Path, results: Path, workers: int, extra: Sequence[str] = ()
+) -> Any:
     """Start `src`'s grid runner on `grid_file` (a process; `finish_checkout` waits for it)."""
     env = {**os.environ, "PYTHONPATH": str(src.resolve())}
     cmd = [sys.executable, "-m", "rta_ablation.cli", "run", str(grid_file), "--workers",
-           str(workers), "--results", str(results)]  # fmt: skip
+           str(workers), "--results", str(results), *extra]  # fmt: skip
     return subprocess.Popen(
         cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
     )
@@ -147,15 +151,20 @@ def finish_checkout(src: Path, process: Any, results: Path) -> float:
     _, stderr = process.communicate()
     if process.returncode != 0:
         raise SystemExit(f"{src}: {' '.join(process.args)} failed:\n{stderr[-2000:]}")
-    seconds, steps = 0.0, 0
+    steps = 0
     seen: set[str] = set()
+    walls: dict[str, float] = {}
     for prov_file in sorted(results.glob("runs/*/provenance.json")):
         prov = json.loads(prov_file.read_text(encoding="utf-8"))
         if prov["started"] in seen:  # agents of one shared training copy one provenance
             continue
         seen.add(prov["started"])
-        seconds += prov["wall_time_s"]
         steps += prov["timesteps"]
+        # The trainings of one group share its process: the group's wall time, once (its
+        # last member's, which runs from the group's start).
+        key = (prov.get("group") or {}).get("started") or prov["started"]
+        walls[key] = max(walls.get(key, 0.0), prov["wall_time_s"])
+    seconds = sum(walls.values())
     if not steps:
         raise SystemExit(f"{src}: no finished training under {results}")
     return seconds / steps
@@ -198,6 +207,15 @@ def main(argv: list[str] | None = None) -> int:
         default=[16, 64],
         help="also print the grid's wall time on this many cores (every kind run)",
     )
+    parser.add_argument(
+        "--seeds", type=int, default=1, help="trainings of each kind (the grid's first seeds)"
+    )
+    parser.add_argument(
+        "--new-args",
+        nargs="+",
+        default=[],
+        help="extra arguments of the new checkout's runner, e.g. --new-args=--seeds-per-process=4",
+    )
     parser.add_argument("--out", type=Path, default=None, help="write the per-kind table (CSV)")
     args = parser.parse_args(argv)
 
@@ -226,13 +244,16 @@ def main(argv: list[str] | None = None) -> int:
             for i, kind in enumerate(kinds):
                 budget = short_budget(kind, args)
                 grid_file = Path(tmp) / f"kind{i}.yaml"
-                grid_file.write_text(yaml.safe_dump(tiny_grid(kind, grid_data, budget)))
+                grid_file.write_text(yaml.safe_dump(tiny_grid(kind, grid_data, budget, args.seeds)))
                 figures = []
                 rows_of: dict[str, list[str]] = {}
                 folders = {name: Path(tmp) / f"r{repeat}_{i}_{name}" for name in checkouts}
                 running: dict[str, Any] = {}
                 for name, src in checkouts.items():
-                    running[name] = start_checkout(src, grid_file, folders[name], args.workers)
+                    extra = args.new_args if name == "new" else []
+                    running[name] = start_checkout(
+                        src, grid_file, folders[name], args.workers, extra
+                    )
                     if not args.side_by_side:
                         running[name].wait()
                 for name, src in checkouts.items():

@@ -257,9 +257,9 @@ def test_progress_eta_from_the_workers_step_reports(tmp_path: Path) -> None:
     assert read_progress(progress_path(tmp_path / "r", b.training_id)) is None
     progress.refresh([a, b, c], [d])
     assert list(progress.steps) == [a.training_id]
-    # a: 500 steps left at 10/s; c, running without a report, 1000 at their mean rate;
-    # d: 1000 queued; 2500 steps at 20 steps/s.
-    assert progress.eta() == "2m05s"
+    # a: 500 steps left at 10/s; b and c, running without a readable report, 1000 each at
+    # their mean rate; d: 1000 queued; 3500 steps at 30 steps/s.
+    assert progress.eta() == "1m56s"
 
 
 def _write_grid(tmp_path: Path, seeds: list[int], total: int) -> Path:

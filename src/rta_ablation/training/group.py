@@ -29,6 +29,7 @@ import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -177,6 +178,7 @@ def train_group(
     resolved = [[r if isinstance(r, ResolvedRun) else resolve(r) for r in m.runs] for m in members]
     _check_group(members, resolved)
     t0 = time.perf_counter()
+    started = datetime.now(timezone.utc).isoformat()
     lives: list[_Live] = []
     try:
         for i, (member, runs) in enumerate(zip(members, resolved, strict=True)):
@@ -210,6 +212,7 @@ def train_group(
                 "index": live.index,
                 "stacked": stacked,
                 "agent_steps_per_s": steps / max(train_s, 1e-9),
+                "started": started,
             }
             _guard(live, lambda live=live: _close(live, train_s))
     except BaseException:

@@ -49,8 +49,9 @@ class Provenance:
             size (bytes), and the steps of the checkpoints the training resumed from.
         group: for a training trained in a group with others in one process
             (`training.group`): its `size`, this training's `index`, whether the gradient
-            updates were `stacked`, and `agent_steps_per_s`, all members' steps per second
-            of the group's training time. The times above are then the group's: training
+            updates were `stacked`, `agent_steps_per_s`, all members' steps per second of
+            the group's training time, and when the group `started` (ISO; it tells the
+            group's runs from other groups'). The times above are then the group's: training
             time is the group's without any member's evaluations, wall time runs from the
             group's start. Empty for a training alone.
     """

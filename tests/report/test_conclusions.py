@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import scipy.stats
+import yaml
 
 from rta_ablation.cli import main
 from rta_ablation.report.conclusions import (
@@ -223,6 +224,19 @@ def test_grid_settings_read_the_blocks_presets() -> None:
     assert settings[("docking2d", "ppo")] == ("act3", "sb3")
     assert settings[("docking3d", "sac")] == ("act3", "spinup")
     assert settings[("pendulum", "ppo")] == ("act3", "spinup")
+
+
+def test_grid_settings_default_to_the_grid_loaders_preset(tmp_path: Path) -> None:
+    from rta_ablation.experiment.grid import parse_grid
+
+    grid = {
+        "name": "g",
+        "seeds": [1],
+        "blocks": [{"env": "pendulum", "algo": "ppo", "rta": "none", "config": "baseline"}],
+    }
+    path = tmp_path / "g.yaml"
+    path.write_text(yaml.safe_dump(grid), encoding="utf-8")
+    assert grid_settings(path)[("pendulum", "ppo")][1] == parse_grid(grid).preset == "sb3"
 
 
 def test_the_page_names_every_verdict_and_is_byte_identical() -> None:

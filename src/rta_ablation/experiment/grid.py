@@ -33,6 +33,9 @@ from rta_ablation.user_code import REFERENCE_FORM, UserCodeError, import_modules
 ALGOS = ("ppo", "sac")
 NO_RTA = "none"
 
+DEFAULT_PRESET = "sb3"
+"""The preset of a grid that names none."""
+
 DEFAULT_SEEDS_PER_PROCESS = 8
 """Seeds of a SAC cell trained together in one process unless a grid says otherwise: the
 stacked update's gain per agent levels off from 8 (docs/training.md, "Seeds trained
@@ -126,7 +129,7 @@ class GridSpec:
     name: str
     seeds: tuple[int, ...]
     blocks: tuple[GridBlock, ...]
-    preset: str = "sb3"
+    preset: str = DEFAULT_PRESET
     rta_profile: str = "paper"
     task_variant: str = DEFAULT_TASK_VARIANT
     overrides: Mapping[str, Any] = field(default_factory=dict)
@@ -428,7 +431,7 @@ def parse_grid(data: Any) -> GridSpec:
         name=data["name"],
         seeds=_seeds("seeds", data["seeds"]),
         blocks=tuple(blocks),
-        preset=data.get("preset", "sb3"),
+        preset=data.get("preset", DEFAULT_PRESET),
         rta_profile=data.get("rta_profile", "paper"),
         task_variant=data.get("task_variant", DEFAULT_TASK_VARIANT),
         overrides=_overrides("overrides", data.get("overrides")),

@@ -35,6 +35,7 @@ import pandas as pd
 import yaml
 
 from rta_ablation.envs.variants import DEFAULT_TASK_VARIANT, TASK_VARIANTS
+from rta_ablation.experiment.grid import DEFAULT_PRESET
 from rta_ablation.report.effects import (
     CONTRADICTS,
     INCONCLUSIVE,
@@ -228,7 +229,7 @@ def grid_settings(path: str | Path) -> dict[tuple[str, str], tuple[str, str]]:
         raise ReportDataError(f"{path}: task_variant {variant!r}; valid: {list(TASK_VARIANTS)}")
     out: dict[tuple[str, str], tuple[str, str]] = {}
     for block in data["blocks"]:
-        preset = str(block.get("preset", data.get("preset", "spinup")))
+        preset = str(block.get("preset", data.get("preset", DEFAULT_PRESET)))
         envs = block["env"] if isinstance(block["env"], list) else [block["env"]]
         algos = block["algo"] if isinstance(block["algo"], list) else [block["algo"]]
         for env in envs:

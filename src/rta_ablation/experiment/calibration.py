@@ -27,13 +27,11 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from rta_ablation import __version__
 from rta_ablation.experiment.cost import UPDATE_KINDS, CostModelError, LinearCost, StepCosts
-
-if TYPE_CHECKING:
-    from rta_ablation.training.algorithms import FastPaths
+from rta_ablation.training.fast_paths import FAST, FastPaths
 
 logger = logging.getLogger(__name__)
 
@@ -506,9 +504,7 @@ def _sac_update(model: Any, batch: int) -> Sample:
     )
 
 
-def measure(
-    progress: Callable[[str], None] | None = None, paths: FastPaths | None = None
-) -> StepCosts:
+def measure(progress: Callable[[str], None] | None = None, paths: FastPaths = FAST) -> StepCosts:
     """Time every unit of the cost model on this machine (about `MEASURE_CPU_S`).
 
     A filter's cost is what its RTA wrapper adds to the env steps of a PPO training rollout
@@ -520,14 +516,13 @@ def measure(
 
     Args:
         progress: called with a short note before each part.
-        paths: the fast paths the trainings are built with (`algorithms.FastPaths`; None:
-            every one on, as runs use).
+        paths: the fast paths the trainings are built with (`FastPaths`; by default every
+            one on, as runs use).
     """
     import torch
 
     from rta_ablation.envs.registration import ENV_IDS
     from rta_ablation.rta import available_filters
-    from rta_ablation.training.algorithms import FAST
     from rta_ablation.training.evaluation import env_memoryless
     from rta_ablation.training.factory import make_rta_env
     from rta_ablation.training.run import build_learner
@@ -542,7 +537,7 @@ def measure(
 
     def build(config: Any) -> Any:
         learners: list[Any] = []
-        builds.append(_cpu(lambda: learners.append(build_learner(config, paths or FAST))))
+        builds.append(_cpu(lambda: learners.append(build_learner(config, paths))))
         return learners[0]
 
     note("building the models")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +13,7 @@ from torch import nn
 
 from rta_ablation.training.config import PPOConfig, RunConfig, SACConfig, check_algo
 from rta_ablation.training.configurations import Configuration, get_configuration
+from rta_ablation.training.fast_paths import FAST, FastPaths
 from rta_ablation.training.lean_sac import LeanSAC, LeanStartStepsSAC
 from rta_ablation.training.sb3_hooks import (
     EstimatedTransitionReplayBuffer,
@@ -23,27 +23,6 @@ from rta_ablation.training.sb3_hooks import (
 )
 
 _ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
-
-
-@dataclass(frozen=True)
-class FastPaths:
-    """The implementations a model is built with that give bitwise SB3's own results
-    (tested); all on by default. Benchmarks and tests turn one off to compare.
-
-    Attributes:
-        lean_sac_update: SAC trains with `lean_sac.LeanSAC`'s gradient update: SB3's
-            arithmetic and random draws without its per-step overhead, the same parameters
-            after the same steps. False: SB3's `SAC.train()`.
-        lean_forward: PPO rollouts use `sb3_hooks.install_lean_forward`: the same operations
-            as SB3's policy forward pass without its module-call overhead. False: SB3's.
-    """
-
-    lean_sac_update: bool = True
-    lean_forward: bool = True
-
-
-FAST = FastPaths()
-"""Every fast path on: what runs use."""
 
 
 def model_class(config: RunConfig, paths: FastPaths = FAST) -> type[BaseAlgorithm]:

@@ -211,6 +211,12 @@ def main(argv: list[str] | None = None) -> int:
         "--seeds", type=int, default=1, help="trainings of each kind (the grid's first seeds)"
     )
     parser.add_argument(
+        "--old-args",
+        nargs="+",
+        default=[],
+        help="extra arguments of the old checkout's runner (as --new-args)",
+    )
+    parser.add_argument(
         "--new-args",
         nargs="+",
         default=[],
@@ -250,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
                 folders = {name: Path(tmp) / f"r{repeat}_{i}_{name}" for name in checkouts}
                 running: dict[str, Any] = {}
                 for name, src in checkouts.items():
-                    extra = args.new_args if name == "new" else []
+                    extra = args.new_args if name == "new" else args.old_args
                     running[name] = start_checkout(
                         src, grid_file, folders[name], args.workers, extra
                     )

@@ -136,3 +136,23 @@ def _write(tmp_path: Path, grid: dict[str, Any]) -> Path:
     path = tmp_path / "grid.yaml"
     path.write_text(yaml.safe_dump({**grid, "results_dir": str(tmp_path / "results")}))
     return path
+
+
+def test_a_member_locked_elsewhere_is_busy_and_the_rest_trains(tmp_path: Path) -> None:
+    from rta_ablation.experiment.groups import BUSY, DONE, execute_task
+    from rta_ablation.experiment.store import TrainingLock
+
+    grid = {**SAC_GRID, "blocks": SAC_GRID["blocks"][1:2], "seeds": [1, 2]}
+    plan = plan_grid(parse_grid(grid), tmp_path / "results")
+    first, second = plan.trainings
+    held = TrainingLock(plan.results_dir, second.training_id)
+    assert held.acquire()  # another runner (this live process) holds it
+    try:
+        assert execute_task((first, second), plan.results_dir) == [DONE, BUSY]
+    finally:
+        held.release()
+    provenance = json.loads(
+        (runs_dir(plan.results_dir) / first.agents[0].folder / "provenance.json").read_text()
+    )
+    assert provenance["group"] == {}  # it trained alone
+    assert not (runs_dir(plan.results_dir) / second.agents[0].folder).exists()

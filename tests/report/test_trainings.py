@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import io
 from pathlib import Path
 
 import pandas as pd
@@ -56,6 +57,12 @@ def test_a_shared_training_is_one_row_listing_its_filters() -> None:
         in (lines[2])
     )
     assert lines[3].endswith("| 400000 |")
+    # Read back from CSV a single resume is a number, and none is NaN.
+    buffer = io.StringIO()
+    runs.to_csv(buffer, index=False)
+    buffer.seek(0)
+    again = trainings_table(pd.read_csv(buffer), "act3", "docking3d", "ppo")
+    assert again[3].endswith("| 400000 |") and again[2].endswith("| – |")
     assert trainings_table(runs, "literal", "docking3d", "ppo") == []
 
 

@@ -56,6 +56,16 @@ def _minutes(seconds: object) -> str:
     return "–" if math.isnan(value) else f"{value / 60:.1f}"
 
 
+def _resumed(value: object) -> str:
+    """The steps a training resumed from, as the runs table holds them: space-separated
+    text, or a number where pandas read a single resume from CSV as one ("–": none)."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    if isinstance(value, float) and value.is_integer():
+        return str(int(value))
+    return str(value) or "–"
+
+
 def trainings_table(runs: pd.DataFrame, variant: str, env: str, algo: str) -> list[str]:
     """Markdown lines of `training_rows` (empty when the slice has no recorded run)."""
     rows = training_rows(runs, variant, env, algo)
@@ -63,7 +73,7 @@ def trainings_table(runs: pd.DataFrame, variant: str, env: str, algo: str) -> li
         return []
     body = []
     for r in rows.itertuples(index=False):
-        resumed = str(r.resumed_at) if isinstance(r.resumed_at, str) and r.resumed_at else "–"
+        resumed = _resumed(r.resumed_at)
         texts = (
             display_name("config", str(r.config)),
             str(r.filters),

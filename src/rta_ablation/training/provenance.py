@@ -52,8 +52,9 @@ class Provenance:
             updates were `stacked`, `agent_steps_per_s`, all members' steps per second of
             the group's training time, and when the group `started` (ISO; it tells the
             group's runs from other groups'). The times above are then the group's: training
-            time is the group's without any member's evaluations, wall time runs from the
-            group's start. Empty for a training alone.
+            time is the group's without any member's evaluations, and wall time runs from
+            when the group built this training's model (within seconds of the group's
+            start) to when its folder was written. Empty for a training alone.
     """
 
     versions: dict[str, str]

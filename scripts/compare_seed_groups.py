@@ -17,7 +17,7 @@ seed by seed (the same seed is the same agent up to the batched products' roundi
 Prints the tables as Markdown; `--out` also writes them to a file, `--figure` the curves.
 
     python scripts/compare_seed_groups.py results/seed_groups_pendulum_alone \
-        results/seed_groups_pendulum_group --figure docs/figures/seed_groups_pendulum.png
+        results/seed_groups_pendulum_group --figure docs/figures/studies/seed_groups_pendulum.png
 """
 
 from __future__ import annotations

@@ -39,7 +39,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from rta_ablation.training import checkpoint
 from rta_ablation.training.algorithms import FAST, FastPaths
 from rta_ablation.training.config import RunConfig
-from rta_ablation.training.resolve import ResolvedRun
+from rta_ablation.training.resolve import ResolvedRun, resolve
 from rta_ablation.training.run import (
     Prepared,
     RunResult,
@@ -171,8 +171,6 @@ def train_group(
         TrainingConfigError: the members cannot train together, before anything is written.
         KeyboardInterrupt: every member is abandoned (resumable from its checkpoint).
     """
-    from rta_ablation.training.resolve import resolve
-
     if not members:
         raise TrainingConfigError("a group needs at least one training")
     resolved = [[r if isinstance(r, ResolvedRun) else resolve(r) for r in m.runs] for m in members]
@@ -184,9 +182,7 @@ def train_group(
         for i, (member, runs) in enumerate(zip(members, resolved, strict=True)):
             try:
                 prepared = prepare(runs, member.run_dirs, take_over)
-            except BaseException as exc:
-                if not isinstance(exc, Exception):
-                    raise
+            except Exception as exc:  # this member fails alone (an interruption propagates)
                 lives.append(_Live(i, None, _Streams(), error=exc))
                 continue
             live = _Live(i, prepared, _Streams())

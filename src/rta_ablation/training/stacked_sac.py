@@ -71,11 +71,6 @@ def _slots(layers: Sequence[_Layer], adam: FlatAdam) -> tuple[_Slot, ...]:
     )
 
 
-def _target_slots(nets: _Networks, q: int) -> tuple[_Slot, ...]:
-    """Target critic q's layers in the target buffer, which has the critics' layout."""
-    return _slots(nets.critics[q], nets.critic_adam)
-
-
 def why_not_stackable(models: Sequence[Any]) -> str:
     """Why `SeedStack` cannot update these models together ("" when it can)."""
     if not models:
@@ -209,7 +204,8 @@ class SeedStack:
         self.log_std = actor_layers(_slots(first.log_std, first.actor_adam))
         # Critic q of agent i is group i·n_critics + q of the critic buffer seen as rows of
         # one critic each; each critic's slots, relative to its own row, must agree.
-        per_critic = [_target_slots(first, q) for q in range(n_critics)]
+        # (The target buffer has the critics' layout: the same slots serve both.)
+        per_critic = [_slots(first.critics[q], first.critic_adam) for q in range(n_critics)]
         base = per_critic[0]
         for q, slots in enumerate(per_critic):
             for a, b in zip(slots, base, strict=True):

@@ -72,6 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         detail = str(exc) or _INTERRUPTED.get(args.command, "nothing unfinished was kept")
         print(f"{command}: interrupted: {detail}", file=sys.stderr)
+        _forget_interrupt()
         return 130
     except Exception as exc:
         if args.verbose:
@@ -84,6 +85,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
+
+
+def _forget_interrupt() -> None:
+    """Let the interpreter exit with the code returned after a handled Ctrl-C.
+
+    CPython (3.11) marks a KeyboardInterrupt as unhandled when it escapes code run by
+    `exec` of a string (as dataclasses and lazy imports do), even if a caller catches it,
+    and then ends the process by SIGINT instead of with the exit code. Each `exec` of a
+    string clears that mark first, so one that succeeds forgets the handled interrupt.
+    """
+    exec("None")  # a constant, run only for the side effect above
 
 
 _INTERRUPTED: dict[str, str] = {

@@ -110,6 +110,28 @@ def test_keyboard_interrupt_in_process(
     assert line.startswith("rta-ablate train: interrupted: the unfinished run was not kept")
 
 
+def test_an_interrupt_inside_exec_still_exits_130(tmp_path: Path):
+    # Ctrl-C landing in code run by `exec` of a string (dataclasses, lazy imports) made
+    # `python -m rta_ablation.cli` end by SIGINT after the handled interrupt (-2, not 130).
+    (tmp_path / "interrupted.py").write_text(
+        "import sys\n"
+        "import rta_ablation.training.cli as training_cli\n"
+        "from rta_ablation.cli import main\n"
+        "training_cli.train = lambda spec: exec('raise KeyboardInterrupt')\n"
+        "if __name__ == '__main__':\n"
+        f"    sys.exit(main({[*TRAIN, '--seed', '1', '--out', str(tmp_path / 'runs')]!r}))\n"
+    )
+    done = subprocess.run(  # -m, as the subprocess tests below and the CLI's users run it
+        [sys.executable, "-m", "interrupted"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 130, done.stderr
+    assert done.stderr.strip().splitlines()[-1].startswith("rta-ablate train: interrupted:")
+
+
 def _start(argv: list[str], cwd: Path) -> subprocess.Popen[str]:
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     return subprocess.Popen(

@@ -60,6 +60,22 @@ def _checkpoint_steps(results: Path) -> list[int]:
     return steps
 
 
+def _checkpointed_locks(results: Path, steps: int) -> list[Path]:
+    """The locks of the running trainings with a checkpoint at `steps` or later."""
+    locks = []
+    for path in (results / "runs").glob(f".*.partial-*/{checkpoint.CHECKPOINT_FILE}"):
+        try:
+            if checkpoint.read_header(path).steps < steps:
+                continue
+        except checkpoint.CheckpointError:
+            continue
+        key = path.parent.name.rsplit(".partial-", 1)[0].rsplit("-", 1)[1]
+        lock = results / "locks" / f"{key}.lock"
+        if lock.exists():
+            locks.append(lock)
+    return locks
+
+
 def _wait(condition, what: str, timeout: float = 300.0) -> None:  # type: ignore[no-untyped-def]
     end = time.monotonic() + timeout
     while not condition():
@@ -164,8 +180,10 @@ def test_ray_fills_the_cluster_and_retries_a_killed_worker_from_its_checkpoint(
     try:
         # No --workers: both trainings run at once on the cluster's 2 CPUs.
         _wait(lambda: "2 running" in log.read_text(), "both trainings running", 300)
-        _wait(lambda: any(s >= 1280 for s in _checkpoint_steps(results)), "a second checkpoint")
-        lock = next((results / "locks").glob("*.lock"))
+        # The worker killed is one whose training has checkpointed (the other may still be
+        # starting on a loaded machine, and would then rightly start over).
+        _wait(lambda: _checkpointed_locks(results, 1280), "a second checkpoint")
+        lock = _checkpointed_locks(results, 1280)[0]
         pid = int(json.loads(lock.read_text())["pid"])
         os.kill(pid, signal.SIGKILL)  # the Ray worker training it
         assert proc.wait(timeout=900) == 0, log.read_text()

@@ -3,8 +3,8 @@
     python -m tests.training.checkpoint_driver SPEC_JSON OUT [KILL]
 
 KILL: `write:N` (right after the N-th checkpoint is written), `eval:N:M` (in the N-th
-evaluation, at its M-th episode step), `final` (at the start of the final evaluation), or
-nothing (train to the end). The tests compare a killed and resumed run with an
+evaluation, at its M-th episode step, each row of a vector step counted), `final` (at the
+start of the final evaluation), or nothing (train to the end). The tests compare a killed and resumed run with an
 uninterrupted one.
 """
 
@@ -17,6 +17,7 @@ import sys
 from typing import Any
 
 import tests.training.helpers  # noqa: F401  (registers the test-only filters)
+from rta_ablation.envs.docking import DockingBatch
 from rta_ablation.training import RunSpec, checkpoint, train
 from rta_ablation.training import evaluation as ev
 
@@ -56,8 +57,19 @@ def install_kill(point: str) -> None:
                     _die()
             add(self, *a, **k)
 
+        # Episodes stepped as arrays count a step per row of each vector step.
+        vector_step = DockingBatch.step
+
+        def rows(self: Any, slots: Any, actions: Any) -> Any:
+            if calls["evaluations"] == nth:
+                calls["steps"] += len(slots)
+                if calls["steps"] >= step:
+                    _die()
+            return vector_step(self, slots, actions)
+
         ev.Evaluator.evaluate = counted  # type: ignore[method-assign]
         ev._Tally.add = tally  # type: ignore[method-assign]
+        DockingBatch.step = rows  # type: ignore[method-assign]
     elif kind == "final":
         evaluate = ev.Evaluator.evaluate
 

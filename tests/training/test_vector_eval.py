@@ -13,7 +13,13 @@ import pytest
 from rta_ablation.envs.batch import env_batch, exact_rows, rows_dot, rows_matvec
 from rta_ablation.envs.registration import make_env
 from rta_ablation.rta import make
-from rta_ablation.rta.batch import BatchWrapper, RowByRow, filter_batch
+from rta_ablation.rta.batch import (
+    BatchWrapper,
+    OrderedRows,
+    RowByRow,
+    WouldChangeState,
+    filter_batch,
+)
 from rta_ablation.training import apply_overrides
 from rta_ablation.training.config import NoiseConfig
 from rta_ablation.training.evaluation import Evaluator
@@ -34,8 +40,8 @@ def _evaluate(evaluator: Evaluator, model: Any, vectorised: bool, episodes: int)
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 @pytest.mark.parametrize("env", ["docking2d", "docking3d"])
 def test_vectorised_rows_equal_sequential_rows_over_thousands_of_steps(env: str, algo: str) -> None:
-    # One policy, five runs (no RTA and the four filters), evaluated twice in a row: the
-    # simplex episodes and those without RTA step as arrays, the ASIFs' one at a time.
+    # One policy, five runs (no RTA and the four filters), evaluated twice in a row, every
+    # episode stepped as arrays (the ASIFs' in the order they use their QP solver).
     configs = [_config(env, algo, rta, {"max_steps": 150, **ACT3}) for rta in ("none", *FILTERS)]
     model = _bold_policy(configs[0])
     sequential = Evaluator.for_runs(configs)
@@ -45,11 +51,68 @@ def test_vectorised_rows_equal_sequential_rows_over_thousands_of_steps(env: str,
     assert _evaluate(vector, model, True, episodes=6) == expected
     plans = [plan for plan in vector._vector.values() if plan is not None]
     assert len(plans) == 1 and isinstance(plans[0], VectorPlan)
-    assert plans[0].scalar == {4, 5}  # the two ASIFs (sources 1 + index of the run)
+    assert plans[0].scalar == set()
+    assert [plans[0].ordered(i) for i in range(6)] == [False] * 4 + [True] * 2  # the ASIFs
     tables = [list(csv.DictReader(io.StringIO(text))) for text in expected]
     assert sum(int(row["length"]) for table in tables for row in table) > 5000
     # Every filter intervened on some episode.
     assert all(sum(int(row["interventions"]) for row in table) > 0 for table in tables[1:])
+
+
+@pytest.mark.parametrize("env", ["docking2d", "docking3d"])
+def test_asif_episodes_side_by_side_solve_their_qps_in_the_sequential_order(
+    env: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Without the closed forms every intervening ASIF step goes to OSQP, whose warm start
+    # makes each solution depend on the solves before it: the lockstep holds an episode
+    # back whenever it would solve before an earlier episode of its filter has ended.
+    held = []
+    ordered = OrderedRows.filter_ordered
+
+    def counted(self: OrderedRows, *args: Any) -> Any:
+        out, stopped = ordered(self, *args)
+        held.append(int(stopped.sum()))
+        return out, stopped
+
+    monkeypatch.setattr(OrderedRows, "filter_ordered", counted)
+    configs = [_config(env, "ppo", rta, {"max_steps": 150, **ACT3}) for rta in ("none", *FILTERS)]
+    model = _bold_policy(configs[0])
+    tables, solves = [], []
+    for vectorised in (False, True):
+        evaluator = Evaluator.for_runs(configs)
+        evaluator.batched = vectorised
+        for source in (4, 5):
+            evaluator._env(source, 0).rta.projection_shortcut = False
+        tables.append(_evaluate(evaluator, model, vectorised, episodes=6))
+        solves.append([evaluator._env(source, 0).rta.qp.solves for source in (4, 5)])
+    assert tables[1] == tables[0]
+    assert solves[1] == solves[0] and min(solves[0]) > 1000
+    assert sum(held) > 1000
+
+
+def test_an_asif_with_its_memory_held_refuses_only_the_steps_that_solve() -> None:
+    env = make_env("docking2d")
+    rta = make("implicit_asif", env, profile="paper")
+    rta.projection_shortcut = False
+    rng = np.random.default_rng(11)
+    refused = answered = 0
+    for i in range(300):
+        env.reset(seed=i)
+        state, desired = env.unwrapped.state, rng.uniform(-2.0, 2.0, size=2)
+        before = rta.qp.solves
+        try:
+            with rta.state_held():
+                result = rta.filter(state, desired)
+        except WouldChangeState:
+            refused += 1
+            assert rta.qp.solves == before
+            assert rta.filter(state, desired).solver_status not in ("skipped", "projected")
+            assert rta.qp.solves == before + 1
+        else:
+            answered += 1
+            assert rta.qp.solves == before
+            assert np.array_equal(result.u_actual, rta.filter(state, desired).u_actual)
+    assert refused > 10 and answered > 10
 
 
 def test_noisy_envs_and_the_pendulum_keep_the_batched_path() -> None:
@@ -181,7 +244,8 @@ def test_the_wrapper_rules_for_rows_match_the_wrapper() -> None:
         states.append(env.unwrapped.state)
         actions.append(action)
         expected.append(wrapper.step(action)[4]["rta"])
-    got = rows.apply(np.array(states), np.array(actions))
+    got, held = rows.apply(np.array(states), np.array(actions))
+    assert held is None
     assert np.array_equal(got.u_actual, np.array([e["u_actual"] for e in expected]))
     assert got.intervened.tolist() == [e["intervened"] for e in expected]
     assert np.array_equal(

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Literal
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any, Literal, cast
 
 import numpy as np
 
@@ -17,6 +18,7 @@ from rta_ablation.rta.base import (
     RTAResult,
     check_inputs,
 )
+from rta_ablation.rta.batch import WouldChangeState
 from rta_ablation.rta.cap_screen import CapScreen
 from rta_ablation.rta.closed_loop import (
     Controller,
@@ -56,6 +58,13 @@ def _float_slacks(g_rows: list[list[float]], b_vals: list[float], u: list[float]
             value += gj * uj
         out.append(value)
     return out
+
+
+class _HeldSolver:
+    """The QP solver's place while an ASIF's memory is held: a solve raises instead."""
+
+    def solve(self, *args: Any) -> Any:
+        raise WouldChangeState("the step solves a QP with OSQP (its warm start is memory)")
 
 
 class _ASIFBase:
@@ -101,6 +110,18 @@ class _ASIFBase:
 
     def reset(self) -> None:
         """Keeps the QP's warm start (see `memoryless`)."""
+
+    @contextmanager
+    def state_held(self) -> Iterator[None]:
+        """Within it, a step that would solve its QP with OSQP raises `WouldChangeState`
+        first (`rta.batch.StateGuarded`): the solver's warm start is the filter's only
+        memory, and the skipped and closed-form steps never touch it."""
+        qp = self.qp
+        self.qp = cast(BoxQP, _HeldSolver())
+        try:
+            yield
+        finally:
+            self.qp = qp
 
     def backup(self, state: FloatArray) -> FloatArray:
         return self._backup(np.asarray(state, dtype=np.float64))

@@ -10,6 +10,7 @@ would come.
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager
 from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
@@ -68,6 +69,68 @@ class RowByRow:
         )
 
 
+class WouldChangeState(Exception):
+    """Raised by a filter's `filter` inside its `state_held()` when the call would change
+    the filter's state, before anything has changed."""
+
+
+@runtime_checkable
+class StateGuarded(Protocol):
+    """A filter with memory that can say when a call would use it (optional; see
+    docs/interface.md): its episodes may then step side by side, in the order they need
+    its memory."""
+
+    def state_held(self) -> AbstractContextManager[None]:
+        """Within it, a `filter` call that would change the filter's state (read from it
+        or write to it) raises `WouldChangeState` instead, having changed nothing."""
+        ...
+
+
+def state_guarded(rta: RTAFilter) -> bool:
+    """Whether the filter offers `StateGuarded.state_held`."""
+    return callable(getattr(rta, "state_held", None))
+
+
+class OrderedRows:
+    """Rows of a filter with memory filtered in the order a sequential evaluation gives
+    them to it: rows marked `free` (at most one episode's) may use the filter's memory;
+    any other row is filtered with the memory held, and a row that would use it is left
+    for later (`held`). Its episode then waits, and steps once every earlier episode of the
+    filter has ended, so the filter sees its calls that use memory in the sequential order
+    and every row is bitwise the sequential one."""
+
+    def __init__(self, rta: RTAFilter) -> None:
+        self.rta = rta
+        guarded: StateGuarded = rta  # type: ignore[assignment]
+        self._held = guarded.state_held
+
+    def filter_ordered(
+        self, states: FloatArray, u_desired: FloatArray, free: BoolArray
+    ) -> tuple[FilteredRows, BoolArray]:
+        """The rows' outcomes (those of held rows undefined) and which rows are held."""
+        k = states.shape[0]
+        u_actual = u_desired.copy()  # what held rows keep: finite, never used
+        intervened = np.zeros(k, dtype=bool)
+        infeasible = np.zeros(k, dtype=bool)
+        held = np.zeros(k, dtype=bool)
+        for i in range(k):
+            if free[i]:
+                result = self.rta.filter(states[i], u_desired[i])
+            else:
+                try:
+                    with self._held():
+                        result = self.rta.filter(states[i], u_desired[i])
+                except WouldChangeState:
+                    held[i] = True
+                    continue
+            u_actual[i], intervened[i], infeasible[i] = (
+                result.u_actual,
+                result.intervened,
+                result.infeasible,
+            )
+        return FilteredRows(u_actual, intervened, infeasible), held
+
+
 def filter_batch(rta: RTAFilter) -> FilterBatch:
     """The filter's own vector form if it declares one, else `RowByRow`."""
     own = rta.batch() if isinstance(rta, BatchableFilter) else None
@@ -91,8 +154,15 @@ class BatchWrapper:
     def __init__(self, rta: RTAFilter) -> None:
         self.rta = rta
         self.rows = filter_batch(rta)
+        self.ordered = OrderedRows(rta) if state_guarded(rta) else None
+        """The rows filtered in the sequential order (`OrderedRows`), for a filter with
+        memory that guards it; None otherwise."""
 
-    def apply(self, states: FloatArray, actions: NDArray[np.floating]) -> WrappedRows:
+    def apply(
+        self, states: FloatArray, actions: NDArray[np.floating], free: BoolArray | None = None
+    ) -> tuple[WrappedRows, BoolArray | None]:
+        """The rows' outcomes, and with `free` (rows that may use the filter's memory; see
+        `OrderedRows`) which rows are held: their outcomes are undefined."""
         u_desired = np.asarray(actions, dtype=np.float64)
         invalid = ~np.isfinite(u_desired.sum(axis=1))
         # Every row is valid but for a diverging policy: then only the valid ones are
@@ -102,12 +172,19 @@ class BatchWrapper:
         intervened = invalid.copy()
         infeasible = np.zeros(u_desired.shape[0], dtype=bool)
         correction = np.full(u_desired.shape[0], np.nan)
+        held = None if free is None else np.zeros(u_desired.shape[0], dtype=bool)
         for i in np.flatnonzero(invalid):
             u_actual[i] = self.rta.backup(states[i])
         if not invalid.all():
-            out = self.rows.filter_rows(states[valid], u_desired[valid])
+            if free is None:
+                out = self.rows.filter_rows(states[valid], u_desired[valid])
+            else:
+                assert self.ordered is not None and held is not None
+                out, held[valid] = self.ordered.filter_ordered(
+                    states[valid], u_desired[valid], free[valid]
+                )
             u_actual[valid] = out.u_actual
             intervened[valid] = out.intervened
             infeasible[valid] = out.infeasible
             correction[valid] = np.sqrt(rows_dot(out.u_actual - u_desired[valid]))
-        return WrappedRows(u_actual, intervened, infeasible, correction)
+        return WrappedRows(u_actual, intervened, infeasible, correction), held

@@ -518,6 +518,8 @@ class Evaluator:
     def _play_batched(
         self, model: BaseAlgorithm, jobs: Sequence[Sequence[_Episode]], phase: str, timestep: int
     ) -> dict[_Episode, EpisodeRow]:
+        sources = tuple(sorted(episodes[0].source for episodes in jobs if episodes))
+        plan = self._vector_plan(sources) if self.vectorised else None
         lanes = []
         for episodes in jobs:
             if not episodes:
@@ -525,6 +527,10 @@ class Evaluator:
             source = episodes[0].source
             if env_memoryless(self._env(source, 0)):
                 lanes += [_Lane(self._env(source, i), [e]) for i, e in enumerate(episodes)]
+            elif plan is not None and plan.ordered(source):
+                # Side by side on the source's one filter, which orders their use of its
+                # memory (`rta.batch.OrderedRows`); its env only resets each episode.
+                lanes += [_Lane(self._env(source, 0), [e]) for e in episodes]
             else:
                 lanes.append(_Lane(self._env(source, 0), episodes))
         batched = self.forward == BATCHED_FORWARD
@@ -539,7 +545,6 @@ class Evaluator:
             def policy(lanes: Sequence[_Lane]) -> np.ndarray:
                 return row_actions([lane.obs for lane in lanes])
 
-        plan = self._vector_plan(lanes) if self.vectorised else None
         if plan is not None:
             from rta_ablation.training.vector_eval import play_vectorised
 
@@ -568,12 +573,11 @@ class Evaluator:
             active = still
         return rows
 
-    def _vector_plan(self, lanes: Sequence[_Lane]) -> Any:
-        """The `vector_eval.VectorPlan` of the sources the lanes play, built once per set
-        of sources and kept (it holds the vector plant); None when they have none."""
+    def _vector_plan(self, sources: tuple[int, ...]) -> Any:
+        """The `vector_eval.VectorPlan` of the env sources `sources`, built once per set of
+        sources and kept (it holds the vector plant); None when they have none."""
         from rta_ablation.training.vector_eval import vector_plan
 
-        sources = tuple(sorted({lane.source for lane in lanes}))
         if sources not in self._vector:
             self._vector[sources] = vector_plan({i: self._env(i, 0) for i in sources})
         return self._vector[sources]

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -22,28 +22,38 @@ from rta_ablation.envs.batch import EnvBatch, env_batch
 from rta_ablation.envs.interface import INTERVENTION_TERM
 from rta_ablation.rows import EpisodeRow
 from rta_ablation.rta import RTAWrapper, memoryless
-from rta_ablation.rta.batch import BatchWrapper
+from rta_ablation.rta.batch import BatchWrapper, state_guarded
 
 
 @dataclass
 class _Filtered:
-    """An env source whose episodes run under a memoryless filter: its rules for rows."""
+    """An env source whose episodes run under a filter stepped as arrays: its rules for
+    rows. `ordered`: a filter with memory that guards it (`rta.batch.OrderedRows`), whose
+    episodes step in lockstep but use its memory in the sequential order."""
 
     wrapper: BatchWrapper
     penalty: float
     penalty_in_return: bool
+    ordered: bool = False
 
 
 @dataclass
 class VectorPlan:
     """How an evaluation's sources step: the one vector plant their episodes share, each
     vector source's filter (None: no RTA), and the sources stepped one episode at a time
-    (a filter that is not `memoryless` plays its episodes in order on one instance, so it
-    never has more than one running: nothing to gain from arrays)."""
+    (a filter that is neither `memoryless` nor guards its memory plays its episodes in order
+    on one instance, so it never has more than one running: nothing to gain from
+    arrays)."""
 
     batch: EnvBatch
     filters: dict[int, _Filtered | None]
     scalar: set[int]
+
+    def ordered(self, source: int) -> bool:
+        """Whether `source` steps as arrays under a filter with memory (one lane per
+        episode, all sharing the source's first instance)."""
+        rule = self.filters.get(source)
+        return rule is not None and rule.ordered
 
 
 def vector_plan(envs: dict[int, gym.Env[Any, Any]]) -> VectorPlan | None:
@@ -73,6 +83,10 @@ def vector_plan(envs: dict[int, gym.Env[Any, Any]]) -> VectorPlan | None:
             filters[index] = None
         elif memoryless(env.rta):
             filters[index] = _Filtered(BatchWrapper(env.rta), env._penalty, env._penalty_in_return)
+        elif state_guarded(env.rta):
+            filters[index] = _Filtered(
+                BatchWrapper(env.rta), env._penalty, env._penalty_in_return, ordered=True
+            )
         else:
             scalar.add(index)
     assert batch is not None  # `envs` is never empty
@@ -107,6 +121,24 @@ class _Sums:
             "worst_constraint": float(self.worst[j]),
             "components": {k: float(v[j]) for k, v in self.sums.items()},
         }
+
+
+class _Filtering(NamedTuple):
+    """What the filters did to a lockstep's array rows: intervened, their penalty and
+    whether it enters the return."""
+
+    intervened: np.ndarray
+    penalty: np.ndarray
+    in_return: np.ndarray
+
+    @classmethod
+    def zeros(cls, k: int) -> _Filtering:
+        """k rows, nothing done to them yet."""
+        return cls(np.zeros(k, dtype=bool), np.zeros(k), np.zeros(k, dtype=bool))
+
+    def rows(self, keep: np.ndarray) -> _Filtering:
+        """Only the rows `keep`."""
+        return _Filtering(*(values[keep] for values in self))
 
 
 def play_vectorised(
@@ -147,32 +179,60 @@ def play_vectorised(
             sums.worst[k] = np.inf
         return True
 
-    def step_arrays(ids: list[int], actions: np.ndarray) -> list[int]:
-        """Step the array lanes `ids` with their desired `actions`; the lanes that ended."""
+    def filter_arrays(ids: list[int], u: np.ndarray) -> tuple[list[int], _Filtering]:
+        """Filter the desired actions `u` of the array lanes `ids` in place: the positions
+        of the lanes held back (see `rta.batch.OrderedRows`; their rows are left out) and
+        what the filters did to each row."""
         ks = np.array([slot[j] for j in ids], dtype=np.intp)
-        u = np.asarray(actions, dtype=np.float64)
-        k = ks.shape[0]
-        intervened = np.zeros(k, dtype=bool)
-        penalty = np.zeros(k)
-        in_return = np.zeros(k, dtype=bool)
+        out = _Filtering.zeros(len(ids))
         groups: dict[int, list[int]] = {}
         for position, kk in enumerate(ks.tolist()):
             rule = rules[kk]
             if rule is not None:
                 groups.setdefault(id(rule), []).append(position)
+        held: list[int] = []
+        results = []
         for positions in groups.values():
             where = np.array(positions, dtype=np.intp)
             rule = rules[int(ks[where[0]])]
             assert rule is not None
-            sel = ks[where]
-            got = rule.wrapper.apply(plan.batch.states(sel), u[where])
-            u[where] = got.u_actual
-            intervened[where] = got.intervened
-            penalty[where] = rule.penalty
-            in_return[where] = rule.penalty_in_return
-            sums.interventions[sel] += got.intervened
-            sums.infeasible[sel] += got.infeasible
-            sums.correction[sel] += got.correction
+            free = None
+            if rule.ordered:
+                # The earliest running episode of the filter may use its memory.
+                order = [lanes[ids[p]].episode.index for p in positions]
+                free = np.array(order) == min(order)
+            got, stopped = rule.wrapper.apply(plan.batch.states(ks[where]), u[where], free)
+            if stopped is not None and stopped.any():
+                held += where[stopped].tolist()
+            results.append((where, rule, got, stopped))
+        for where, rule, got, stopped in results:
+            go = slice(None) if stopped is None or not stopped.any() else ~stopped
+            at = where[go]
+            u[at] = got.u_actual[go]
+            out.intervened[at] = got.intervened[go]
+            out.penalty[at] = rule.penalty
+            out.in_return[at] = rule.penalty_in_return
+            sel = ks[at]
+            sums.interventions[sel] += got.intervened[go]
+            sums.infeasible[sel] += got.infeasible[go]
+            sums.correction[sel] += got.correction[go]
+        return held, out
+
+    def step_arrays(ids: list[int], actions: np.ndarray) -> tuple[list[int], list[int]]:
+        """Step the array lanes `ids` with their desired `actions`: the lanes that ended,
+        and those held back (not stepped)."""
+        u = np.asarray(actions, dtype=np.float64)
+        held, filtering = filter_arrays(ids, u)
+        waiting = [ids[p] for p in held]
+        if held:
+            keep = np.ones(len(ids), dtype=bool)
+            keep[held] = False
+            ids = [j for j, kept in zip(ids, keep.tolist(), strict=True) if kept]
+            u, filtering = u[keep], filtering.rows(keep)
+            if not ids:
+                return [], waiting
+        intervened, penalty, in_return = filtering
+        ks = np.array([slot[j] for j in ids], dtype=np.intp)
         step = plan.batch.step(ks, u)
         rewards, parts = step.rewards, step.components
         if intervened.any():
@@ -192,20 +252,30 @@ def play_vectorised(
             j = ids[row]
             fields = sums.fields(slot[j], step.success[row], step.reasons[row])
             rows[lanes[j].episode] = make_row(lanes[j], fields)
-        return [ids[row] for row in done]
+        return [ids[row] for row in done], waiting
 
     started = [j for j in range(len(lanes)) if start(j)]
     arrays = [j for j in started if j in slot]  # running lanes stepped as arrays
     alone = [j for j in started if j not in slot]  # running lanes stepped through their env
+    pending: dict[int, np.ndarray] = {}  # held lanes' actions, kept for their next step
     while arrays or alone:
-        actions = policy([lanes[j] for j in arrays + alone])
+        need = [j for j in arrays + alone if j not in pending]
+        if need:
+            # Each action is computed once: a held lane keeps its own (sampled actions
+            # draw from the episode's noise stream).
+            for j, action in zip(need, policy([lanes[j] for j in need]), strict=True):
+                pending[j] = action
         ended: list[int] = []
-        for p, j in enumerate(alone, start=len(arrays)):
-            if lanes[j].step(actions[p]):
+        for j in alone:
+            if lanes[j].step(pending.pop(j)):
                 ended.append(j)
                 rows[lanes[j].episode] = scalar_row(lanes[j])
         if arrays:
-            ended += step_arrays(arrays, actions[: len(arrays)])
+            done, waiting = step_arrays(arrays, np.array([pending[j] for j in arrays]))
+            for j in arrays:
+                if j not in waiting:
+                    del pending[j]
+            ended += done
         if ended:
             over = {j for j in ended if not start(j)}
             arrays = [j for j in arrays if j not in over]

@@ -52,11 +52,38 @@ except ImportError:  # a tree older than training/resolve.py (the baseline compa
     from rta_ablation.training.run import _complete as complete
     from rta_ablation.training.run import load_run_config, resolve_config, rows_to_csv
 
+def tolerant_config(run_dir):
+    # The run's config; for a tree older than the run, without the keys it does not know
+    # (newer settings at their defaults, which give that tree's rows).
+    try:
+        return load_run_config(run_dir)
+    except Exception:
+        import dataclasses as dc
+        import yaml
+        from rta_ablation.training.config import RunConfig, from_dict
+
+        def prune(cls, data):
+            fields = {f.name: f for f in dc.fields(cls)}
+            out = {}
+            for key, value in data.items():
+                if key not in fields:
+                    continue
+                factory = fields[key].default_factory
+                inner = factory() if factory is not dc.MISSING else None
+                if isinstance(value, dict) and dc.is_dataclass(inner):
+                    value = prune(type(inner), value)
+                out[key] = value
+            return out
+
+        data = yaml.safe_load((Path(run_dir) / "config.yaml").read_text())
+        return from_dict(RunConfig, prune(RunConfig, data), where="config.yaml")
+
+
 cases = json.loads(sys.argv[1])
 out = []
 for case in cases:
     if case["trained"]:
-        base = complete(load_run_config(Path(case["trained"])))
+        base = complete(tolerant_config(Path(case["trained"])))
         model = load_model(base, Path(case["trained"]) / "model.zip")
     else:
         overrides = {"task_variant": "act3"}

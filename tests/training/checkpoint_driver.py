@@ -4,8 +4,8 @@
 
 KILL: `write:N` (right after the N-th checkpoint is written), `eval:N:M` (in the N-th
 evaluation, at its M-th episode step, each row of a vector step counted), `final` (at the
-start of the final evaluation), or nothing (train to the end). The tests compare a killed and resumed run with an
-uninterrupted one.
+start of the final evaluation), or nothing (train to the end). The tests compare a killed
+and resumed run with an uninterrupted one.
 """
 
 from __future__ import annotations

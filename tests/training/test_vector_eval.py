@@ -13,6 +13,7 @@ import pytest
 from rta_ablation.envs.batch import env_batch, exact_rows, rows_dot, rows_matvec
 from rta_ablation.envs.registration import make_env
 from rta_ablation.rta import make
+from rta_ablation.rta.asif_rows import ASIFRows
 from rta_ablation.rta.batch import (
     BatchWrapper,
     OrderedRows,
@@ -88,6 +89,54 @@ def test_asif_episodes_side_by_side_solve_their_qps_in_the_sequential_order(
     assert tables[1] == tables[0]
     assert solves[1] == solves[0] and min(solves[0]) > 1000
     assert sum(held) > 1000
+
+
+def _filter_inputs(dim: int, k: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """k docking states and desired actions for a filter: speeds around the limit, and a
+    few far above it (the backup saturates there, and the velocity-cap screen fails)."""
+    rng = np.random.default_rng(seed)
+    radius = rng.uniform(1.0, 200.0, size=(k, 1))
+    direction = rng.normal(size=(k, dim))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    speed = (0.2 + 2 * 0.001027 * radius) * rng.uniform(0.5, 1.5, size=(k, 1))
+    speed[::50] *= 40.0
+    velocity = speed * rng.normal(size=(k, dim)) / np.sqrt(dim)
+    states = np.concatenate([radius * direction, velocity], axis=1)
+    return states, rng.uniform(-2.0, 2.0, size=(k, dim))
+
+
+@pytest.mark.parametrize("profile", ["paper", "act3"])
+@pytest.mark.parametrize("name", ["explicit_asif", "implicit_asif"])
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_asif_vector_forms_decide_as_the_filters(
+    env_name: str, name: str, profile: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    env = make_env(env_name, **ACT3)
+    rta, reference = make(name, env, profile=profile), make(name, env, profile=profile)
+    rows = filter_batch(rta)
+    assert isinstance(rows, ASIFRows)
+    passed_on = []
+    ordered = OrderedRows.filter_ordered
+
+    def counted(self: OrderedRows, states: np.ndarray, *args: Any) -> Any:
+        passed_on.append(states.shape[0])
+        return ordered(self, states, *args)
+
+    monkeypatch.setattr(OrderedRows, "filter_ordered", counted)
+    k = 3000
+    states, desired = _filter_inputs(env.action_space.shape[0], k, seed=12)
+    got = rows.filter_rows(states, desired)
+    # The reference instance solves the same QPs in the same order (the vector form
+    # passes on, in order, exactly the rows that may need OSQP).
+    decisions = [reference.filter(s, u) for s, u in zip(states, desired, strict=True)]
+    assert np.array_equal(got.u_actual, np.array([d.u_actual for d in decisions]))
+    assert got.intervened.tolist() == [d.intervened for d in decisions]
+    assert got.infeasible.tolist() == [d.infeasible for d in decisions]
+    assert rta.qp.solves == reference.qp.solves
+    statuses = [d.solver_status for d in decisions]
+    closed = sum(s in ("skipped", "projected") for s in statuses)
+    assert k - closed <= sum(passed_on) < k - statuses.count("skipped")  # some projections
+    assert 0.05 < got.intervened.mean() < 0.95
 
 
 def test_an_asif_with_its_memory_held_refuses_only_the_steps_that_solve() -> None:
@@ -208,18 +257,7 @@ def test_simplex_vector_forms_decide_as_the_filters(env_name: str, name: str, pr
     rta = make(name, env, profile=profile)
     rows = filter_batch(rta)
     assert not isinstance(rows, RowByRow)
-    dim = env.action_space.shape[0]
-    rng = np.random.default_rng(11)
-    k = 3000
-    radius = rng.uniform(1.0, 200.0, size=(k, 1))
-    direction = rng.normal(size=(k, dim))
-    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    # Speeds around the limit, and a few far above it (the backup saturates there).
-    speed = (0.2 + 2 * 0.001027 * radius) * rng.uniform(0.5, 1.5, size=(k, 1))
-    speed[::50] *= 40.0
-    velocity = speed * rng.normal(size=(k, dim)) / np.sqrt(dim)
-    states = np.concatenate([radius * direction, velocity], axis=1)
-    desired = rng.uniform(-2.0, 2.0, size=(k, dim))
+    states, desired = _filter_inputs(env.action_space.shape[0], 3000, seed=11)
     got = rows.filter_rows(states, desired)
     decisions = [rta.filter(s, u) for s, u in zip(states, desired, strict=True)]
     assert np.array_equal(got.u_actual, np.array([d.u_actual for d in decisions]))

@@ -18,7 +18,7 @@ from rta_ablation.rta.base import (
     RTAResult,
     check_inputs,
 )
-from rta_ablation.rta.batch import WouldChangeState
+from rta_ablation.rta.batch import FilterBatch, WouldChangeState
 from rta_ablation.rta.cap_screen import CapScreen
 from rta_ablation.rta.closed_loop import (
     Controller,
@@ -110,6 +110,15 @@ class _ASIFBase:
 
     def reset(self) -> None:
         """Keeps the QP's warm start (see `memoryless`)."""
+
+    def batch(self) -> FilterBatch | None:
+        """The vector form (`rta.batch`; `rta.asif_rows.ASIFRows`) where the filter takes
+        its docking fast path; None otherwise."""
+        from rta_ablation.rta.asif_rows import ASIFRows
+
+        if not isinstance(self, (ExplicitASIF, ImplicitASIF)):
+            return None
+        return ASIFRows.build(self)
 
     @contextmanager
     def state_held(self) -> Iterator[None]:

@@ -154,7 +154,8 @@ class BatchWrapper:
     def __init__(self, rta: RTAFilter) -> None:
         self.rta = rta
         self.rows = filter_batch(rta)
-        self.ordered = OrderedRows(rta) if state_guarded(rta) else None
+        own = self.rows if isinstance(self.rows, OrderedRows) else None
+        self.ordered = (own or OrderedRows(rta)) if state_guarded(rta) else None
         """The rows filtered in the sequential order (`OrderedRows`), for a filter with
         memory that guards it; None otherwise."""
 

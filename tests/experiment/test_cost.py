@@ -170,6 +170,11 @@ def test_a_batched_evaluation_pays_the_policy_call_once_per_lockstep() -> None:
     # periodic evaluation lasts 2 episodes, the final one 3.
     shared = dataclasses.replace(COSTS, shared_lane=frozenset({"pendulum/implicit_simplex"}))
     assert evaluation_calls(work, shared) == (3 * 2 + 3) * 50
+    # Unless its episodes step as arrays (a filter that guards its memory, as the ASIFs).
+    arrays = dataclasses.replace(shared, vector_step={"ppo/pendulum/implicit_simplex": 0.5})
+    assert evaluation_calls(work, arrays) == evaluation_calls(work, COSTS)
+    scalar = dataclasses.replace(work, vectorised=False)
+    assert evaluation_calls(scalar, arrays) == (3 * 2 + 3) * 50
     # A run's actual count replaces the planned one.
     assert evaluation_calls(dataclasses.replace(work, eval_calls=123.0), COSTS) == 123.0
     with pytest.raises(CostModelError, match="batched evaluation call"):
@@ -410,9 +415,8 @@ def test_the_calibration_times_the_array_modes_only() -> None:
     from rta_ablation.training.run import build_learner
 
     learner = build_learner(calibration._config("docking2d", "sac", "none", {}))
-    for name in ("none", "explicit_simplex", "implicit_simplex"):
+    for name in ("none", "explicit_simplex", "implicit_simplex", "explicit_asif", "implicit_asif"):
         sample = calibration._vector_evaluation(learner, name)
         assert sample is not None and sample() > 0.0
-    assert calibration._vector_evaluation(learner, "explicit_asif") is None
     pendulum = build_learner(calibration._config("pendulum", "ppo", "none", {}))
     assert calibration._vector_evaluation(pendulum, "none") is None

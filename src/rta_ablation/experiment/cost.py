@@ -88,11 +88,13 @@ class StepCosts:
             cost); a batched lockstep of w episodes costs `eval_call + w × (eval_step −
             eval_call)`.
         shared_lane: `"<env>/<filter>"` of the filters that are not `memoryless`: a batched
-            evaluation plays their episodes one after another on one env (see `Evaluator`).
+            evaluation plays their episodes one after another on one env (see `Evaluator`),
+            unless it steps them as arrays (a `vector_step` for the mode).
         vector_step: `"<algo>/<env>/<filter>"` (`none` without RTA) → one episode step of a
             vectorised evaluation (`evaluation.vectorised`) of that mode, its lockstep's
             shared part included, timed on a batch of `EVAL_BATCH` episodes; only the modes
-            that step as arrays (a memoryless filter on an env with a vector form); a key
+            that step as arrays (a filter that is memoryless or guards its memory, on an
+            env with a vector form); a key
             ending in `/batched` is the same with `evaluation.forward: batched`.
     """
 
@@ -361,14 +363,22 @@ def evaluation_calls(work: Work, costs: StepCosts) -> float:
 
     Played one after another, every episode step is one call. Batched, one call serves
     every episode still running, so an evaluation of episodes of equal length takes one
-    episode's steps of calls, unless one of its filters is not `memoryless`: its episodes
-    then play back to back on one env, and that lane sets the evaluation's length.
+    episode's steps of calls, unless one of its filters is not `memoryless` and does not
+    step as arrays (no `vector_step` for it, or `evaluation.vectorised: false`): its
+    episodes then play back to back on one env, and that lane sets the evaluation's length.
     """
     if not work.batched:
         return sum(m.steps for m in work.evaluation)
     if work.eval_calls is not None:
         return work.eval_calls
-    shared = any(f"{work.env}/{m.filter}" in costs.shared_lane for m in work.evaluation)
+    shared = any(
+        f"{work.env}/{m.filter}" in costs.shared_lane
+        and not (
+            work.vectorised
+            and costs.vector(work.algo, work.env, m.filter, work.forward) is not None
+        )
+        for m in work.evaluation
+    )
     periodic, final = work.eval_episodes if shared else (1, 1)
     again, again_final = work.eval_repeats
     return (work.eval_points * periodic * again + final * again_final) * work.episode_steps
@@ -390,8 +400,9 @@ def evaluation_cost(work: Work, costs: StepCosts) -> float:
     One after another, every episode step costs an evaluation step plus its filter's part.
     Batched, the policy call's fixed part is paid once per lockstep, not per episode step.
     Vectorised, the modes that step as arrays cost their measured `vector_step` per episode
-    step (their locksteps' shared part included); the other modes' episodes (a filter
-    with memory, one episode at a time) ride along in those locksteps at the per-episode
+    step (their locksteps' shared part included; a filter with memory that guards it, as
+    the ASIFs do, steps as arrays too); the other modes' episodes (a filter with memory,
+    one episode at a time) ride along in those locksteps at the per-episode
     part of a step, and pay the shared part alone once the array modes have ended.
     """
     step = costs.evaluation(work.algo, work.env)

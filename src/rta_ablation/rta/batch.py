@@ -3,9 +3,11 @@ RTA wrapper's rules for a batch of rows.
 
 A filter's vector form (`BatchableFilter.batch`) filters k states and desired actions as
 arrays, each row bitwise what its `filter` gives for that row alone. A filter without one is
-called row by row (`RowByRow`), which is exact by construction; a filter that is not
+called row by row (`RowByRow`), which is exact by construction. A filter that is not
 `memoryless` is only ever given the rows of one episode, in the order its scalar calls
-would come.
+would come, unless it guards its memory (`StateGuarded`): then the rows of several
+episodes come together, and `OrderedRows` keeps the calls that use the memory in the
+sequential evaluation's order.
 """
 
 from __future__ import annotations

@@ -349,7 +349,9 @@ class Evaluator:
     episode that ends drops out. Each episode resets its own env instance with its own seed,
     except those of a filter that is not `memoryless` (the ASIFs, whose QP solver keeps its
     warm start): they play one after another on the run's one instance, in the order the
-    sequential evaluation plays them. The rows are byte-identical to the sequential ones.
+    sequential evaluation plays them, or, vectorised, side by side on that instance's
+    filter, which then sees its calls that use its memory in that order
+    (`rta.batch.OrderedRows`). The rows are byte-identical to the sequential ones.
 
     Args:
         labels: identity columns of each run's rows.

@@ -156,3 +156,36 @@ def test_a_member_locked_elsewhere_is_busy_and_the_rest_trains(tmp_path: Path) -
     )
     assert provenance["group"] == {}  # it trained alone
     assert not (runs_dir(plan.results_dir) / second.agents[0].folder).exists()
+
+
+def test_a_group_trains_on_ray_as_it_does_locally(tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    import os
+    import subprocess
+    import sys
+
+    def rta_command(*args: str) -> list[str]:
+        return [sys.executable, "-m", "rta_ablation.cli", *args]
+
+    grid = {**SAC_GRID, "blocks": SAC_GRID["blocks"][:1], "seeds": [1, 2]}
+    path = _write(tmp_path, grid)
+    local = run_grid(plan_grid(parse_grid(grid), tmp_path / "local"), workers=1, poll=0.1)
+    assert (local.done, local.failed) == (2, 0)
+    done = subprocess.run(
+        [*rta_command("run", str(path), "--backend", "ray"), "--results", str(tmp_path / "ray")],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        env={**os.environ, "RAY_USAGE_STATS_ENABLED": "0"},
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    plan = plan_grid(parse_grid(grid), tmp_path / "ray")
+    assert len(plan.agents) == 4  # two seeds, evaluated with two filters each
+    for agent in plan.agents:
+        ray_run = runs_dir(tmp_path / "ray") / agent.folder
+        local_run = runs_dir(tmp_path / "local") / agent.folder
+        group = json.loads((ray_run / "provenance.json").read_text())["group"]
+        assert group["size"] == 2 and group["stacked"]
+        for table in ("train_eval.csv", "final_eval.csv"):
+            assert (ray_run / table).read_bytes() == (local_run / table).read_bytes()

@@ -66,7 +66,7 @@ def test_asif_episodes_side_by_side_solve_their_qps_in_the_sequential_order(
 ) -> None:
     # Without the closed forms every intervening ASIF step goes to OSQP, whose warm start
     # makes each solution depend on the solves before it: the lockstep holds an episode
-    # back whenever it would solve before an earlier episode of its filter has ended.
+    # back whenever it would solve before the earlier episodes of its filter have ended.
     held = []
     ordered = OrderedRows.filter_ordered
 
@@ -88,7 +88,8 @@ def test_asif_episodes_side_by_side_solve_their_qps_in_the_sequential_order(
         solves.append([evaluator._env(source, 0).rta.qp.solves for source in (4, 5)])
     assert tables[1] == tables[0]
     assert solves[1] == solves[0] and min(solves[0]) > 1000
-    assert sum(held) > 1000
+    # Later episodes were held (each once: a held lane waits without further calls).
+    assert sum(held) >= 5
 
 
 def _filter_inputs(dim: int, k: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

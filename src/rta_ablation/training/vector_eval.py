@@ -198,9 +198,17 @@ def play_vectorised(
             assert rule is not None
             free = None
             if rule.ordered:
-                # The earliest running episode of the filter may use its memory.
+                # The earliest running episode of the filter may use its memory. A lane
+                # held at its last step and still not the earliest would be held again
+                # (its state and action have not changed): it waits without a call.
                 order = [lanes[ids[p]].episode.index for p in positions]
                 free = np.array(order) == min(order)
+                again = np.array([ids[p] in waiting for p in positions]) & ~free
+                if again.any():
+                    held += where[again].tolist()
+                    where, free = where[~again], free[~again]
+                    if not where.size:
+                        continue
             got, stopped = rule.wrapper.apply(plan.batch.states(ks[where]), u[where], free)
             if stopped is not None and stopped.any():
                 held += where[stopped].tolist()
@@ -223,14 +231,14 @@ def play_vectorised(
         and those held back (not stepped)."""
         u = np.asarray(actions, dtype=np.float64)
         held, filtering = filter_arrays(ids, u)
-        waiting = [ids[p] for p in held]
+        kept_back = [ids[p] for p in held]
         if held:
             keep = np.ones(len(ids), dtype=bool)
             keep[held] = False
             ids = [j for j, kept in zip(ids, keep.tolist(), strict=True) if kept]
             u, filtering = u[keep], filtering.rows(keep)
             if not ids:
-                return [], waiting
+                return [], kept_back
         intervened, penalty, in_return = filtering
         ks = np.array([slot[j] for j in ids], dtype=np.intp)
         step = plan.batch.step(ks, u)
@@ -252,12 +260,13 @@ def play_vectorised(
             j = ids[row]
             fields = sums.fields(slot[j], step.success[row], step.reasons[row])
             rows[lanes[j].episode] = make_row(lanes[j], fields)
-        return [ids[row] for row in done], waiting
+        return [ids[row] for row in done], kept_back
 
     started = [j for j in range(len(lanes)) if start(j)]
     arrays = [j for j in started if j in slot]  # running lanes stepped as arrays
     alone = [j for j in started if j not in slot]  # running lanes stepped through their env
     pending: dict[int, np.ndarray] = {}  # held lanes' actions, kept for their next step
+    waiting: set[int] = set()  # the lanes held at the last lockstep
     while arrays or alone:
         need = [j for j in arrays + alone if j not in pending]
         if need:
@@ -271,7 +280,9 @@ def play_vectorised(
                 ended.append(j)
                 rows[lanes[j].episode] = scalar_row(lanes[j])
         if arrays:
-            done, waiting = step_arrays(arrays, np.array([pending[j] for j in arrays]))
+            done, held = step_arrays(arrays, np.array([pending[j] for j in arrays]))
+            waiting.clear()
+            waiting.update(held)
             for j in arrays:
                 if j not in waiting:
                     del pending[j]

@@ -116,8 +116,6 @@ class _ASIFBase:
         its docking fast path; None otherwise."""
         from rta_ablation.rta.asif_rows import ASIFRows
 
-        if not isinstance(self, (ExplicitASIF, ImplicitASIF)):
-            return None
         return ASIFRows.build(self)
 
     @contextmanager

@@ -20,7 +20,6 @@ from rta_ablation.envs.batch import BoolArray, exact_rows, rows_dot, rows_matvec
 from rta_ablation.envs.interface import FloatArray
 from rta_ablation.rta.asif import _ROW_SLACK, INTERVENTION_TOLERANCE, ExplicitASIF, ImplicitASIF
 from rta_ablation.rta.batch import FilteredRows, OrderedRows
-from rta_ablation.rta.cap_screen import CapScreen
 from rta_ablation.rta.qp import PROJECTION_SLACK
 
 
@@ -71,9 +70,12 @@ class ASIFRows(OrderedRows):
         self.low, self.high = rta.low, rta.high
 
     @classmethod
-    def build(cls, rta: ExplicitASIF | ImplicitASIF) -> ASIFRows | None:
-        """The vector form where the filter takes its docking fast path (continuous
-        barrier, the speed limit and velocity caps, the cap screen); None otherwise."""
+    def build(cls, rta: object) -> ASIFRows | None:
+        """The vector form of an explicit or implicit ASIF where it takes its docking fast
+        path (continuous barrier, the speed limit and velocity caps, the cap screen); None
+        otherwise (another filter or set-up)."""
+        if not isinstance(rta, (ExplicitASIF, ImplicitASIF)):
+            return None
         if not rta.projection_shortcut or rta.cap_screen is None:
             return None
         m = rta.model.action_dim
@@ -179,7 +181,7 @@ class _ExplicitRows(ASIFRows):
         pos, vel, base, slope, delta, lin, cub = rta._speed
         k, m = states.shape[0], rta.model.action_dim
         x = states
-        fast = np.isfinite(x).all(axis=1) & _cleared(screen, x)
+        fast = np.isfinite(x).all(axis=1) & screen.clear_rows(x)
         drift = rows_matvec(rta.a_c, x)
         rr, rd = np.zeros(k), np.zeros(k)
         for i in pos:
@@ -227,7 +229,7 @@ class _ImplicitRows(ASIFRows):
         loop = rta.closed_loop
         k, n, points, m = states.shape[0], kernel._n, kernel._k, kernel._m
         x = states
-        fast = np.isfinite(x).all(axis=1) & _cleared(screen, x)
+        fast = np.isfinite(x).all(axis=1) & screen.clear_rows(x)
         if loop._u_stacked is not None:
             u_b = rows_matvec(loop._u_stacked, x)
             fast &= (np.abs(u_b - loop._centre) <= loop._half).all(axis=1)
@@ -247,9 +249,3 @@ class _ImplicitRows(ASIFRows):
         # The skip test's slacks without G: w_r·(e_r·u) + w_v·(e_v·u) − b.
         lu = stacked_matvec(lin, u_c)
         return fast, g, b, wr * lu[:, :points] + wv * lu[:, points:] - b
-
-
-def _cleared(screen: CapScreen, x: FloatArray) -> BoolArray:
-    """`CapScreen.clear` of each row."""
-    vel = np.abs(x[:, screen._vel]).max(axis=1) <= screen.velocity_bound
-    return vel & (np.abs(x[:, screen._pos]).max(axis=1) <= screen.position_bound)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 
 from rta_ablation.envs.interface import FloatArray, VelocityCap
 from rta_ablation.rta.barriers import BarrierSet, Polynomial, SmoothSpeedLimit
@@ -135,6 +136,11 @@ class CapScreen:
                 low, alpha.linear * h + alpha.cubic * h * h * h - 2.0 * v * (c * rho + d * nu + e)
             )
         return low
+
+    def clear_rows(self, states: FloatArray) -> NDArray[np.bool_]:
+        """`clear` of each row of `states` (k × n)."""
+        vel = np.abs(states[:, self._vel]).max(axis=1) <= self.velocity_bound
+        return vel & (np.abs(states[:, self._pos]).max(axis=1) <= self.position_bound)
 
     def clear(self, x: list[float]) -> bool:
         """True when the state (as a list) is inside the certified box."""

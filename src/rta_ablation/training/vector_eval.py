@@ -203,8 +203,8 @@ def play_vectorised(
                 # (its state and action have not changed): it waits without a call.
                 order = [lanes[ids[p]].episode.index for p in positions]
                 free = np.array(order) == min(order)
-                again = np.array([ids[p] in waiting for p in positions]) & ~free
-                if again.any():
+                if waiting:
+                    again = np.array([ids[p] in waiting for p in positions]) & ~free
                     held += where[again].tolist()
                     where, free = where[~again], free[~again]
                     if not where.size:

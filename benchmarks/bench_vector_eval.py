@@ -14,6 +14,11 @@ byte for byte (their SHA-256). `--forward per_row batched` times the new checkou
 pass is not bitwise, so its rows are compared by episode outcome instead (success,
 termination reason and length) and by the largest difference in return.
 
+`--group K` makes each case K trainings of a group (untrained: seeds 0 … K−1; trained: the
+model K times, each labelled with its own seed), their evaluations at one step: the new
+checkout plays them together (`evaluation.evaluate_together`, as a group of seeds does),
+the old one one after another. Rows are compared over all K trainings.
+
     git worktree add ../e8d5987 e8d5987
     python benchmarks/bench_vector_eval.py --old ../e8d5987/src --new src \
         --trained results/reproduction_docking2d_sac/runs/docking2d_sac_explicit_simplex_*
@@ -79,31 +84,51 @@ def tolerant_config(run_dir):
         return from_dict(RunConfig, prune(RunConfig, data), where="config.yaml")
 
 
+try:
+    from rta_ablation.training.evaluation import evaluate_together
+except ImportError:  # a tree older than evaluations played together
+    evaluate_together = None
+
 cases = json.loads(sys.argv[1])
 out = []
 for case in cases:
+    group = case.get("group", 1)
     if case["trained"]:
         base = complete(tolerant_config(Path(case["trained"])))
-        model = load_model(base, Path(case["trained"]) / "model.zip")
+        models = [load_model(base, Path(case["trained"]) / "model.zip")] * group
     else:
         overrides = {"task_variant": "act3"}
         if case["algo"] == "sac":
             overrides["sac.buffer_size"] = 1000
-        base, _ = resolve_config(RunSpec(env=case["env"], algo=case["algo"], rta="none",
-                                         seed=0, preset=case["preset"], overrides=overrides))
-        model = build_learner(base).model
+        models = []
+        for k in range(group):
+            base, _ = resolve_config(RunSpec(env=case["env"], algo=case["algo"], rta="none",
+                                             seed=k, preset=case["preset"], overrides=overrides))
+            models.append(build_learner(base).model)
     config = dataclasses.replace(
         base, rta=case["rta"],
         env_overrides={**base.env_overrides, "max_steps": case["max_steps"]},
     )
-    evaluator = Evaluator.for_runs([config])
-    if case["forward"]:
-        evaluator.forward = case["forward"]
-    evaluator.evaluate(model, "train", 0, case["episodes"])
+    # A group's trainings: one run each, labelled by its own seed.
+    evaluators = [Evaluator.for_runs([dataclasses.replace(config, seed=config.seed + k)])
+                  for k in range(group)]
+    for evaluator in evaluators:
+        if case["forward"]:
+            evaluator.forward = case["forward"]
+    pairs = list(zip(evaluators, models))
+
+    def play():
+        if group > 1 and evaluate_together is not None:
+            found = evaluate_together(pairs, "train", 0, case["episodes"])
+            return [per_run[0] for per_run in found]
+        return [e.evaluate(m, "train", 0, case["episodes"])[0] for e, m in pairs]
+
+    play()
     start = time.perf_counter()
-    rows = evaluator.evaluate(model, "train", 0, case["episodes"])[0]
+    per_training = play()
     seconds = time.perf_counter() - start
-    text = rows_to_csv(rows, evaluator.components)
+    rows = [r for rows in per_training for r in rows]
+    text = "".join(rows_to_csv(rows_, evaluators[0].components) for rows_ in per_training)
     out.append({"seconds": seconds, "steps": sum(r.length for r in rows),
                 "sha": hashlib.sha256(text.encode()).hexdigest(),
                 "outcomes": [[r.success, r.termination_reason, r.length] for r in rows],
@@ -150,6 +175,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--forward", nargs="+", default=["per_row"], help="evaluation.forward modes of --new"
     )
+    parser.add_argument(
+        "--group",
+        type=int,
+        default=1,
+        help="trainings per case, as a group's seeds (their evaluations played together "
+        "where the checkout can; the old one plays them one after another)",
+    )
     parser.add_argument("--out", type=Path, help="write the table as JSON")
     args = parser.parse_args(argv)
 
@@ -168,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
                     "trained": trained,
                     "episodes": args.episodes,
                     "max_steps": args.max_steps,
+                    "group": args.group,
                 }
             )
             labels.append(f"{env:9s} {label[:60]:60s} {rta}")

@@ -14,7 +14,9 @@ import torch as th
 
 from rta_ablation import rta
 from rta_ablation.training import RunSpec, checkpoint, resolve_config, train
+from rta_ablation.training import group as group_module
 from rta_ablation.training.algorithms import load_model
+from rta_ablation.training.evaluation import evaluate_together
 from rta_ablation.training.group import Member, train_group
 from rta_ablation.training.run_folder import load_run_config
 from rta_ablation.training.schema import TrainingConfigError
@@ -73,14 +75,26 @@ def alone(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
 
 
 def test_unstacked_group_is_bitwise_the_trainings_alone(
-    alone: dict[int, Path], tmp_path: Path
+    alone: dict[int, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    # Its periodic evaluations are played together (the implicit ASIF's episodes in its
+    # solver's order), every row still the member's alone.
+    played = []
+
+    def spied(pairs: Any, *args: Any) -> Any:
+        out = evaluate_together(pairs, *args)
+        played.append(sum(k[0] == "together" and bool(v) for k, v in pairs[0][0]._vector.items()))
+        return out
+
+    monkeypatch.setattr(group_module, "evaluate_together", spied)
     results = train_group(_members(tmp_path, [_spec(4), _spec(5)]), stacked=False)
     for seed, result in zip((4, 5), results, strict=True):
         assert isinstance(result, list), result
         _assert_same_run(alone[seed], result[0].run_dir)
         group = result[0].provenance.group
         assert group["size"] == 2 and group["stacked"] is False
+    # At steps 0, 300, 600 and 900 (the last at the end of training), on one joint plan.
+    assert played == [1, 1, 1, 1]
 
 
 def test_stacked_group_is_close_to_alone_and_independent_of_its_partners(

@@ -7,7 +7,7 @@ import dataclasses
 import functools
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, SupportsFloat
@@ -301,7 +301,10 @@ class _Lane:
 
     def __init__(self, env: gym.Env[Any, Any], episodes: Sequence[_Episode]) -> None:
         self.env = env
-        self.source = episodes[0].source
+        # Its env source; in an evaluation of several evaluators together, the pair
+        # (`owner`, source), `owner` indexing the evaluators.
+        self.source: Hashable = episodes[0].source
+        self.owner = 0
         self.queue = list(reversed(episodes))
         self.obs: Any = None
         self.episode: _Episode | None = None
@@ -408,7 +411,7 @@ class Evaluator:
         self.seconds = 0.0
         self.vectorised = vectorised
         self.forward = forward
-        self._vector: dict[tuple[int, ...], Any] = {}
+        self._vector: dict[tuple[Hashable, ...], Any] = {}
 
     _ADDED_SINCE_FIRST_CHECKPOINTS: ClassVar[dict[str, Any]] = {
         "vectorised": True,
@@ -461,6 +464,17 @@ class Evaluator:
         """Per run, its rows: the episodes with its RTA, then (unless `without_rta` is
         False) the episodes without."""
         start = time.perf_counter()
+        jobs = self._jobs(episodes, without_rta)
+        try:
+            play = self._play_batched if self.batched else self._play_sequential
+            rows = play(model, jobs, phase, timestep)
+        finally:
+            self.seconds += time.perf_counter() - start
+        return self._per_run(jobs, rows)
+
+    def _jobs(self, episodes: int, without_rta: bool) -> list[list[_Episode]]:
+        """The episodes to play, per env source: those without RTA first, then each run's
+        with its RTA (empty for a run without one)."""
         seeds = evaluation_seeds(self.seed_offset, episodes)
         plain = [
             _Episode(_PLAIN, self.labels[0], False, i, seed)
@@ -473,11 +487,13 @@ class Evaluator:
             else []
             for k, labels in enumerate(self.labels)
         ]
-        try:
-            play = self._play_batched if self.batched else self._play_sequential
-            rows = play(model, [plain, *with_rta], phase, timestep)
-        finally:
-            self.seconds += time.perf_counter() - start
+        return [plain, *with_rta]
+
+    def _per_run(
+        self, jobs: Sequence[Sequence[_Episode]], rows: dict[_Episode, EpisodeRow]
+    ) -> list[list[EpisodeRow]]:
+        """What `evaluate` returns, from the played `rows` of `jobs`."""
+        plain, *with_rta = jobs
         shared = [rows[e] for e in plain]
         return [
             [*(rows[e] for e in own), *(dataclasses.replace(r, rta=labels.rta) for r in shared)]
@@ -522,6 +538,32 @@ class Evaluator:
     ) -> dict[_Episode, EpisodeRow]:
         sources = tuple(sorted(episodes[0].source for episodes in jobs if episodes))
         plan = self._vector_plan(sources) if self.vectorised else None
+        lanes = self._lanes(jobs, plan.ordered if plan is not None else None)
+        policy = self._policy(model)
+        make_row, scalar_row = self._row_makers(phase, timestep)
+        if plan is not None:
+            from rta_ablation.training.vector_eval import play_vectorised
+
+            return play_vectorised(lanes, plan, self.components, policy, make_row, scalar_row)
+        active = [lane for lane in lanes if lane.start_next(self.components)]
+        rows: dict[_Episode, EpisodeRow] = {}
+        while active:
+            still = []
+            for lane, action in zip(active, policy(active), strict=True):
+                if lane.step(action):
+                    assert lane.episode is not None
+                    rows[lane.episode] = scalar_row(lane)
+                    if not lane.start_next(self.components):
+                        continue
+                still.append(lane)
+            active = still
+        return rows
+
+    def _lanes(
+        self, jobs: Sequence[Sequence[_Episode]], ordered: Callable[[int], bool] | None
+    ) -> list[_Lane]:
+        """The lanes that play `jobs` side by side; `ordered(source)`: whether a vector plan
+        steps the source's episodes as arrays under a filter with memory (None: no plan)."""
         lanes = []
         for episodes in jobs:
             if not episodes:
@@ -529,51 +571,47 @@ class Evaluator:
             source = episodes[0].source
             if env_memoryless(self._env(source, 0)):
                 lanes += [_Lane(self._env(source, i), [e]) for i, e in enumerate(episodes)]
-            elif plan is not None and plan.ordered(source):
+            elif ordered is not None and ordered(source):
                 # Side by side on the source's one filter, which orders their use of its
                 # memory (`rta.batch.OrderedRows`); its env only resets each episode.
                 lanes += [_Lane(self._env(source, 0), [e]) for e in episodes]
             else:
                 lanes.append(_Lane(self._env(source, 0), episodes))
+        return lanes
+
+    def _policy(self, model: BaseAlgorithm) -> Callable[[Sequence[_Lane]], np.ndarray]:
+        """The actions of running lanes (k × action), as this evaluator's setting computes
+        them."""
         batched = self.forward == BATCHED_FORWARD
         if self.actions == SAMPLED_ACTIONS:
             sampler = _SampledActions(model, self.raw_actions, batched)
 
             def policy(lanes: Sequence[_Lane]) -> np.ndarray:
                 return sampler([lane.obs for lane in lanes], [lane.noise for lane in lanes])
-        else:
-            row_actions = _RowActions(model, self.raw_actions, batched)
 
-            def policy(lanes: Sequence[_Lane]) -> np.ndarray:
-                return row_actions([lane.obs for lane in lanes])
+            return policy
+        row_actions = _RowActions(model, self.raw_actions, batched)
 
-        if plan is not None:
-            from rta_ablation.training.vector_eval import play_vectorised
+        def deterministic(lanes: Sequence[_Lane]) -> np.ndarray:
+            return row_actions([lane.obs for lane in lanes])
 
-            def make_row(lane: _Lane, fields: dict[str, Any]) -> EpisodeRow:
-                assert lane.episode is not None
-                return episode_row(lane.episode, fields, phase, timestep, self.noise, self.actions)
+        return deterministic
 
-            def scalar_row(lane: _Lane) -> EpisodeRow:
-                assert lane.episode is not None and lane.tally is not None
-                return lane.tally.row(lane.episode, phase, timestep, self.noise, self.actions)
+    def _row_makers(
+        self, phase: str, timestep: int
+    ) -> tuple[Callable[[_Lane, dict[str, Any]], EpisodeRow], Callable[[_Lane], EpisodeRow]]:
+        """The row of a lane's finished episode: from a vector plan's sums' fields, and
+        from the lane's own tally."""
 
-            return play_vectorised(lanes, plan, self.components, policy, make_row, scalar_row)
-        active = [lane for lane in lanes if lane.start_next(self.components)]
-        rows = {}
-        while active:
-            still = []
-            for lane, action in zip(active, policy(active), strict=True):
-                if lane.step(action):
-                    assert lane.episode is not None and lane.tally is not None
-                    rows[lane.episode] = lane.tally.row(
-                        lane.episode, phase, timestep, self.noise, self.actions
-                    )
-                    if not lane.start_next(self.components):
-                        continue
-                still.append(lane)
-            active = still
-        return rows
+        def make_row(lane: _Lane, fields: dict[str, Any]) -> EpisodeRow:
+            assert lane.episode is not None
+            return episode_row(lane.episode, fields, phase, timestep, self.noise, self.actions)
+
+        def scalar_row(lane: _Lane) -> EpisodeRow:
+            assert lane.episode is not None and lane.tally is not None
+            return lane.tally.row(lane.episode, phase, timestep, self.noise, self.actions)
+
+        return make_row, scalar_row
 
     def _vector_plan(self, sources: tuple[int, ...]) -> Any:
         """The `vector_eval.VectorPlan` of the env sources `sources`, built once per set of
@@ -597,6 +635,95 @@ class Evaluator:
         if getattr(policy, "squash_output", False):
             return np.asarray(policy.unscale_action(raw.cpu().numpy())).reshape(space.shape)
         return raw.cpu().numpy().reshape(space.shape)
+
+
+def evaluate_together(
+    pairs: Sequence[tuple[Evaluator, BaseAlgorithm]], phase: str, timestep: int, episodes: int
+) -> list[list[list[EpisodeRow]]]:
+    """Per (evaluator, model) pair, what `evaluator.evaluate(model, phase, timestep,
+    episodes)` returns, every pair's episodes stepped side by side in one vectorised
+    evaluation: the seeds of a group (`training.group`), which evaluate at the same steps.
+
+    Each pair's lanes step in the same locksteps as they would alone, its policy computes
+    the actions of its own running lanes in one call per lockstep (the same batch as alone,
+    so `forward: batched` too is unchanged), and each filter's vector form decides its own
+    rows: so every row is byte-identical to the pair's evaluation alone. What the pairs
+    share is each lockstep's vector step of the plant, the filters' array arithmetic over
+    more rows at once and the bookkeeping. Pairs that cannot share one vector plan (an
+    evaluator not batched and vectorised, envs without a vector form or on different
+    plants, different reward terms, two evaluators with the same run labels) are evaluated
+    one after another, as alone. The wall
+    time is shared equally between the evaluators' `seconds`.
+    """
+    evaluators = [evaluator for evaluator, _ in pairs]
+    first = evaluators[0] if evaluators else None
+    joint = (
+        first is not None
+        and len(pairs) > 1
+        and len({id(e) for e in evaluators}) == len(evaluators)
+        and all(e.batched and e.vectorised for e in evaluators)
+        and all(e.components == first.components for e in evaluators)
+        # Rows are kept by episode, and equal labels would make equal episodes.
+        and len({e.labels for e in evaluators}) == len(evaluators)
+    )
+    if not joint:
+        return [e.evaluate(model, phase, timestep, episodes) for e, model in pairs]
+    assert first is not None
+    from rta_ablation.training.vector_eval import play_vectorised, vector_plan
+
+    start = time.perf_counter()
+    try:
+        jobs = [e._jobs(episodes, True) for e in evaluators]
+        keys = tuple(
+            (owner, episodes_[0].source)
+            for owner, owner_jobs in enumerate(jobs)
+            for episodes_ in owner_jobs
+            if episodes_
+        )
+        cache_key = ("together", *(id(e) for e in evaluators), keys)
+        if cache_key not in first._vector:
+            first._vector[cache_key] = vector_plan(
+                {key: evaluators[key[0]]._env(key[1], 0) for key in keys}
+            )
+        plan = first._vector[cache_key]
+        if plan is None:
+            return [e.evaluate(model, phase, timestep, episodes) for e, model in pairs]
+        lanes: list[_Lane] = []
+        for owner, (e, owner_jobs) in enumerate(zip(evaluators, jobs, strict=True)):
+
+            def ordered(source: int, owner: int = owner) -> bool:
+                return bool(plan.ordered((owner, source)))
+
+            for lane in e._lanes(owner_jobs, ordered):
+                lane.owner, lane.source = owner, (owner, lane.source)
+                lanes.append(lane)
+        policies = [e._policy(model) for e, model in pairs]
+        makers = [e._row_makers(phase, timestep) for e in evaluators]
+
+        def policy(running: Sequence[_Lane]) -> np.ndarray:
+            positions: dict[int, list[int]] = {}
+            for i, lane in enumerate(running):
+                positions.setdefault(lane.owner, []).append(i)
+            out: list[Any] = [None] * len(running)
+            for owner, where in positions.items():
+                actions = policies[owner]([running[i] for i in where])
+                for i, action in zip(where, actions, strict=True):
+                    out[i] = action
+            return np.stack(out)
+
+        rows = play_vectorised(
+            lanes,
+            plan,
+            first.components,
+            policy,
+            lambda lane, fields: makers[lane.owner][0](lane, fields),
+            lambda lane: makers[lane.owner][1](lane),
+        )
+    finally:
+        share = (time.perf_counter() - start) / len(evaluators)
+        for e in evaluators:
+            e.seconds += share
+    return [e._per_run(owner_jobs, rows) for e, owner_jobs in zip(evaluators, jobs, strict=True)]
 
 
 def evaluate_under_noise(
@@ -743,11 +870,21 @@ class PeriodicEvaluation(BaseCallback):
     def _on_training_end(self) -> None:
         self._maybe_evaluate(final=True)
 
+    def due(self) -> bool:
+        """Whether an evaluation is due at the model's step (at least `every` steps since the
+        last one)."""
+        return bool(self.model.num_timesteps >= self._next)
+
     def _maybe_evaluate(self, final: bool) -> None:
-        t = self.model.num_timesteps
-        if t < self._next:
+        if not self.due():
             return
-        per_run = self.evaluator.evaluate(self.model, "train", t, self.episodes)
+        t = self.model.num_timesteps
+        self.record(t, self.evaluator.evaluate(self.model, "train", t, self.episodes), final)
+
+    def record(self, t: int, per_run: list[list[EpisodeRow]], final: bool = False) -> None:
+        """Keep the nominal rows `per_run` of the evaluation due at step `t` (played here,
+        or together with other trainings' by `evaluate_together`), play the evaluations
+        under noise, and log."""
         for stored, rows in zip(self.rows, per_run, strict=True):
             stored.extend(rows)
         for evaluator in self.noisy:

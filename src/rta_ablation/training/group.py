@@ -39,6 +39,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from rta_ablation.training import checkpoint
 from rta_ablation.training.algorithms import FAST, FastPaths
 from rta_ablation.training.config import RunConfig
+from rta_ablation.training.evaluation import evaluate_together
 from rta_ablation.training.resolve import ResolvedRun, resolve
 from rta_ablation.training.run import (
     Prepared,
@@ -104,6 +105,11 @@ class _Live:
     results: list[RunResult] = field(default_factory=list)
 
     @property
+    def done_training(self) -> bool:
+        """Whether the member has trained its budget."""
+        return bool(self.model.num_timesteps >= self.total)
+
+    @property
     def model(self) -> OffPolicyAlgorithm:
         assert self.session is not None
         model = self.session.training.model
@@ -151,6 +157,7 @@ def train_group(
     take_over: bool = False,
     paths: FastPaths = FAST,
     stacked: bool = True,
+    shared_evaluation: bool = True,
 ) -> list[list[RunResult] | BaseException]:
     """Train the members together in this process (see the module's docs).
 
@@ -162,6 +169,10 @@ def train_group(
         paths: the fast paths to build the models with.
         stacked: update the members' models as one `SeedStack`; False takes each member's
             own gradient steps (bitwise the trainings alone).
+        shared_evaluation: play the periodic evaluations the members reach at the same
+            step together, as one vectorised evaluation (`evaluation.evaluate_together`;
+            every row is byte-identical to the member's evaluation alone); False plays
+            each member's alone.
 
     Returns:
         Per member, its results or the exception it failed with (its folders are then
@@ -189,7 +200,7 @@ def train_group(
             lives.append(live)
             _guard(live, lambda live=live, member=member: _open(live, member, preset_file, paths))
         for step_group in _by_start(lives):
-            _learn_together(step_group, stacked)
+            _learn_together(step_group, stacked, shared_evaluation)
         train_s = (
             time.perf_counter()
             - t0
@@ -274,8 +285,9 @@ def _by_start(lives: Sequence[_Live]) -> list[list[_Live]]:
     return [groups[k] for k in sorted(groups)]
 
 
-def _learn_together(lives: list[_Live], stacked: bool) -> None:
-    """SB3's `learn` loop for the members, in lockstep."""
+def _learn_together(lives: list[_Live], stacked: bool, shared_evaluation: bool) -> None:
+    """SB3's `learn` loop for the members, in lockstep; with `shared_evaluation`, the
+    periodic evaluations due at a step are played together."""
     from rta_ablation.training.stacked_sac import SeedStack, why_not_stackable
 
     stacks: dict[tuple[int, ...], SeedStack | None] = {}
@@ -284,6 +296,8 @@ def _learn_together(lives: list[_Live], stacked: bool) -> None:
         if live not in active:
             _guard(live, lambda live=live: live.callback.on_training_end())
     while active:
+        if shared_evaluation:
+            _evaluate_together(active, final=False)
         trainers: dict[tuple[int, int], list[_Live]] = {}
         for live in list(active):
             wanted: list[int] = []
@@ -306,12 +320,39 @@ def _learn_together(lives: list[_Live], stacked: bool) -> None:
                 continue
             for live in group:
                 _guard(live, lambda live=live, n=steps, b=batch: live.model.train(n, b))
-        for live in list(active):
-            if live.error is not None:
-                active.remove(live)
-            elif live.model.num_timesteps >= live.total:
-                active.remove(live)
-                _guard(live, lambda live=live: live.callback.on_training_end())
+        ending = [live for live in active if live.error is None and live.done_training]
+        active = [live for live in active if live.error is None and not live.done_training]
+        if shared_evaluation:
+            _evaluate_together(ending, final=True)
+        for live in ending:
+            _guard(live, lambda live=live: live.callback.on_training_end())
+
+
+def _evaluate_together(lives: Sequence[_Live], final: bool) -> None:
+    """Play the periodic evaluations due now of the members `lives` in one vectorised
+    evaluation (`evaluation.evaluate_together`: each member's rows are those of its
+    evaluation alone), before their callbacks would play each alone. `final`: at the end
+    of their training. Its failure fails every member it evaluates, as a stacked update's
+    does."""
+    due: dict[tuple[int, int], list[_Live]] = {}
+    for live in lives:
+        periodic = live.session.training.periodic if live.session is not None else None
+        if live.error is None and periodic is not None and periodic.due():
+            due.setdefault((int(live.model.num_timesteps), periodic.episodes), []).append(live)
+    for (t, episodes), group in due.items():
+        if len(group) < 2:
+            continue  # its callback evaluates it alone
+        periodics = [live.session.training.periodic for live in group]  # type: ignore[union-attr]
+        pairs = [(p.evaluator, live.model) for p, live in zip(periodics, group, strict=True)]
+        try:
+            found = evaluate_together(pairs, "train", t, episodes)
+        except Exception as exc:
+            logger.error("evaluation of %d members together failed: %s", len(group), exc)
+            for live in group:
+                live.error = exc
+            continue
+        for live, periodic, per_run in zip(group, periodics, found, strict=True):
+            _guard(live, lambda p=periodic, rows=per_run, t=t: p.record(t, rows, final))
 
 
 def _collect(live: _Live) -> list[int]:

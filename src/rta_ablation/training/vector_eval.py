@@ -11,7 +11,7 @@ thousands of steps per env and filter).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -46,24 +46,24 @@ class VectorPlan:
     arrays)."""
 
     batch: EnvBatch
-    filters: dict[int, _Filtered | None]
-    scalar: set[int]
+    filters: dict[Hashable, _Filtered | None]
+    scalar: set[Hashable]
 
-    def ordered(self, source: int) -> bool:
+    def ordered(self, source: Hashable) -> bool:
         """Whether `source` steps as arrays under a filter with memory (one lane per
         episode, all sharing the source's first instance)."""
         rule = self.filters.get(source)
         return rule is not None and rule.ordered
 
 
-def vector_plan(envs: dict[int, gym.Env[Any, Any]]) -> VectorPlan | None:
+def vector_plan(envs: Mapping[Hashable, gym.Env[Any, Any]]) -> VectorPlan | None:
     """The plan for the sources `envs` (each source's first instance: bare, or under one
     enabled RTA wrapper), or None when they cannot share one vector plant: some env without
     a vector form, or sources on plants with different parameters."""
     plant: Any = None
     batch: EnvBatch | None = None
-    filters: dict[int, _Filtered | None] = {}
-    scalar: set[int] = set()
+    filters: dict[Hashable, _Filtered | None] = {}
+    scalar: set[Hashable] = set()
     for index, env in envs.items():
         inner = env
         if isinstance(env, RTAWrapper):

@@ -1,0 +1,96 @@
+"""Evaluations of several trainings stepped together (`evaluation.evaluate_together`): each
+training's rows are byte-identical to its evaluation alone."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import pytest
+
+from rta_ablation.training.config import BATCHED_FORWARD, RunConfig
+from rta_ablation.training.evaluation import Evaluator, evaluate_together
+from tests.training.test_batched_eval import _bold_policy, _config, _csv
+from tests.training.test_vector_eval import ACT3, FILTERS
+
+SEEDS = (3, 4, 5)
+
+
+def _trainings(env: str, algo: str, rtas: tuple[str, ...], steps: int) -> list[list[RunConfig]]:
+    """Per seed, the runs of one training (they differ only by RTA)."""
+    base = [_config(env, algo, rta, {"max_steps": steps, **ACT3}) for rta in rtas]
+    return [[dataclasses.replace(c, seed=seed) for c in base] for seed in SEEDS]
+
+
+def _prepare(configs: list[RunConfig], osqp_only: bool, forward: str) -> Evaluator:
+    evaluator = Evaluator.for_runs(configs)
+    evaluator.forward = forward
+    if osqp_only:  # every intervening ASIF step goes to OSQP, whose warm start is memory
+        for source, config in enumerate(configs, start=1):
+            if config.rta.endswith("asif"):
+                evaluator._env(source, 0).rta.projection_shortcut = False
+    return evaluator
+
+
+def _two_evaluations(play: Any, evaluators: list[Evaluator]) -> list[list[str]]:
+    """Per evaluator, the CSV text of each run's rows over two evaluations in a row."""
+    first = play("train", 0, 4)
+    second = play("final", 64, 6)
+    return [
+        _csv(e, [a + b for a, b in zip(one, two, strict=True)])
+        for e, one, two in zip(evaluators, first, second, strict=True)
+    ]
+
+
+@pytest.mark.parametrize(
+    ("env", "algo", "forward", "osqp_only"),
+    [
+        ("docking2d", "sac", "per_row", False),
+        ("docking3d", "ppo", "per_row", False),
+        ("docking2d", "ppo", BATCHED_FORWARD, False),
+        ("docking3d", "sac", "per_row", True),
+    ],
+)
+def test_trainings_evaluated_together_get_their_rows_alone(
+    env: str, algo: str, forward: str, osqp_only: bool
+) -> None:
+    trainings = _trainings(env, algo, ("none", *FILTERS), steps=120)
+    models = [_bold_policy(configs[0]) for configs in trainings]
+
+    alone = [_prepare(c, osqp_only, forward) for c in trainings]
+
+    def one_by_one(phase: str, t: int, n: int) -> list[Any]:
+        return [e.evaluate(m, phase, t, n) for e, m in zip(alone, models, strict=True)]
+
+    expected = _two_evaluations(one_by_one, alone)
+
+    together = [_prepare(c, osqp_only, forward) for c in trainings]
+    pairs = list(zip(together, models, strict=True))
+    got = _two_evaluations(lambda p, t, n: evaluate_together(pairs, p, t, n), together)
+    assert got == expected
+    # One plan stepped every training's episodes together.
+    plans = [k for k, plan in together[0]._vector.items() if k[0] == "together" and plan]
+    assert len(plans) == 1
+    # The seeds' policies differ, so the comparison is not of one training three times.
+    assert len({text for texts in expected for text in texts[:1]}) == len(SEEDS)
+    if osqp_only:
+        solves = [[e._env(s, 0).rta.qp.solves for s in (4, 5)] for e in (*alone, *together)]
+        assert solves[: len(SEEDS)] == solves[len(SEEDS) :]
+        assert min(min(s) for s in solves) > 100
+    # The wall time went to the evaluators' own clocks.
+    assert all(e.seconds > 0 for e in together)
+
+
+def test_evaluators_that_cannot_share_a_plan_play_one_after_another() -> None:
+    # The pendulum has no vector form; two trainings labelled alike would collide.
+    base = _config("pendulum", "sac", "implicit_simplex", {})
+    pendulum = [[dataclasses.replace(base, seed=seed)] for seed in SEEDS]
+    models = [_bold_policy(c[0]) for c in pendulum]
+    for trainings in (pendulum, [pendulum[0], pendulum[0]]):
+        used = models[: len(trainings)]
+        alone = [Evaluator.for_runs(c) for c in trainings]
+        expected = [_csv(e, e.evaluate(m, "train", 0, 3)) for e, m in zip(alone, used, strict=True)]
+        together = [Evaluator.for_runs(c) for c in trainings]
+        got = evaluate_together(list(zip(together, used, strict=True)), "train", 0, 3)
+        assert [_csv(e, rows) for e, rows in zip(together, got, strict=True)] == expected
+        assert not any(k[0] == "together" and v for e in together for k, v in e._vector.items())

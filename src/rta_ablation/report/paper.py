@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -59,6 +60,11 @@ class PaperResults:
             metric: one of `TABLE_METRICS`.
         """
         return self.values.get((algo, env, rta, config, eval_rta, metric))
+
+    def for_cell(self, cell: Mapping[str, object], metric: str) -> MeanStd | None:
+        """`lookup` by a cell's columns (`algo`, `env`, `rta`, `config`, `eval_rta`)."""
+        algo, env, rta, config = (str(cell[c]) for c in ("algo", "env", "rta", "config"))
+        return self.lookup(algo, env, rta, config, bool(cell["eval_rta"]), metric)
 
     def has_experiment(self, algo: str, env: str, rta: str, config: str) -> bool:
         """Whether the paper reports this experiment at all."""

@@ -33,6 +33,7 @@ from rta_ablation.report.pages import (
     write_page,
 )
 from rta_ablation.report.paper import PaperResults, load_paper_results
+from rta_ablation.report.readings import reading_cells, readings_section
 from rta_ablation.report.tables import Cell, Row, Table, to_markdown
 from rta_ablation.report.trainings import trainings_table
 from rta_ablation.user_code import file_label
@@ -201,14 +202,7 @@ def reproduction_cells(
                 continue
             per_seed = group.groupby("seed")[metric].mean().dropna().to_numpy(dtype=float)
             interval = boot.interval(per_seed, mean_statistic, "reproduction", metric, *key)
-            found = paper.lookup(
-                str(cell["algo"]),
-                str(cell["env"]),
-                str(cell["rta"]),
-                str(cell["config"]),
-                eval_rta,
-                column.paper_metric,
-            )
+            found = paper.for_cell(cell, column.paper_metric)
             paper_mean = found.mean if found is not None else math.nan
             bounded = not (math.isnan(interval.lower) or math.isnan(interval.upper))
             records.append(
@@ -406,7 +400,9 @@ def build_reproduction_page(
     runs: pd.DataFrame | None = None,
     runs_name: str | None = None,
 ) -> str:
-    """The Markdown reproduction page: one table per (variant, env, algo) slice of the rows.
+    """The Markdown reproduction page: one table per (variant, env, algo) slice of the rows,
+    after a section comparing the two evaluation readings where the rows hold both
+    (`readings`).
 
     The same inputs give the same bytes: nothing depends on the clock, the machine or the
     order of the table's rows beyond that of episodes with equal seed and index.
@@ -439,6 +435,7 @@ def build_reproduction_page(
     if preamble.strip():
         lines += [preamble.strip("\n").rstrip(), ""]
     lines += _legend(reps, seed)
+    lines += readings_section(reading_cells(table, paper=paper))
     variants = list(dict.fromkeys(cells[VARIANT_COLUMN]))
     named = variants != [""]
     for variant in variants:

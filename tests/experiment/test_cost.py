@@ -420,3 +420,8 @@ def test_the_calibration_times_the_array_modes_only() -> None:
         assert sample is not None and sample() > 0.0
     pendulum = build_learner(calibration._config("pendulum", "ppo", "none", {}))
     assert calibration._vector_evaluation(pendulum, "none") is None
+    # Evaluations played together, as a group's: the array modes only too.
+    for name in ("none", "explicit_asif"):
+        together = calibration._vector_group_evaluation(learner, name, "per_row")
+        assert together is not None and together() > 0.0
+    assert calibration._vector_group_evaluation(pendulum, "none", "per_row") is None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -9,7 +10,14 @@ from typing import Any
 import pytest
 import yaml
 
-from rta_ablation.experiment.cost import StepCosts, estimate, stacked_speedup
+from rta_ablation.experiment.cost import (
+    GROUP_EVAL,
+    StepCosts,
+    estimate,
+    stacked_speedup,
+    training_work,
+    work_cost,
+)
 from rta_ablation.experiment.grid import GridError, parse_grid, plan_grid
 from rta_ablation.experiment.groups import group_tasks
 from rta_ablation.experiment.runner import run_grid
@@ -98,7 +106,8 @@ def test_seeds_per_process_is_checked(tmp_path: Path) -> None:
 def test_the_cost_model_prices_the_groups(tmp_path: Path) -> None:
     from rta_ablation.experiment.calibration import stored_calibration
 
-    costs: StepCosts = stored_calibration().costs
+    # Without figures of evaluations played together, a group's are priced as alone.
+    costs: StepCosts = dataclasses.replace(stored_calibration().costs, vector_group_step={})
     plan = _plan(tmp_path)
     alone = estimate(plan, costs, seeds_per_process=1)
     grouped = estimate(plan, costs)
@@ -111,6 +120,36 @@ def test_the_cost_model_prices_the_groups(tmp_path: Path) -> None:
     assert sac_grouped.cost.evaluation_s == pytest.approx(sac_alone.cost.evaluation_s)
     assert stacked_speedup(1) == 1.0 and stacked_speedup(3) > stacked_speedup(2)
     assert stacked_speedup(64) == stacked_speedup(8)
+    # With them, each grouped training's array modes cost their step in a group of its size.
+    vector = {key: 1e-4 for key in ("sac/docking2d/none", "sac/docking2d/explicit_simplex")}
+    vector["sac/docking2d/implicit_asif"] = 2e-4
+    together = {key: value / 4 for key, value in vector.items()}
+    priced = dataclasses.replace(costs, vector_step=vector, vector_group_step={})
+    shared = dataclasses.replace(priced, vector_group_step=together)
+    before = next(x for x in estimate(plan, priced).kinds if x.label == "docking2d sac")
+    after = next(x for x in estimate(plan, shared).kinds if x.label == "docking2d sac")
+    sizes = {t.training_id: len(task) for task in group_tasks(plan.trainings, 2) for t in task}
+    expected = sum(
+        work_cost(
+            training_work([g.config for g in t.agents]), shared, sizes[t.training_id]
+        ).evaluation_s
+        for t in plan.trainings
+        if t.agents[0].config.algo == "sac"
+    )
+    assert after.cost.evaluation_s == pytest.approx(expected, rel=1e-12)
+    assert after.cost.evaluation_s < before.cost.evaluation_s
+
+
+def test_a_step_in_a_group_is_the_line_through_the_two_measurements() -> None:
+    costs = StepCosts({}, {}, {}, {}, {}, 0.0)
+    key = ("sac", "docking2d", "explicit_asif", "per_row")
+    alone = dataclasses.replace(costs, vector_step={"sac/docking2d/explicit_asif": 0.1})
+    both = dataclasses.replace(alone, vector_group_step={"sac/docking2d/explicit_asif": 0.03})
+    # c(K) = p + f / K through c(1) = 0.1 and c(8) = 0.03: f = 0.08, p = 0.02.
+    assert [both.vector_in_group(*key, k) for k in (1, 2, 8)] == pytest.approx([0.1, 0.06, 0.03])
+    assert alone.vector_in_group(*key, 8) == 0.1  # no group figure: as alone
+    assert both.vector_in_group("sac", "docking2d", "implicit_asif", "per_row", 8) is None
+    assert GROUP_EVAL == 8
 
 
 def test_a_grid_trains_its_groups_and_resumes_nothing(tmp_path: Path) -> None:

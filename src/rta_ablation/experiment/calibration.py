@@ -30,7 +30,13 @@ from pathlib import Path
 from typing import Any
 
 from rta_ablation import __version__
-from rta_ablation.experiment.cost import UPDATE_KINDS, CostModelError, LinearCost, StepCosts
+from rta_ablation.experiment.cost import (
+    GROUP_EVAL,
+    UPDATE_KINDS,
+    CostModelError,
+    LinearCost,
+    StepCosts,
+)
 from rta_ablation.training.fast_paths import FAST, FastPaths
 
 logger = logging.getLogger(__name__)
@@ -141,6 +147,7 @@ def from_json(data: Any, where: str) -> Calibration:
             eval_call=_floats(c["eval_call"]),
             shared_lane=frozenset(str(key) for key in c["shared_lane"]),
             vector_step=_floats(c.get("vector_step", {})),
+            vector_group_step=_floats(c.get("vector_group_step", {})),
         )
         return Calibration(
             costs=costs,
@@ -427,6 +434,44 @@ def _vector_evaluation(learner: Any, filter_name: str, forward: str = "per_row")
     return sample
 
 
+def _vector_group_evaluation(learner: Any, filter_name: str, forward: str) -> Sample | None:
+    """Per episode step of `GROUP_EVAL` trainings' vectorised evaluations played together
+    (`evaluation.evaluate_together`, as a group of seeds plays them), each of `EVAL_BATCH`
+    episodes under `filter_name` as in `_vector_evaluation`, or None where that mode does
+    not step as arrays together. The trainings share the learner's model; their runs are
+    labelled with seeds of their own, as a group's are."""
+    from rta_ablation.training.evaluation import Evaluator, evaluate_together
+    from rta_ablation.training.factory import NO_RTA
+
+    config = dataclasses.replace(
+        learner.config,
+        rta=filter_name,
+        evaluation=dataclasses.replace(
+            learner.config.evaluation, batched=True, vectorised=True, forward=forward
+        ),
+    )
+    pairs = [
+        (Evaluator.for_runs([dataclasses.replace(config, seed=config.seed + k)]), learner.model)
+        for k in range(GROUP_EVAL)
+    ]
+    plain = filter_name == NO_RTA
+
+    def play() -> list[Any]:
+        found = evaluate_together(pairs, "train", 0, EVAL_BATCH, without_rta=plain)
+        return [row for per_run in found for row in per_run[0]]
+
+    play()
+    if not any(key[0] == "together" and plan for key, plan in pairs[0][0]._vector.items()):
+        return None
+
+    def sample() -> float:
+        rows: list[Any] = []
+        cpu = _cpu(lambda: rows.extend(play()))
+        return cpu / sum(row.length for row in rows)
+
+    return sample
+
+
 def _evaluation_call(learner: Any) -> Sample:
     """The fixed part of one batched evaluation lockstep without RTA: one episode alone and
     `EVAL_BATCH` episodes side by side, timed in turn. With c(T, S) = a·T + b·S for T
@@ -583,6 +628,11 @@ def measure(progress: Callable[[str], None] | None = None, paths: FastPaths = FA
                     vector = _vector_evaluation(learner, name, forward)
                     if vector is not None:
                         units[f"vector/{algo}/{env_name}/{name}{suffix}"] = vector
+                    together = (
+                        _vector_group_evaluation(learner, name, forward) if algo == "sac" else None
+                    )
+                    if vector is not None and together is not None:
+                        units[f"group/{algo}/{env_name}/{name}{suffix}"] = together
         if env_name == envs[0]:
             for batch in SAC_BATCHES:  # after the rollouts: the replay buffer holds data
                 units[f"update/sac/{batch}"] = _sac_update(policy.model, batch)
@@ -636,5 +686,8 @@ def measure(progress: Callable[[str], None] | None = None, paths: FastPaths = FA
         shared_lane=frozenset(shared_lane),
         vector_step={
             key.removeprefix("vector/"): median(key) for key in units if key.startswith("vector/")
+        },
+        vector_group_step={
+            key.removeprefix("group/"): median(key) for key in units if key.startswith("group/")
         },
     )

@@ -41,6 +41,11 @@ STACKED_UPDATE_SPEEDUP = ((1, 1.0), (2, 1.55), (4, 1.85), (8, 2.2))
 trained together"); between two K linear, beyond the last as the last."""
 
 
+GROUP_EVAL = 8
+"""Trainings whose evaluations the calibration times together (`vector_group_step`), as a
+group of seeds (the default `seeds_per_process`) plays them."""
+
+
 def stacked_speedup(k: int) -> float:
     """The speed-up of a SAC training's gradient steps in a group of `k` (1: alone)."""
     points = STACKED_UPDATE_SPEEDUP
@@ -96,6 +101,9 @@ class StepCosts:
             that step as arrays (a filter that is memoryless or guards its memory, on an
             env with a vector form); a key
             ending in `/batched` is the same with `evaluation.forward: batched`.
+        vector_group_step: the same keys (SAC only) → one episode step of `GROUP_EVAL`
+            trainings' vectorised evaluations played together, as a group of seeds plays
+            them (`evaluation.evaluate_together`), `EVAL_BATCH` episodes each.
     """
 
     rollout_step: Mapping[str, float]
@@ -107,6 +115,7 @@ class StepCosts:
     eval_call: Mapping[str, float] = field(default_factory=dict)
     shared_lane: frozenset[str] = frozenset()
     vector_step: Mapping[str, float] = field(default_factory=dict)
+    vector_group_step: Mapping[str, float] = field(default_factory=dict)
 
     def rollout(self, algo: str, env: str) -> float:
         """One training step of `algo` on `env` without RTA."""
@@ -132,6 +141,23 @@ class StepCosts:
         where that mode does not step as arrays."""
         suffix = "" if forward == "per_row" else f"/{forward}"
         return self.vector_step.get(f"{algo}/{env}/{filter_name}{suffix}")
+
+    def vector_in_group(
+        self, algo: str, env: str, filter_name: str, forward: str, size: int
+    ) -> float | None:
+        """`vector` for a training whose evaluations are played together with those of the
+        other `size` − 1 trainings of its group, or None where that mode does not step as
+        arrays. With c₁ its step alone and c_G the step measured with `GROUP_EVAL`
+        trainings together, a step is priced as a part p paid by each training plus a
+        part f shared by the group, c(K) = p + f / K, the line through the two
+        measurements; without a group measurement, as alone."""
+        alone = self.vector(algo, env, filter_name, forward)
+        suffix = "" if forward == "per_row" else f"/{forward}"
+        together = self.vector_group_step.get(f"{algo}/{env}/{filter_name}{suffix}")
+        if alone is None or together is None or size <= 1:
+            return alone
+        shared = (alone - together) / (1.0 - 1.0 / GROUP_EVAL)
+        return alone - shared + shared / size
 
     def filter(self, env: str, filter_name: str) -> float:
         """What `filter_name` adds to a step of `env` (0 for `none`)."""
@@ -384,17 +410,18 @@ def evaluation_calls(work: Work, costs: StepCosts) -> float:
     return (work.eval_points * periodic * again + final * again_final) * work.episode_steps
 
 
-def work_cost(work: Work, costs: StepCosts) -> Cost:
-    """The CPU seconds of `work` at the per-unit `costs`."""
+def work_cost(work: Work, costs: StepCosts, group: int = 1) -> Cost:
+    """The CPU seconds of `work` at the per-unit `costs`; `group`: the trainings whose
+    evaluations are played together with its own (see `evaluation_cost`)."""
     extra = costs.filter(work.env, work.train_filter)
     rollouts = (work.steps - work.warmup_steps) * (costs.rollout(work.algo, work.env) + extra)
     if work.warmup_steps:
         rollouts += work.warmup_steps * (costs.warmup(work.env) + extra)
     updates = sum(u.steps * costs.optimizer(u.kind, u.samples) for u in work.updates)
-    return Cost(updates, rollouts, evaluation_cost(work, costs), costs.setup_s)
+    return Cost(updates, rollouts, evaluation_cost(work, costs, group), costs.setup_s)
 
 
-def evaluation_cost(work: Work, costs: StepCosts) -> float:
+def evaluation_cost(work: Work, costs: StepCosts, group: int = 1) -> float:
     """The CPU seconds of the evaluations of `work`.
 
     One after another, every episode step costs an evaluation step plus its filter's part.
@@ -403,7 +430,9 @@ def evaluation_cost(work: Work, costs: StepCosts) -> float:
     step (their locksteps' shared part included; a filter with memory that guards it, as
     the ASIFs do, steps as arrays too); the other modes' episodes (a filter with memory,
     one episode at a time) ride along in those locksteps at the per-episode
-    part of a step, and pay the shared part alone once the array modes have ended.
+    part of a step, and pay the shared part alone once the array modes have ended. In a
+    group of `group` trainings whose evaluations are played together (SAC seeds trained
+    together), the array modes cost `StepCosts.vector_in_group` per episode step.
     """
     step = costs.evaluation(work.algo, work.env)
     if not work.batched:
@@ -411,7 +440,7 @@ def evaluation_cost(work: Work, costs: StepCosts) -> float:
     call = costs.call(work.algo, work.env)
     locksteps = evaluation_calls(work, costs)
     vector = {
-        m.filter: costs.vector(work.algo, work.env, m.filter, work.forward)
+        m.filter: costs.vector_in_group(work.algo, work.env, m.filter, work.forward, group)
         if work.vectorised
         else None
         for m in work.evaluation
@@ -555,10 +584,12 @@ def _line(
     return Line(label, len(trainings), steps, total, wall)
 
 
-def _grouped(cost: Cost, config: RunConfig, size: int) -> Cost:
-    """A training's cost when it trains in a group of `size` (SAC gradient steps stacked)."""
+def _grouped(work: Work, costs: StepCosts, config: RunConfig, size: int) -> Cost:
+    """A training's cost when it trains in a group of `size`: SAC gradient steps stacked,
+    evaluations played together."""
     if size <= 1 or config.algo != "sac":
-        return cost
+        return work_cost(work, costs)
+    cost = work_cost(work, costs, size)
     return Cost(
         cost.updates_s / stacked_speedup(size), cost.rollouts_s, cost.evaluation_s, cost.setup_s
     )
@@ -588,7 +619,8 @@ def estimate(
     size = {t.training_id: len(task) for task in tasks for t in task}
     cost_of = {
         t.training_id: _grouped(
-            work_cost(training_work([g.config for g in t.agents], a), costs),
+            training_work([g.config for g in t.agents], a),
+            costs,
             t.agents[0].config,
             size[t.training_id],
         )
@@ -730,7 +762,8 @@ def format_estimate(est: Estimate, source: str) -> str:
         lines.append(
             f"seeds per process: up to {est.seeds_per_process}; {est.groups} group(s) of SAC "
             "seeds train together, their gradient steps priced at the measured stacked "
-            "speed-up\n  (STACKED_UPDATE_SPEEDUP); --seeds-per-process 1 prices every "
+            "speed-up\n  (STACKED_UPDATE_SPEEDUP), their evaluations played together "
+            "(vector_group_step, where measured); --seeds-per-process 1 prices every "
             "training alone"
         )
     if est.other_nets:

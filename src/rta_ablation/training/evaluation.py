@@ -638,10 +638,14 @@ class Evaluator:
 
 
 def evaluate_together(
-    pairs: Sequence[tuple[Evaluator, BaseAlgorithm]], phase: str, timestep: int, episodes: int
+    pairs: Sequence[tuple[Evaluator, BaseAlgorithm]],
+    phase: str,
+    timestep: int,
+    episodes: int,
+    without_rta: bool = True,
 ) -> list[list[list[EpisodeRow]]]:
     """Per (evaluator, model) pair, what `evaluator.evaluate(model, phase, timestep,
-    episodes)` returns, every pair's episodes stepped side by side in one vectorised
+    episodes, without_rta)` returns, every pair's episodes stepped side by side in one vectorised
     evaluation: the seeds of a group (`training.group`), which evaluate at the same steps.
 
     Each pair's lanes step in the same locksteps as they would alone, its policy computes
@@ -667,27 +671,27 @@ def evaluate_together(
         and len({e.labels for e in evaluators}) == len(evaluators)
     )
     if not joint:
-        return [e.evaluate(model, phase, timestep, episodes) for e, model in pairs]
+        return [e.evaluate(model, phase, timestep, episodes, without_rta) for e, model in pairs]
     assert first is not None
     from rta_ablation.training.vector_eval import play_vectorised, vector_plan
 
     start = time.perf_counter()
-    try:
-        jobs = [e._jobs(episodes, True) for e in evaluators]
-        keys = tuple(
-            (owner, episodes_[0].source)
-            for owner, owner_jobs in enumerate(jobs)
-            for episodes_ in owner_jobs
-            if episodes_
+    jobs = [e._jobs(episodes, without_rta) for e in evaluators]
+    keys = tuple(
+        (owner, episodes_[0].source)
+        for owner, owner_jobs in enumerate(jobs)
+        for episodes_ in owner_jobs
+        if episodes_
+    )
+    cache_key = ("together", *(id(e) for e in evaluators), keys)
+    if cache_key not in first._vector:
+        first._vector[cache_key] = vector_plan(
+            {key: evaluators[key[0]]._env(key[1], 0) for key in keys}
         )
-        cache_key = ("together", *(id(e) for e in evaluators), keys)
-        if cache_key not in first._vector:
-            first._vector[cache_key] = vector_plan(
-                {key: evaluators[key[0]]._env(key[1], 0) for key in keys}
-            )
-        plan = first._vector[cache_key]
-        if plan is None:
-            return [e.evaluate(model, phase, timestep, episodes) for e, model in pairs]
+    plan = first._vector[cache_key]
+    if plan is None:
+        return [e.evaluate(model, phase, timestep, episodes, without_rta) for e, model in pairs]
+    try:
         lanes: list[_Lane] = []
         for owner, (e, owner_jobs) in enumerate(zip(evaluators, jobs, strict=True)):
 

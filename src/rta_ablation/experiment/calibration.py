@@ -46,7 +46,7 @@ CACHE_ENV_VAR = "RTA_ABLATION_CACHE"
 """Environment variable naming the folder of the calibration cache."""
 TORCH_THREADS = 1
 """Torch threads of the measurement: a grid worker's (one training per core)."""
-MEASURE_CPU_S = 20.0
+MEASURE_CPU_S = 120.0
 """About what `measure` takes on a 2-core VM (CPU seconds)."""
 _FORMAT = 3
 

@@ -598,10 +598,10 @@ def deterministic_rows(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
     Takes the (N, features) float tensor of N flattened observations and returns the
     (N, action) tensor whose row i is bitwise `deterministic_actor(policy)` of row i alone:
     a one-row `F.linear` is MKL's matrix-vector product, so each layer is that product
-    (`addmv` of the bias, the weight and the row), with the same activations applied to that
-    row alone (in place, on the product's fresh tensor). It only skips the per-call work
-    around the products. Returns None where `deterministic_actor` does, or when a layer has
-    no bias.
+    (`addmv` of the bias, the weight and the row), the rows' products of a layer stacked
+    and its activation applied to them in place (elementwise: each row's value is the one
+    it has alone). It only skips the per-call work around the products. Returns None where
+    `deterministic_actor` does, or when a layer has no bias.
     """
     parts = _deterministic_parts(policy)
     if parts is None:
@@ -620,16 +620,17 @@ def deterministic_rows(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
         plan.append(("tanh", None))
 
     def rows(features: th.Tensor) -> th.Tensor:
-        out = []
-        for x in features:
-            for kind, params in plan:
-                if kind == "linear":
-                    x = th.addmv(params[0], params[1], x)
-                elif kind == "tanh":
-                    x = x.tanh_()
-                else:
-                    x = x.relu_()
-            out.append(x)
-        return th.stack(out)
+        # Layer by layer: each row's product alone, the activation (elementwise, so the
+        # same per row) once over the stacked fresh products.
+        x = features
+        for kind, params in plan:
+            if kind == "linear":
+                bias, weight = params
+                x = th.stack([th.addmv(bias, weight, row) for row in x.unbind(0)])
+            elif kind == "tanh":
+                x = x.tanh_()
+            else:
+                x = x.relu_()
+        return x
 
     return rows

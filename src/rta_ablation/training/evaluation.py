@@ -645,8 +645,9 @@ def evaluate_together(
     without_rta: bool = True,
 ) -> list[list[list[EpisodeRow]]]:
     """Per (evaluator, model) pair, what `evaluator.evaluate(model, phase, timestep,
-    episodes, without_rta)` returns, every pair's episodes stepped side by side in one vectorised
-    evaluation: the seeds of a group (`training.group`), which evaluate at the same steps.
+    episodes, without_rta)` returns, every pair's episodes stepped side by side in one
+    vectorised evaluation: the seeds of a group (`training.group`), which evaluate at the
+    same steps.
 
     Each pair's lanes step in the same locksteps as they would alone, its policy computes
     the actions of its own running lanes in one call per lockstep (the same batch as alone,
@@ -656,8 +657,8 @@ def evaluate_together(
     more rows at once and the bookkeeping. Pairs that cannot share one vector plan (an
     evaluator not batched and vectorised, envs without a vector form or on different
     plants, different reward terms, two evaluators with the same run labels) are evaluated
-    one after another, as alone. The wall
-    time is shared equally between the evaluators' `seconds`.
+    one after another, as alone. The wall time is shared equally between the evaluators'
+    `seconds`.
     """
     evaluators = [evaluator for evaluator, _ in pairs]
     first = evaluators[0] if evaluators else None

@@ -93,8 +93,9 @@ def test_unstacked_group_is_bitwise_the_trainings_alone(
         _assert_same_run(alone[seed], result[0].run_dir)
         group = result[0].provenance.group
         assert group["size"] == 2 and group["stacked"] is False
-    # At steps 0, 300, 600 and 900 (the last at the end of training), on one joint plan.
-    assert played == [1, 1, 1, 1]
+    # At steps 0, 300, 600 and 900 (the last at the end of training), then the final
+    # evaluation, all on one joint plan.
+    assert played == [1, 1, 1, 1, 1]
 
 
 def test_stacked_group_is_close_to_alone_and_independent_of_its_partners(

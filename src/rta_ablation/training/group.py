@@ -211,6 +211,7 @@ def train_group(
         steps = sum(
             live.model.num_timesteps - live.start for live in lives if live.session is not None
         )
+        finals = _final_together(lives) if shared_evaluation else {}
         for live in lives:
             if live.session is None or live.error is not None:
                 continue
@@ -221,7 +222,7 @@ def train_group(
                 "agent_steps_per_s": steps / max(train_s, 1e-9),
                 "started": started,
             }
-            _guard(live, lambda live=live: _close(live, train_s))
+            _guard(live, lambda live=live: _close(live, train_s, finals.get(live.index)))
     except BaseException:
         for live in lives:
             if live.prepared is not None and not live.done:
@@ -328,6 +329,35 @@ def _learn_together(lives: list[_Live], stacked: bool, shared_evaluation: bool) 
             _guard(live, lambda live=live: live.callback.on_training_end())
 
 
+def _final_together(lives: Sequence[_Live]) -> dict[int, Any]:
+    """The final evaluations of the members that trained their budget, played together
+    (as `_evaluate_together` plays the periodic ones; each member's rows are those of its
+    final evaluation alone): per member index, its rows per run. Members of one group that
+    did not end at the same step, or with other episode counts, play apart (alone, in
+    `close_session`, when a member is the only one of its kind). Its failure fails every
+    member it evaluates."""
+    kinds: dict[tuple[int, int], list[_Live]] = {}
+    for live in lives:
+        if live.session is None or live.error is not None:
+            continue
+        episodes = live.session.configs[0].evaluation.final_episodes
+        kinds.setdefault((int(live.model.num_timesteps), episodes), []).append(live)
+    out: dict[int, Any] = {}
+    for (t, episodes), group in kinds.items():
+        if len(group) < 2:
+            continue
+        pairs = [(live.session.training.periodic.evaluator, live.model) for live in group]  # type: ignore[union-attr]
+        try:
+            found = evaluate_together(pairs, "final", t, episodes)
+        except Exception as exc:
+            logger.error("final evaluation of %d members together failed: %s", len(group), exc)
+            for live in group:
+                live.error = exc
+            continue
+        out.update({live.index: rows for live, rows in zip(group, found, strict=True)})
+    return out
+
+
 def _evaluate_together(lives: Sequence[_Live], final: bool) -> None:
     """Play the periodic evaluations due now of the members `lives` in one vectorised
     evaluation (`evaluation.evaluate_together`: each member's rows are those of its
@@ -392,9 +422,9 @@ def _train_stacked(stack: Any, group: list[_Live], steps: int, batch: int) -> No
             live.error = exc
 
 
-def _close(live: _Live, train_s: float) -> None:
+def _close(live: _Live, train_s: float, final: Any = None) -> None:
     assert live.session is not None and live.prepared is not None
-    live.results = close_session(live.session, train_s=train_s)
+    live.results = close_session(live.session, train_s=train_s, final=final)
     commit(live.prepared)
     live.done = True
     live.results = [

@@ -459,7 +459,11 @@ def learn(session: Session) -> None:
     )
 
 
-def close_session(session: Session, train_s: float | None = None) -> list[RunResult]:
+def close_session(
+    session: Session,
+    train_s: float | None = None,
+    final: list[list[EpisodeRow]] | None = None,
+) -> list[RunResult]:
     """Evaluate the trained model and fill the temporary run folders.
 
     Args:
@@ -467,6 +471,8 @@ def close_session(session: Session, train_s: float | None = None) -> list[RunRes
         train_s: the training's wall time without evaluations in this process, when it is
             not the session's time so far less its periodic evaluations (a group's members
             record the group's, `training.group`).
+        final: the final evaluation's rows per run, when they were played already (a
+            group's, together: `evaluation.evaluate_together`); None plays them here.
     """
     run, configs, tmps = session.training, session.configs, session.prepared.tmps
     first = configs[0]
@@ -476,7 +482,8 @@ def close_session(session: Session, train_s: float | None = None) -> list[RunRes
     train_s += run.wall_before
     e = first.evaluation
     evaluator = periodic.evaluator
-    final = evaluator.evaluate(model, "final", model.num_timesteps, e.final_episodes)
+    if final is None:
+        final = evaluator.evaluate(model, "final", model.num_timesteps, e.final_episodes)
     noisy, noise_s = evaluate_under_noise(configs, model, e.noise, e.final_episodes)
     model.logger.close()
     wall = run.wall_before + time.perf_counter() - session.t0

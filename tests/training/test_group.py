@@ -128,6 +128,26 @@ def test_a_failing_member_fails_alone(alone: dict[int, Path], tmp_path: Path) ->
     assert not (partial / checkpoint.OWNER_FILE).exists()
 
 
+def test_a_failed_joint_evaluation_fails_every_member_it_evaluated(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    calls = {"n": 0}
+
+    def failing(pairs: Any, *args: Any) -> Any:
+        calls["n"] += 1
+        if calls["n"] == 2:  # the evaluation at step 300, after the first checkpoint
+            raise RuntimeError("the joint evaluation failed")
+        return evaluate_together(pairs, *args)
+
+    monkeypatch.setattr(group_module, "evaluate_together", failing)
+    results = train_group(_members(tmp_path, [_spec(4), _spec(5)]), stacked=False)
+    assert all(isinstance(r, RuntimeError) and "joint evaluation" in str(r) for r in results)
+    # Both folders stay with their checkpoints, to resume from.
+    partials = [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    assert len(partials) == 2
+    assert all((p / checkpoint.CHECKPOINT_FILE).is_file() for p in partials)
+
+
 def test_an_interrupted_group_resumes_each_member(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -344,18 +344,24 @@ def _final_together(lives: Sequence[_Live]) -> dict[int, Any]:
         kinds.setdefault((int(live.model.num_timesteps), episodes), []).append(live)
     out: dict[int, Any] = {}
     for (t, episodes), group in kinds.items():
-        if len(group) < 2:
-            continue
-        pairs = [(live.session.training.periodic.evaluator, live.model) for live in group]  # type: ignore[union-attr]
-        try:
-            found = evaluate_together(pairs, "final", t, episodes)
-        except Exception as exc:
-            logger.error("final evaluation of %d members together failed: %s", len(group), exc)
-            for live in group:
-                live.error = exc
-            continue
-        out.update({live.index: rows for live, rows in zip(group, found, strict=True)})
+        found = _played_together(group, "final", t, episodes) if len(group) > 1 else None
+        if found is not None:
+            out.update({live.index: rows for live, rows in zip(group, found, strict=True)})
     return out
+
+
+def _played_together(group: Sequence[_Live], phase: str, t: int, episodes: int) -> Any:
+    """`evaluate_together` of the members `group` at step `t` (their periodic evaluators,
+    which the final evaluation uses too); None when it failed, which fails every member
+    of `group`."""
+    pairs = [(live.session.training.periodic.evaluator, live.model) for live in group]  # type: ignore[union-attr]
+    try:
+        return evaluate_together(pairs, phase, t, episodes)
+    except Exception as exc:
+        logger.error("%s evaluation of %d members together failed: %s", phase, len(group), exc)
+        for live in group:
+            live.error = exc
+        return None
 
 
 def _evaluate_together(lives: Sequence[_Live], final: bool) -> None:
@@ -372,15 +378,10 @@ def _evaluate_together(lives: Sequence[_Live], final: bool) -> None:
     for (t, episodes), group in due.items():
         if len(group) < 2:
             continue  # its callback evaluates it alone
-        periodics = [live.session.training.periodic for live in group]  # type: ignore[union-attr]
-        pairs = [(p.evaluator, live.model) for p, live in zip(periodics, group, strict=True)]
-        try:
-            found = evaluate_together(pairs, "train", t, episodes)
-        except Exception as exc:
-            logger.error("evaluation of %d members together failed: %s", len(group), exc)
-            for live in group:
-                live.error = exc
+        found = _played_together(group, "train", t, episodes)
+        if found is None:
             continue
+        periodics = [live.session.training.periodic for live in group]  # type: ignore[union-attr]
         for live, periodic, per_run in zip(group, periodics, found, strict=True):
             _guard(live, lambda p=periodic, rows=per_run, t=t: p.record(t, rows, final))
 

@@ -401,6 +401,28 @@ def _evaluation(learner: Any) -> Sample:
     return sample
 
 
+def _vector_config(learner: Any, filter_name: str, forward: str) -> Any:
+    """The learner's run under `filter_name`, evaluated vectorised with `forward`."""
+    return dataclasses.replace(
+        learner.config,
+        rta=filter_name,
+        evaluation=dataclasses.replace(
+            learner.config.evaluation, batched=True, vectorised=True, forward=forward
+        ),
+    )
+
+
+def _per_episode_step(play: Callable[[], list[Any]]) -> Sample:
+    """CPU seconds per episode step of the rows `play` returns, timed once per call."""
+
+    def sample() -> float:
+        rows: list[Any] = []
+        cpu = _cpu(lambda: rows.extend(play()))
+        return cpu / sum(row.length for row in rows)
+
+    return sample
+
+
 def _vector_evaluation(learner: Any, filter_name: str, forward: str = "per_row") -> Sample | None:
     """Per episode step of a vectorised evaluation of `EVAL_BATCH` episodes under
     `filter_name` (`none`: without RTA) with the policy's `forward` mode, or None where
@@ -408,13 +430,7 @@ def _vector_evaluation(learner: Any, filter_name: str, forward: str = "per_row")
     from rta_ablation.training.evaluation import Evaluator
     from rta_ablation.training.factory import NO_RTA
 
-    config = dataclasses.replace(
-        learner.config,
-        rta=filter_name,
-        evaluation=dataclasses.replace(
-            learner.config.evaluation, batched=True, vectorised=True, forward=forward
-        ),
-    )
+    config = _vector_config(learner, filter_name, forward)
     evaluator = Evaluator.for_runs([config])
     plain = filter_name == NO_RTA
 
@@ -426,12 +442,7 @@ def _vector_evaluation(learner: Any, filter_name: str, forward: str = "per_row")
     if not plans or any(plan is None or plan.scalar for plan in plans):
         return None
 
-    def sample() -> float:
-        rows: list[Any] = []
-        cpu = _cpu(lambda: rows.extend(play()))
-        return cpu / sum(row.length for row in rows)
-
-    return sample
+    return _per_episode_step(play)
 
 
 def _vector_group_evaluation(learner: Any, filter_name: str, forward: str) -> Sample | None:
@@ -443,13 +454,7 @@ def _vector_group_evaluation(learner: Any, filter_name: str, forward: str) -> Sa
     from rta_ablation.training.evaluation import Evaluator, evaluate_together
     from rta_ablation.training.factory import NO_RTA
 
-    config = dataclasses.replace(
-        learner.config,
-        rta=filter_name,
-        evaluation=dataclasses.replace(
-            learner.config.evaluation, batched=True, vectorised=True, forward=forward
-        ),
-    )
+    config = _vector_config(learner, filter_name, forward)
     pairs = [
         (Evaluator.for_runs([dataclasses.replace(config, seed=config.seed + k)]), learner.model)
         for k in range(GROUP_EVAL)
@@ -464,12 +469,7 @@ def _vector_group_evaluation(learner: Any, filter_name: str, forward: str) -> Sa
     if not any(key[0] == "together" and plan for key, plan in pairs[0][0]._vector.items()):
         return None
 
-    def sample() -> float:
-        rows: list[Any] = []
-        cpu = _cpu(lambda: rows.extend(play()))
-        return cpu / sum(row.length for row in rows)
-
-    return sample
+    return _per_episode_step(play)
 
 
 def _evaluation_call(learner: Any) -> Sample:
@@ -628,10 +628,10 @@ def measure(progress: Callable[[str], None] | None = None, paths: FastPaths = FA
                     vector = _vector_evaluation(learner, name, forward)
                     if vector is not None:
                         units[f"vector/{algo}/{env_name}/{name}{suffix}"] = vector
-                    together = (
-                        _vector_group_evaluation(learner, name, forward) if algo == "sac" else None
-                    )
-                    if vector is not None and together is not None:
+                    if vector is None or algo != "sac":
+                        continue  # groups are SAC's, priced beside the step alone
+                    together = _vector_group_evaluation(learner, name, forward)
+                    if together is not None:
                         units[f"group/{algo}/{env_name}/{name}{suffix}"] = together
         if env_name == envs[0]:
             for batch in SAC_BATCHES:  # after the rollouts: the replay buffer holds data

@@ -10,6 +10,7 @@ part, and the update's seconds per rollout step. A filter-free configuration (`b
 is used for `none`. Single-env semantics throughout (`n_envs = 1`, as in the paper).
 
     python benchmarks/bench_ppo_breakdown.py --steps 4096
+    python benchmarks/bench_ppo_breakdown.py --steps 10564 --no-kl-stop  # one whole rollout
 """
 
 from __future__ import annotations
@@ -83,7 +84,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--preset", default="sb3")
     parser.add_argument("--task-variant", default="act3")
     parser.add_argument("--steps", type=int, default=4096, help="rollout steps per RTA")
+    parser.add_argument(
+        "--no-kl-stop",
+        action="store_true",
+        help="ppo.target_kl: null, so the update runs every epoch (its upper bound)",
+    )
     args = parser.parse_args(argv)
+    overrides: dict[str, object] = {"task_variant": args.task_variant}
+    if args.no_kl_stop:
+        overrides["ppo.target_kl"] = None
     th.set_num_threads(1)
     print(
         f"{'rta':17} {'forward':>8} {'filter':>8} {'plant':>8} {'rest':>8} {'rollout':>8}"
@@ -98,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
                 config="baseline" if rta == "none" else "rta_punishment",
                 seed=0,
                 preset=args.preset,
-                overrides={"task_variant": args.task_variant},
+                overrides=overrides,
             )
         )
         spent, total, update = breakdown(config, args.steps)

@@ -10,7 +10,8 @@ an untrained policy of each `--algo` (seeded) and for each trained model given b
 `--trained RUN_DIR` (its own env and algorithm). Episodes are capped at `--max-steps`
 (trained SAC docking agents run to the limit). The rows of both checkouts are compared
 byte for byte (their SHA-256). `--forward per_row batched` times the new checkout once per
-`evaluation.forward` mode (the old one has none: its rows are per row); a batched forward
+`evaluation.forward` mode (the old one in `--old-forward`, or its default: a checkout older
+than the setting has only per-row rows); a batched forward
 pass is not bitwise, so its rows are compared by episode outcome instead (success,
 termination reason and length) and by the largest difference in return.
 
@@ -176,6 +177,11 @@ def main(argv: list[str] | None = None) -> int:
         "--forward", nargs="+", default=["per_row"], help="evaluation.forward modes of --new"
     )
     parser.add_argument(
+        "--old-forward",
+        help="evaluation.forward of --old, for a checkout that has the setting (default: "
+        "its own default; a checkout older than the setting has only per-row rows)",
+    )
+    parser.add_argument(
         "--group",
         type=int,
         default=1,
@@ -204,7 +210,10 @@ def main(argv: list[str] | None = None) -> int:
                 }
             )
             labels.append(f"{env:9s} {label[:60]:60s} {rta}")
-    sides = {"old": (args.old, None), **{f"new {f}": (args.new, f) for f in args.forward}}
+    sides = {
+        "old": (args.old, args.old_forward),
+        **{f"new {f}": (args.new, f) for f in args.forward},
+    }
     timings: dict[str, list[list[dict[str, Any]]]] = {side: [] for side in sides}
     for repeat in range(args.repeats):
         for side, (src, forward) in sides.items():

@@ -6,6 +6,7 @@ real SIGINT to `train` and to a 2-worker `run`.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -148,7 +149,9 @@ def _start(argv: list[str], cwd: Path) -> subprocess.Popen[str]:
     )
 
 
-def _interrupt_when(proc: subprocess.Popen[str], ready: Callable[[], bool]) -> tuple[str, str]:
+def _interrupt_when(
+    proc: subprocess.Popen[str], ready: Callable[[], bool], sigterm: bool = False
+) -> tuple[str, str]:
     deadline = time.monotonic() + 600
     try:
         while not ready():
@@ -156,11 +159,16 @@ def _interrupt_when(proc: subprocess.Popen[str], ready: Callable[[], bool]) -> t
             assert time.monotonic() < deadline, "the command never got going"
             time.sleep(0.2)
         time.sleep(1.0)
-        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+        if sigterm:  # `kill PID`, or a batch scheduler's time limit: the command alone
+            os.kill(proc.pid, signal.SIGTERM)
+        else:
+            os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
         out, err = proc.communicate(timeout=180)
     finally:
-        if proc.poll() is None:  # a failed test leaves no training behind
+        # A failed test leaves no training behind, nor workers that outlived their runner.
+        with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
+        if proc.poll() is None:
             proc.communicate()
     assert proc.returncode == 130, err
     return out, err
@@ -177,7 +185,8 @@ def test_ctrl_c_during_train_prints_one_line_and_keeps_nothing(tmp_path: Path):
     assert not [p for p in out_dir.iterdir() if not p.name.startswith(".")]
 
 
-def test_ctrl_c_during_a_two_worker_grid_stops_the_workers(tmp_path: Path):
+@pytest.mark.parametrize("sigterm", [False, True], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_during_a_two_worker_grid_stops_the_workers(tmp_path: Path, sigterm: bool):
     grid = tmp_path / "grid.yaml"
     grid.write_text(
         "name: g\nseeds: [1, 2, 3]\noverrides: {total_timesteps: 10000000}\nblocks:\n"
@@ -187,7 +196,9 @@ def test_ctrl_c_during_a_two_worker_grid_stops_the_workers(tmp_path: Path):
     results = tmp_path / "results"
     proc = _start(["run", str(grid), "--workers", "2", "--results", str(results)], tmp_path)
     locks = results / "locks"
-    _, err = _interrupt_when(proc, lambda: locks.is_dir() and len(list(locks.glob("*.lock"))) == 2)
+    _, err = _interrupt_when(
+        proc, lambda: locks.is_dir() and len(list(locks.glob("*.lock"))) == 2, sigterm
+    )
     assert "Traceback" not in err
     last = err.strip().splitlines()[-1]
     assert last.startswith("rta-ablate run: interrupted: 0 of 3 trainings finished and kept")

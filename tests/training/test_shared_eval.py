@@ -22,9 +22,12 @@ def _trainings(env: str, algo: str, rtas: tuple[str, ...], steps: int) -> list[l
     return [[dataclasses.replace(c, seed=seed) for c in base] for seed in SEEDS]
 
 
-def _prepare(configs: list[RunConfig], osqp_only: bool, forward: str) -> Evaluator:
+def _prepare(
+    configs: list[RunConfig], osqp_only: bool, forward: str, raw: bool = False
+) -> Evaluator:
     evaluator = Evaluator.for_runs(configs)
     evaluator.forward = forward
+    evaluator.raw_actions = raw
     if osqp_only:  # every intervening ASIF step goes to OSQP, whose warm start is memory
         for source, config in enumerate(configs, start=1):
             if config.rta.endswith("asif"):
@@ -43,28 +46,35 @@ def _two_evaluations(play: Any, evaluators: list[Evaluator]) -> list[list[str]]:
 
 
 @pytest.mark.parametrize(
-    ("env", "algo", "forward", "osqp_only"),
+    ("env", "algo", "forward", "osqp_only", "raw_first"),
     [
-        ("docking2d", "sac", "per_row", False),
-        ("docking3d", "ppo", "per_row", False),
-        ("docking2d", "ppo", BATCHED_FORWARD, False),
-        ("docking3d", "sac", "per_row", True),
+        ("docking2d", "sac", "per_row", False, False),
+        ("docking3d", "ppo", "per_row", False, False),
+        ("docking2d", "ppo", BATCHED_FORWARD, False, False),
+        ("docking3d", "sac", BATCHED_FORWARD, False, False),
+        ("docking3d", "sac", "per_row", True, False),
+        # The first training's actions unclipped, the others' clipped: each owner's own
+        # post-processing, not one for all.
+        ("docking2d", "ppo", "per_row", False, True),
     ],
 )
 def test_trainings_evaluated_together_get_their_rows_alone(
-    env: str, algo: str, forward: str, osqp_only: bool
+    env: str, algo: str, forward: str, osqp_only: bool, raw_first: bool
 ) -> None:
     trainings = _trainings(env, algo, ("none", *FILTERS), steps=120)
     models = [_bold_policy(configs[0]) for configs in trainings]
 
-    alone = [_prepare(c, osqp_only, forward) for c in trainings]
+    def prepare(i: int, configs: list[RunConfig]) -> Evaluator:
+        return _prepare(configs, osqp_only, forward, raw=raw_first and i == 0)
+
+    alone = [prepare(i, c) for i, c in enumerate(trainings)]
 
     def one_by_one(phase: str, t: int, n: int) -> list[Any]:
         return [e.evaluate(m, phase, t, n) for e, m in zip(alone, models, strict=True)]
 
     expected = _two_evaluations(one_by_one, alone)
 
-    together = [_prepare(c, osqp_only, forward) for c in trainings]
+    together = [prepare(i, c) for i, c in enumerate(trainings)]
     pairs = list(zip(together, models, strict=True))
     got = _two_evaluations(lambda p, t, n: evaluate_together(pairs, p, t, n), together)
     assert got == expected

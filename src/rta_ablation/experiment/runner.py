@@ -8,9 +8,11 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -433,6 +435,47 @@ def run_grid(
             ),
         )
 
+    with _sigterm_as_interrupt():
+        _run_tasks(plan, tasks, progress, workers, backend, address, poll, block, ray)
+    progress.running = progress.waiting = 0
+    progress.show(force=True)
+    return GridOutcome(
+        progress.done, progress.skipped, progress.failed, len(plan.trainings), progress.blocked
+    )
+
+
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM (`kill`, a batch scheduler's time limit) stops the grid as Ctrl-C does: the
+    workers are stopped rather than left training with no runner. Only where the runner can
+    set handlers (its main thread)."""
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run_tasks(
+    plan: Plan,
+    tasks: list[Task],
+    progress: Progress,
+    workers: int | None,
+    backend: str,
+    address: str | None,
+    poll: float,
+    block: Callable[[Training, Training], None],
+    ray: Any,
+) -> None:
+    """`run_grid`'s trainings on its backend; an interrupt stops them (`GridInterrupted`)."""
+    results = plan.results_dir
     if backend == "local":
         workers = workers or 1
         context = multiprocessing.get_context("spawn")
@@ -455,11 +498,6 @@ def run_grid(
             _run_ray(ray, tasks, results, workers, address, progress, poll, block)
         except KeyboardInterrupt:
             raise _interrupted(progress, plan) from None
-    progress.running = progress.waiting = 0
-    progress.show(force=True)
-    return GridOutcome(
-        progress.done, progress.skipped, progress.failed, len(plan.trainings), progress.blocked
-    )
 
 
 def _interrupted(progress: Progress, plan: Plan) -> GridInterrupted:

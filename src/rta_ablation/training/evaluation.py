@@ -199,27 +199,35 @@ class _RowActions:
         return self.policy._predict(obs, deterministic=True)
 
     def __call__(self, observations: Sequence[Any]) -> np.ndarray:
+        return self.finish(self.forward(np.stack([np.asarray(obs) for obs in observations])))
+
+    def forward(self, stacked: np.ndarray) -> np.ndarray:
+        """The policy's actions before `finish` (k × action) for the observations stacked
+        along the first axis."""
         with th.no_grad():
             if self.rows is not None:
-                batch = th.as_tensor(np.stack([np.asarray(obs) for obs in observations]))
-                out = self.rows(batch.reshape((len(observations), -1)).float())
+                out = self.rows(th.as_tensor(stacked).reshape((len(stacked), -1)).float())
             elif self.batched:
-                stacked = np.stack([np.asarray(obs) for obs in observations])
                 out = self._actor(th.as_tensor(stacked.reshape((-1, *self.obs_shape))))
             else:
                 actor = self._actor
                 out = th.cat(
-                    [
-                        actor(th.as_tensor(np.asarray(obs).reshape((-1, *self.obs_shape))))
-                        for obs in observations
-                    ]
+                    [actor(th.as_tensor(obs.reshape((-1, *self.obs_shape)))) for obs in stacked]
                 )
-            actions = out.numpy().reshape((-1, *self.action_shape))
+        return out.numpy().reshape((-1, *self.action_shape))
+
+    def finish(self, actions: np.ndarray) -> np.ndarray:
+        """The post-processing of `forward`'s actions, elementwise: SB3's unscaling or
+        clipping (none with `raw_actions`)."""
         if self.squash:
             return np.asarray(self.policy.unscale_action(actions))
         if self.clip:
             return np.clip(actions, self.low, self.high)
         return actions
+
+    def finish_key(self) -> tuple[Any, ...]:
+        """Equal for two instances whose `finish` is the same elementwise function."""
+        return (self.squash, self.clip, self.low.tobytes(), self.high.tobytes(), self.low.dtype)
 
 
 class _SampledActions:
@@ -590,12 +598,20 @@ class Evaluator:
                 return sampler([lane.obs for lane in lanes], [lane.noise for lane in lanes])
 
             return policy
-        row_actions = _RowActions(model, self.raw_actions, batched)
+        row_actions = self._row_actions(model)
+        assert row_actions is not None
 
         def deterministic(lanes: Sequence[_Lane]) -> np.ndarray:
             return row_actions([lane.obs for lane in lanes])
 
         return deterministic
+
+    def _row_actions(self, model: BaseAlgorithm) -> _RowActions | None:
+        """The deterministic actions of this evaluator's setting; None under sampled
+        actions."""
+        if self.actions == SAMPLED_ACTIONS:
+            return None
+        return _RowActions(model, self.raw_actions, self.forward == BATCHED_FORWARD)
 
     def _row_makers(
         self, phase: str, timestep: int
@@ -635,6 +651,76 @@ class Evaluator:
         if getattr(policy, "squash_output", False):
             return np.asarray(policy.unscale_action(raw.cpu().numpy())).reshape(space.shape)
         return raw.cpu().numpy().reshape(space.shape)
+
+
+def _joint_policy(
+    pairs: Sequence[tuple[Evaluator, BaseAlgorithm]],
+) -> Callable[[Sequence[_Lane]], np.ndarray]:
+    """The actions of a joint evaluation's running lanes: each owner's policy on its own
+    lanes' observations, in their order (the batch it computes alone).
+
+    With deterministic actions the observations are stacked once for all owners, each
+    owner's forward pass takes its rows of them, and the post-processing, elementwise, runs
+    once over all rows when the owners' is the same function: every action is bitwise the
+    owner's alone, without an owner's per-call work for each of them.
+    """
+    policies = [e._policy(model) for e, model in pairs]
+
+    def each(running: Sequence[_Lane]) -> np.ndarray:
+        out: list[Any] = [None] * len(running)
+        for owner, where in _owners(running).items():
+            actions = policies[owner]([running[i] for i in where])
+            for i, action in zip(where, actions, strict=True):
+                out[i] = action
+        return np.stack(out)
+
+    actors = [e._row_actions(model) for e, model in pairs]
+    rows = [actor for actor in actors if actor is not None]
+    if len(rows) != len(actors):
+        return each
+    one_finish = len({actor.finish_key() for actor in rows}) == 1
+
+    def deterministic(running: Sequence[_Lane]) -> np.ndarray:
+        observations = [np.asarray(lane.obs) for lane in running]
+        if len({obs.dtype for obs in observations}) != 1:
+            return each(running)  # an owner's rows of one stack could change dtype
+        stacked = np.stack(observations)
+        raw: np.ndarray | None = None
+        owners = {owner: _rows(where) for owner, where in _owners(running).items()}
+        for owner, where in owners.items():
+            # A copy: a batched matrix product of a view into the joint stack can round
+            # differently from one of the owner's own stack (MKL's kernels depend on where
+            # the rows sit in memory).
+            block = rows[owner].forward(stacked[where].copy())
+            if raw is None:
+                raw = np.empty((len(running), *block.shape[1:]), dtype=block.dtype)
+            elif block.dtype != raw.dtype:
+                raise TypeError("the owners' policies give actions of different dtypes")
+            raw[where] = block
+        assert raw is not None
+        if one_finish:
+            return rows[0].finish(raw)
+        out = np.empty_like(raw)
+        for owner, where in owners.items():
+            out[where] = rows[owner].finish(raw[where])
+        return out
+
+    return deterministic
+
+
+def _rows(positions: list[int]) -> slice | list[int]:
+    """`positions` as a slice when they are consecutive (a view, not a copy)."""
+    if positions[-1] - positions[0] + 1 == len(positions):
+        return slice(positions[0], positions[-1] + 1)
+    return positions
+
+
+def _owners(running: Sequence[_Lane]) -> dict[int, list[int]]:
+    """The positions of each owner's lanes among `running`, in order."""
+    positions: dict[int, list[int]] = {}
+    for i, lane in enumerate(running):
+        positions.setdefault(lane.owner, []).append(i)
+    return positions
 
 
 def evaluate_together(
@@ -702,20 +788,8 @@ def evaluate_together(
             for lane in e._lanes(owner_jobs, ordered):
                 lane.owner, lane.source = owner, (owner, lane.source)
                 lanes.append(lane)
-        policies = [e._policy(model) for e, model in pairs]
         makers = [e._row_makers(phase, timestep) for e in evaluators]
-
-        def policy(running: Sequence[_Lane]) -> np.ndarray:
-            positions: dict[int, list[int]] = {}
-            for i, lane in enumerate(running):
-                positions.setdefault(lane.owner, []).append(i)
-            out: list[Any] = [None] * len(running)
-            for owner, where in positions.items():
-                actions = policies[owner]([running[i] for i in where])
-                for i, action in zip(where, actions, strict=True):
-                    out[i] = action
-            return np.stack(out)
-
+        policy = _joint_policy(pairs)
         rows = play_vectorised(
             lanes,
             plan,

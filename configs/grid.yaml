@@ -6,6 +6,10 @@
 # pendulum and for SAC; sb3 for PPO docking, where spinup's agents trained with the RTA lose
 # their docking late in training and sb3's keep it (docs/reproduction.md, "At the paper's
 # budget"). `preset: spinup` in the PPO docking block gives spinup everywhere.
+# SAC evaluates with actions sampled from its policy (`evaluation.actions: sampled`): the
+# reading the paper's SAC numbers follow (docs/reproduction.md, "Which evaluation reading the
+# paper's numbers follow"); PPO keeps deterministic actions, the two readings being alike
+# there. Remove the SAC blocks' overrides for deterministic SAC evaluations.
 name: paper
 preset: spinup
 rta_profile: paper
@@ -13,7 +17,12 @@ task_variant: act3
 seeds: [1630, 2241, 2320, 2990, 3281, 4930, 5640, 8005, 9348, 9462]
 blocks:
   - env: pendulum
-    algo: [ppo, sac]
+    algo: ppo
+    rta: implicit_simplex
+    config: [baseline, rta_no_punishment, rta_punishment, rta_corrected_action]
+  - env: pendulum
+    algo: sac
+    overrides: {evaluation.actions: sampled}
     rta: implicit_simplex
     config: [baseline, rta_no_punishment, rta_punishment, rta_corrected_action]
   - env: [docking2d, docking3d]
@@ -24,6 +33,7 @@ blocks:
              rta_corrected_action]
   - env: [docking2d, docking3d]
     algo: sac
+    overrides: {evaluation.actions: sampled}
     rta: [explicit_simplex, implicit_simplex, explicit_asif, implicit_asif]
     config: [baseline, baseline_punishment, rta_no_punishment, rta_punishment,
              rta_corrected_action]

@@ -400,6 +400,21 @@ def test_a_vectorised_evaluation_prices_its_array_modes_by_their_own_step() -> N
     assert cheaper.evaluation_s == pytest.approx(
         expected - (plain.steps * 0.0625 + simplex.steps * 0.09375) / 2, rel=1e-12
     )
+    # Sampled actions too, under both forward modes; a calibration without sampled figures
+    # prices them as deterministic ones.
+    slow = {f"{key}/sampled/per_row": value * 2 for key, value in vector.items()}
+    sampled = dataclasses.replace(work, actions="sampled")
+    dearer = work_cost(sampled, dataclasses.replace(COSTS, vector_step={**vector, **slow}))
+    assert dearer.evaluation_s == pytest.approx(
+        expected + plain.steps * 0.0625 + simplex.steps * 0.09375, rel=1e-12
+    )
+    assert work_cost(sampled, costs).evaluation_s == pytest.approx(expected, rel=1e-12)
+    both = {f"{key}/sampled/batched": value / 4 for key, value in vector.items()}
+    sampled_batched = dataclasses.replace(sampled, forward="batched")
+    priced = work_cost(sampled_batched, dataclasses.replace(COSTS, vector_step={**vector, **both}))
+    assert priced.evaluation_s == pytest.approx(
+        expected - 3 * (plain.steps * 0.0625 + simplex.steps * 0.09375) / 4, rel=1e-12
+    )
     # Without the setting, or without the figures, the batched price of before.
     plain_work = dataclasses.replace(work, vectorised=False)
     before = work_cost(plain_work, costs).evaluation_s

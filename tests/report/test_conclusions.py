@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -36,6 +37,7 @@ from rta_ablation.report.effects import (
     paired_effect,
     spread_ratio,
 )
+from rta_ablation.report.load import ReportDataError
 from rta_ablation.report.paper import PaperResults
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -219,11 +221,74 @@ def test_the_pendulums_task_is_one_under_both_variants() -> None:
     assert len(kept) == 4
 
 
-def test_grid_settings_read_the_blocks_presets() -> None:
+def test_grid_settings_read_the_blocks_presets_and_readings() -> None:
     settings = grid_settings(ROOT / "configs" / "grid.yaml")
-    assert settings[("docking2d", "ppo")] == ("act3", "sb3")
-    assert settings[("docking3d", "sac")] == ("act3", "spinup")
-    assert settings[("pendulum", "ppo")] == ("act3", "spinup")
+    assert settings[("docking2d", "ppo")] == ("act3", "sb3", "deterministic")
+    assert settings[("docking3d", "sac")] == ("act3", "spinup", "sampled")
+    assert settings[("pendulum", "ppo")] == ("act3", "spinup", "deterministic")
+    assert settings[("pendulum", "sac")] == ("act3", "spinup", "sampled")
+
+
+@pytest.mark.parametrize(
+    ("grid_overrides", "block_overrides", "expected"),
+    [
+        (None, None, "deterministic"),
+        ({"evaluation.actions": "sampled"}, None, "sampled"),
+        (
+            {"evaluation.actions": "sampled"},
+            {"evaluation.actions": "deterministic"},
+            "deterministic",
+        ),
+        (None, {"evaluation": {"actions": "sampled"}}, "sampled"),
+    ],
+)
+def test_a_blocks_reading_overrides_the_grids(
+    tmp_path: Path, grid_overrides: Any, block_overrides: Any, expected: str
+) -> None:
+    block: dict[str, Any] = {"env": "pendulum", "algo": "sac", "rta": "none", "config": "baseline"}
+    if block_overrides:
+        block["overrides"] = block_overrides
+    grid: dict[str, Any] = {"name": "g", "seeds": [1], "blocks": [block]}
+    if grid_overrides:
+        grid["overrides"] = grid_overrides
+    path = tmp_path / "g.yaml"
+    path.write_text(yaml.safe_dump(grid), encoding="utf-8")
+    assert grid_settings(path)[("pendulum", "sac")].actions == expected
+
+
+def test_an_unknown_reading_in_the_grid_is_named(tmp_path: Path) -> None:
+    block = {"env": "pendulum", "algo": "sac", "rta": "none", "config": "baseline"}
+    grid = {
+        "name": "g",
+        "seeds": [1],
+        "blocks": [{**block, "overrides": {"evaluation.actions": "noisy"}}],
+    }
+    path = tmp_path / "g.yaml"
+    path.write_text(yaml.safe_dump(grid), encoding="utf-8")
+    with pytest.raises(
+        ReportDataError, match=r"evaluation.actions 'noisy'; valid: \['deterministic', 'sampled'\]"
+    ):
+        grid_settings(path)
+
+
+def test_each_block_selects_its_own_reading() -> None:
+    table = _table(
+        [
+            _rows("baseline", "explicit_simplex", False, {1: (1.0, 1.0)}),
+            _rows(
+                "baseline",
+                "explicit_simplex",
+                False,
+                {2: (2.0, 1.0)},
+                variant="act3+sampled_actions",
+            ),
+        ]
+    )
+    sampled = {key: (*value, "sampled") for key, value in SETTINGS.items()}
+    assert sorted(set(select_rows(table, sampled)["seed"])) == [2]
+    assert sorted(set(select_rows(table, SETTINGS)["seed"])) == [1]
+    # A reading given for every block wins over the blocks' own.
+    assert sorted(set(select_rows(table, sampled, "deterministic")["seed"])) == [1]
 
 
 def test_grid_settings_default_to_the_grid_loaders_preset(tmp_path: Path) -> None:

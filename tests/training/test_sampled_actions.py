@@ -151,3 +151,32 @@ def test_ppo_training_under_sampled_evaluation_writes_the_column(tmp_path: Path)
         header, *lines = (result.run_dir / name).read_text().splitlines()
         column = header.split(",").index(ACTIONS_COLUMN)
         assert {line.split(",")[column] for line in lines} == {SAMPLED_ACTIONS}
+
+
+@pytest.mark.parametrize("raw_actions", [False, True], ids=["predict", "raw"])
+@pytest.mark.parametrize(
+    ("env", "algo"),
+    [("docking2d", "sac"), ("docking3d", "sac"), ("docking2d", "ppo"), ("pendulum", "ppo")],
+)
+def test_rows_through_the_batch_1_kernels_draw_what_sb3s_modules_give(
+    env: str, algo: str, raw_actions: bool
+) -> None:
+    # The lean per-row path (`sb3_hooks.gaussian_rows`, the draws' arithmetic over all rows
+    # at once) against SB3's modules called on each row alone, over 300 observations with
+    # each row's own generator: bitwise.
+    config = _config(env, algo, "none", {"max_steps": 5})
+    model = _bold_policy(config)
+    lean = _SampledActions(model, raw_actions)
+    modules = _SampledActions(model, raw_actions)
+    modules.rows = None
+    assert lean.rows is not None
+    shape = model.observation_space.shape
+    assert shape is not None
+    obs = np.random.default_rng(3).normal(size=(300, *shape)).astype(np.float32)
+    got = lean(list(obs), [action_noise(i) for i in range(300)])
+    expected = np.stack([modules([o], [action_noise(i)])[0] for i, o in enumerate(obs)])
+    assert got.dtype == expected.dtype
+    assert got.tobytes() == expected.tobytes()
+    # The draws matter: other generators give other actions.
+    other = lean(list(obs), [action_noise(i + 1) for i in range(300)])
+    assert other.tobytes() != got.tobytes()

@@ -15,6 +15,7 @@ package version and torch thread count. The package ships the figures of one mac
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import logging
 import os
@@ -36,7 +37,10 @@ from rta_ablation.experiment.cost import (
     CostModelError,
     LinearCost,
     StepCosts,
+    evaluation_mode,
 )
+from rta_ablation.rows import ACTION_MODES, DETERMINISTIC_ACTIONS
+from rta_ablation.training.config import FORWARD_MODES, PER_ROW_FORWARD
 from rta_ablation.training.fast_paths import FAST, FastPaths
 
 logger = logging.getLogger(__name__)
@@ -46,7 +50,7 @@ CACHE_ENV_VAR = "RTA_ABLATION_CACHE"
 """Environment variable naming the folder of the calibration cache."""
 TORCH_THREADS = 1
 """Torch threads of the measurement: a grid worker's (one training per core)."""
-MEASURE_CPU_S = 120.0
+MEASURE_CPU_S = 180.0
 """About what `measure` takes on a 2-core VM (CPU seconds)."""
 _FORMAT = 3
 
@@ -401,13 +405,20 @@ def _evaluation(learner: Any) -> Sample:
     return sample
 
 
-def _vector_config(learner: Any, filter_name: str, forward: str) -> Any:
-    """The learner's run under `filter_name`, evaluated vectorised with `forward`."""
+def _vector_config(
+    learner: Any, filter_name: str, forward: str, actions: str = DETERMINISTIC_ACTIONS
+) -> Any:
+    """The learner's run under `filter_name`, evaluated vectorised with `forward` and
+    `actions`."""
     return dataclasses.replace(
         learner.config,
         rta=filter_name,
         evaluation=dataclasses.replace(
-            learner.config.evaluation, batched=True, vectorised=True, forward=forward
+            learner.config.evaluation,
+            batched=True,
+            vectorised=True,
+            forward=forward,
+            actions=actions,
         ),
     )
 
@@ -423,14 +434,19 @@ def _per_episode_step(play: Callable[[], list[Any]]) -> Sample:
     return sample
 
 
-def _vector_evaluation(learner: Any, filter_name: str, forward: str = "per_row") -> Sample | None:
+def _vector_evaluation(
+    learner: Any,
+    filter_name: str,
+    forward: str = "per_row",
+    actions: str = DETERMINISTIC_ACTIONS,
+) -> Sample | None:
     """Per episode step of a vectorised evaluation of `EVAL_BATCH` episodes under
-    `filter_name` (`none`: without RTA) with the policy's `forward` mode, or None where
-    that mode does not step as arrays."""
+    `filter_name` (`none`: without RTA) with the policy's `forward` mode and `actions`, or
+    None where that mode does not step as arrays."""
     from rta_ablation.training.evaluation import Evaluator
     from rta_ablation.training.factory import NO_RTA
 
-    config = _vector_config(learner, filter_name, forward)
+    config = _vector_config(learner, filter_name, forward, actions)
     evaluator = Evaluator.for_runs([config])
     plain = filter_name == NO_RTA
 
@@ -445,7 +461,9 @@ def _vector_evaluation(learner: Any, filter_name: str, forward: str = "per_row")
     return _per_episode_step(play)
 
 
-def _vector_group_evaluation(learner: Any, filter_name: str, forward: str) -> Sample | None:
+def _vector_group_evaluation(
+    learner: Any, filter_name: str, forward: str, actions: str = DETERMINISTIC_ACTIONS
+) -> Sample | None:
     """Per episode step of `GROUP_EVAL` trainings' vectorised evaluations played together
     (`evaluation.evaluate_together`, as a group of seeds plays them), each of `EVAL_BATCH`
     episodes under `filter_name` as in `_vector_evaluation`, or None where that mode does
@@ -454,7 +472,7 @@ def _vector_group_evaluation(learner: Any, filter_name: str, forward: str) -> Sa
     from rta_ablation.training.evaluation import Evaluator, evaluate_together
     from rta_ablation.training.factory import NO_RTA
 
-    config = _vector_config(learner, filter_name, forward)
+    config = _vector_config(learner, filter_name, forward, actions)
     pairs = [
         (Evaluator.for_runs([dataclasses.replace(config, seed=config.seed + k)]), learner.model)
         for k in range(GROUP_EVAL)
@@ -624,13 +642,17 @@ def measure(progress: Callable[[str], None] | None = None, paths: FastPaths = FA
         units[f"call/sac/{env_name}"] = _evaluation_call(policy)
         for algo, learner in (("ppo", plain), ("sac", policy)):
             for name in defined:
-                for forward, suffix in (("per_row", ""), ("batched", "/batched")):
-                    vector = _vector_evaluation(learner, name, forward)
+                # Sampled actions for SAC, whose grid block evaluates with them.
+                readings = ACTION_MODES if algo == "sac" else (DETERMINISTIC_ACTIONS,)
+                for forward, actions in itertools.product(FORWARD_MODES, readings):
+                    mode = evaluation_mode(forward, actions)
+                    suffix = "" if mode == PER_ROW_FORWARD else f"/{mode}"
+                    vector = _vector_evaluation(learner, name, forward, actions)
                     if vector is not None:
                         units[f"vector/{algo}/{env_name}/{name}{suffix}"] = vector
                     if vector is None or algo != "sac":
                         continue  # groups are SAC's, priced beside the step alone
-                    together = _vector_group_evaluation(learner, name, forward)
+                    together = _vector_group_evaluation(learner, name, forward, actions)
                     if together is not None:
                         units[f"group/{algo}/{env_name}/{name}{suffix}"] = together
         if env_name == envs[0]:

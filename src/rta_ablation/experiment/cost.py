@@ -20,6 +20,8 @@ from typing import NamedTuple, TypeVar
 from rta_ablation.errors import UserError
 from rta_ablation.experiment.grid import NO_RTA, GridBlock, Plan, Training
 from rta_ablation.experiment.groups import Task, group_tasks
+from rta_ablation.rows import DETERMINISTIC_ACTIONS
+from rta_ablation.training.config import PER_ROW_FORWARD as PER_ROW
 from rta_ablation.training.config import RunConfig
 from rta_ablation.training.configurations import get_configuration
 
@@ -137,10 +139,9 @@ class StepCosts:
         self, algo: str, env: str, filter_name: str, forward: str = "per_row"
     ) -> float | None:
         """One episode step of a vectorised evaluation of `algo` on `env` under
-        `filter_name` with the policy's `forward` mode (`evaluation.forward`), or None
-        where that mode does not step as arrays."""
-        suffix = "" if forward == "per_row" else f"/{forward}"
-        return self.vector_step.get(f"{algo}/{env}/{filter_name}{suffix}")
+        `filter_name` with the policy's `forward` mode (`evaluation_mode`), or None
+        where that mode does not step as arrays or was not measured."""
+        return self.vector_step.get(f"{algo}/{env}/{filter_name}{_mode_suffix(forward)}")
 
     def vector_in_group(
         self, algo: str, env: str, filter_name: str, forward: str, size: int
@@ -152,8 +153,8 @@ class StepCosts:
         part f shared by the group, c(K) = p + f / K, the line through the two
         measurements; without a group measurement, as alone."""
         alone = self.vector(algo, env, filter_name, forward)
-        suffix = "" if forward == "per_row" else f"/{forward}"
-        together = self.vector_group_step.get(f"{algo}/{env}/{filter_name}{suffix}")
+        key = f"{algo}/{env}/{filter_name}{_mode_suffix(forward)}"
+        together = self.vector_group_step.get(key)
         if alone is None or together is None or size <= 1:
             return alone
         shared = (alone - together) / (1.0 - 1.0 / GROUP_EVAL)
@@ -242,6 +243,9 @@ class Work:
         vectorised: with `batched`, they step as arrays where they can
             (`evaluation.vectorised`).
         forward: how the policy runs in a batched evaluation (`evaluation.forward`).
+        actions: how it acts (`evaluation.actions`); sampled actions are priced by their
+            own vector steps where the calibration measured them (SAC), else as
+            deterministic ones.
         eval_calls: policy calls of all evaluations together; None counts them from the
             fields above (`evaluation_calls`), a number gives a run's actual count.
     """
@@ -261,6 +265,17 @@ class Work:
     eval_calls: float | None = None
     vectorised: bool = False
     forward: str = "per_row"
+    actions: str = DETERMINISTIC_ACTIONS
+
+
+def evaluation_mode(forward: str, actions: str = DETERMINISTIC_ACTIONS) -> str:
+    """How an evaluation's policy runs, as the calibration keys its vector steps:
+    `evaluation.forward`, after `sampled/` under sampled actions (`evaluation.actions`)."""
+    return forward if actions == DETERMINISTIC_ACTIONS else f"{actions}/{forward}"
+
+
+def _mode_suffix(mode: str) -> str:
+    return "" if mode == PER_ROW else f"/{mode}"
 
 
 @dataclass(frozen=True)
@@ -381,7 +396,19 @@ def training_work(configs: Sequence[RunConfig], assumptions: Assumptions | None 
         batched=e.batched,
         vectorised=e.batched and e.vectorised,
         forward=e.forward,
+        actions=e.actions,
     )
+
+
+def _work_mode(work: Work, costs: StepCosts) -> str:
+    """`evaluation_mode` of `work`; a sampled mode the calibration has no vector step for
+    (PPO's; a calibration older than sampled modes) is priced as deterministic."""
+    mode = evaluation_mode(work.forward, work.actions)
+    measured = any(
+        key.startswith(f"{work.algo}/{work.env}/") and key.endswith(_mode_suffix(mode))
+        for key in costs.vector_step
+    )
+    return mode if measured or mode == work.forward else work.forward
 
 
 def evaluation_calls(work: Work, costs: StepCosts) -> float:
@@ -401,7 +428,7 @@ def evaluation_calls(work: Work, costs: StepCosts) -> float:
         f"{work.env}/{m.filter}" in costs.shared_lane
         and not (
             work.vectorised
-            and costs.vector(work.algo, work.env, m.filter, work.forward) is not None
+            and costs.vector(work.algo, work.env, m.filter, _work_mode(work, costs)) is not None
         )
         for m in work.evaluation
     )
@@ -439,8 +466,9 @@ def evaluation_cost(work: Work, costs: StepCosts, group: int = 1) -> float:
         return sum(m.steps * (step + costs.filter(work.env, m.filter)) for m in work.evaluation)
     call = costs.call(work.algo, work.env)
     locksteps = evaluation_calls(work, costs)
+    mode = _work_mode(work, costs)
     vector = {
-        m.filter: costs.vector_in_group(work.algo, work.env, m.filter, work.forward, group)
+        m.filter: costs.vector_in_group(work.algo, work.env, m.filter, mode, group)
         if work.vectorised
         else None
         for m in work.evaluation

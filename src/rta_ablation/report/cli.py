@@ -11,7 +11,7 @@ from rta_ablation.report.build import build_report
 from rta_ablation.report.dependence import DependenceRule
 from rta_ablation.report.load import ReportDataError
 from rta_ablation.report.pages import REPORT_COMMAND
-from rta_ablation.rows import ACTION_MODES, DETERMINISTIC_ACTIONS
+from rta_ablation.rows import ACTION_MODES
 
 FULL_REPORT = ""
 """The name the full report's parser is registered under (`rta-ablate report RESULTS ...`):
@@ -161,7 +161,11 @@ def _add_conclusions_arguments(parser: argparse.ArgumentParser) -> None:
         "--grid", default=conclusions.DEFAULT_GRID, help="grid whose setting selects the rows"
     )
     parser.add_argument(
-        "--actions", choices=ACTION_MODES, default=DETERMINISTIC_ACTIONS, help="evaluation reading"
+        "--actions",
+        choices=ACTION_MODES,
+        default=None,
+        help="evaluation reading of every block (default: each block's, the grid's "
+        "evaluation.actions)",
     )
     parser.add_argument("--out", default=out, help=f"page to write (default {out})")
     parser.set_defaults(func=run_page, write=_write_conclusions)

@@ -26,9 +26,10 @@ from __future__ import annotations
 
 import math
 import shlex
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -65,7 +66,7 @@ from rta_ablation.report.pages import (
 from rta_ablation.report.paper import PAPER_BUDGETS, PaperResults, load_paper_results
 from rta_ablation.report.stats import CELL_KEY
 from rta_ablation.report.tables import Cell, Row, Table, number_cell, to_markdown
-from rta_ablation.rows import DETERMINISTIC_ACTIONS
+from rta_ablation.rows import ACTION_MODES, DETERMINISTIC_ACTIONS
 
 PAGE = "conclusions"
 """The page's sub-command of `rta-ablate report`."""
@@ -211,12 +212,27 @@ def verdict(comparisons: Sequence[Comparison], conclusion: int) -> str:
     return DOES_NOT_HOLD if contradicts else UNDECIDED
 
 
-def grid_settings(path: str | Path) -> dict[tuple[str, str], tuple[str, str]]:
-    """(env, algo) → (task variant, preset) of the blocks of a grid file (a block's preset
-    wins over the grid's). Only these keys are read, so reading needs no training code.
+class BlockSetting(NamedTuple):
+    """What selects an (env, algorithm) block's rows: its task variant, preset and
+    evaluation reading (`evaluation.actions`)."""
+
+    variant: str
+    preset: str
+    actions: str = DETERMINISTIC_ACTIONS
+
+
+Settings = Mapping[tuple[str, str], tuple[str, ...]]
+"""(env, algo) → a `BlockSetting` (or its first fields: the reading then deterministic)."""
+
+
+def grid_settings(path: str | Path) -> dict[tuple[str, str], BlockSetting]:
+    """(env, algo) → the `BlockSetting` of the blocks of a grid file (a block's preset wins
+    over the grid's; its `evaluation.actions` override over the grid's, deterministic when
+    neither gives one). Only these keys are read, so reading needs no training code.
 
     Raises:
-        ReportDataError: the file cannot be read or has no blocks.
+        ReportDataError: the file cannot be read, has no blocks, or names an unknown
+            reading.
     """
     try:
         data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
@@ -227,15 +243,32 @@ def grid_settings(path: str | Path) -> dict[tuple[str, str], tuple[str, str]]:
     variant = str(data.get("task_variant", DEFAULT_TASK_VARIANT))
     if variant not in TASK_VARIANTS:
         raise ReportDataError(f"{path}: task_variant {variant!r}; valid: {list(TASK_VARIANTS)}")
-    out: dict[tuple[str, str], tuple[str, str]] = {}
+    grid_actions = _override_actions(data.get("overrides"), DETERMINISTIC_ACTIONS, path)
+    out: dict[tuple[str, str], BlockSetting] = {}
     for block in data["blocks"]:
         preset = str(block.get("preset", data.get("preset", DEFAULT_PRESET)))
+        actions = _override_actions(block.get("overrides"), grid_actions, path)
         envs = block["env"] if isinstance(block["env"], list) else [block["env"]]
         algos = block["algo"] if isinstance(block["algo"], list) else [block["algo"]]
         for env in envs:
             for algo in algos:
-                out[(str(env), str(algo))] = (variant, preset)
+                out[(str(env), str(algo))] = BlockSetting(variant, preset, actions)
     return out
+
+
+def _override_actions(overrides: object, default: str, path: str | Path) -> str:
+    """The `evaluation.actions` of an overrides mapping (dotted or nested), else `default`."""
+    if not isinstance(overrides, Mapping):
+        return default
+    value = overrides.get("evaluation.actions")
+    nested = overrides.get("evaluation")
+    if value is None and isinstance(nested, Mapping):
+        value = nested.get("actions")
+    if value is None:
+        return default
+    if value not in ACTION_MODES:
+        raise ReportDataError(f"{path}: evaluation.actions {value!r}; valid: {list(ACTION_MODES)}")
+    return str(value)
 
 
 def _same_task(label: str, env: str, variant: str) -> bool:
@@ -247,26 +280,26 @@ def _same_task(label: str, env: str, variant: str) -> bool:
 
 
 def select_rows(
-    table: pd.DataFrame,
-    settings: dict[tuple[str, str], tuple[str, str]],
-    actions: str = DETERMINISTIC_ACTIONS,
+    table: pd.DataFrame, settings: Settings, actions: str | None = None
 ) -> pd.DataFrame:
     """The final rows of the grid's setting: per (env, algo) its task and preset, at the
-    paper's budget, under one evaluation reading (`actions`)."""
+    paper's budget, under its evaluation reading (`actions`, when given, for every block)."""
     final = final_rows(table)
-    suffix = "" if actions == DETERMINISTIC_ACTIONS else f"+{actions}_actions"
     keep = np.zeros(len(final), dtype=bool)
-    for (env, algo), (variant, preset) in settings.items():
+    for (env, algo), given in settings.items():
+        setting = BlockSetting(*given)
+        reading = actions or setting.actions
+        suffix = "" if reading == DETERMINISTIC_ACTIONS else f"+{reading}_actions"
         chosen = (
             (final["env"] == env)
             & (final["algo"] == algo)
-            & (final["preset"] == preset)
+            & (final["preset"] == setting.preset)
             & (final["timestep"] == PAPER_BUDGETS.get((algo, env)))
         ).to_numpy()
         for i in np.flatnonzero(chosen):
             label = str(final[VARIANT_COLUMN].iat[i])
             bare = label.removesuffix(suffix) if label.endswith(suffix) else None
-            keep[i] = bare is not None and _same_task(bare, env, variant)
+            keep[i] = bare is not None and _same_task(bare, env, setting.variant)
     return final.loc[keep].reset_index(drop=True)
 
 
@@ -617,10 +650,10 @@ def comparison_table(number: int, comparisons: Sequence[Comparison]) -> Table:
 
 def build_page(
     table: pd.DataFrame,
-    settings: dict[tuple[str, str], tuple[str, str]],
+    settings: Settings,
     *,
     paper: PaperResults | None = None,
-    actions: str = DETERMINISTIC_ACTIONS,
+    actions: str | None = None,
     command: str = "",
     source_name: str = "",
     source_sha256: str = "",
@@ -637,10 +670,10 @@ def build_page(
         "claim that final evaluations can test, with the comparison that tests it, our "
         "effect with a 95% interval over training seeds, the paper's value of the same "
         "comparison from its appendix means (10 seeds; it gives no intervals), and a "
-        "verdict. The rows are those of the grid's setting "
-        f"({_settings_text(settings)}), at the paper's budgets, evaluated with "
-        f"{actions} actions. The verdicts are of the runs the table holds; the coverage "
-        "table says which those are.",
+        "verdict. The rows are those of the grid's setting (task variant, preset and "
+        f"evaluation reading: {_settings_text(settings, actions)}), at the paper's budgets. "
+        "The verdicts are of the runs the table holds; the coverage table says which those "
+        "are.",
         "",
         "Intervals are Student t intervals over seeds: paired where the same agents are "
         "evaluated two ways, Welch's where the agents differ, the F distribution for a "
@@ -682,14 +715,17 @@ def build_page(
     return "\n".join(lines) + "\n"
 
 
-def _settings_text(settings: dict[tuple[str, str], tuple[str, str]]) -> str:
-    parts = [
-        f"{display_name('env', e)} {display_name('algo', a)}: `{v}`, `{p}`"
-        for e in ENV_ORDER
-        for a in ALGO_ORDER
-        if (e, a) in settings
-        for v, p in [settings[(e, a)]]
-    ]
+def _settings_text(settings: Settings, actions: str | None) -> str:
+    parts = []
+    for e in ENV_ORDER:
+        for a in ALGO_ORDER:
+            if (e, a) in settings:
+                setting = BlockSetting(*settings[(e, a)])
+                reading = actions or setting.actions
+                parts.append(
+                    f"{display_name('env', e)} {display_name('algo', a)}: `{setting.variant}`, "
+                    f"`{setting.preset}`, {reading} actions"
+                )
     return "; ".join(parts)
 
 
@@ -715,7 +751,7 @@ def _verdict_table(found: Sequence[Comparison]) -> Table:
     return Table(title="", label="verdicts", header=header, align="lllll", rows=tuple(rows))
 
 
-def _coverage(scores: pd.DataFrame, settings: dict[tuple[str, str], tuple[str, str]]) -> list[str]:
+def _coverage(scores: pd.DataFrame, settings: Settings) -> list[str]:
     configs = ("baseline", "baseline_punishment", *RTA_CONFIGS)
     rows = []
     for env in ENV_ORDER:
@@ -748,9 +784,11 @@ def _coverage(scores: pd.DataFrame, settings: dict[tuple[str, str], tuple[str, s
     ]
 
 
-def conclusions_command(source: str, grid: str, actions: str, out: str) -> str:
+def conclusions_command(source: str, grid: str, actions: str | None, out: str) -> str:
     """The command line that writes the page again."""
-    parts = [*REPORT_COMMAND.split(), PAGE, source, "--grid", grid, "--actions", actions]
+    parts = [*REPORT_COMMAND.split(), PAGE, source, "--grid", grid]
+    if actions is not None:
+        parts += ["--actions", actions]
     return " ".join(shlex.quote(p) for p in [*parts, "--out", out])
 
 
@@ -759,7 +797,7 @@ def write_conclusions_page(
     out: str = DEFAULT_OUT,
     *,
     grid: str = DEFAULT_GRID,
-    actions: str = DETERMINISTIC_ACTIONS,
+    actions: str | None = None,
 ) -> str:
     """Read an episode table, write its conclusions page (`rta-ablate report conclusions`).
 
@@ -768,7 +806,8 @@ def write_conclusions_page(
             path is written into the page's footer as given.
         out: the page to write.
         grid: the grid file whose setting selects the rows (`grid_settings`).
-        actions: the evaluation reading (`select_rows`).
+        actions: the evaluation reading of every block; None (default) each block's own,
+            the grid's `evaluation.actions` (`grid_settings`).
 
     Returns:
         The page written.

@@ -30,7 +30,11 @@ from rta_ablation.training.factory import (
     reward_terms,
 )
 from rta_ablation.training.progress import write_progress
-from rta_ablation.training.sb3_hooks import deterministic_actor, deterministic_rows
+from rta_ablation.training.sb3_hooks import (
+    deterministic_actor,
+    deterministic_rows,
+    gaussian_rows,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -264,6 +268,9 @@ class _SampledActions:
             )
         self.clip = not raw_actions
         self.batched = batched
+        # Each row through the batch-1 kernels without SB3's per-call work (bitwise its
+        # modules on the row alone), where the policy is a plain MLP.
+        self.rows = None if batched else gaussian_rows(policy)
         policy.set_training_mode(False)
 
     def _parameters(self, obs: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -286,6 +293,8 @@ class _SampledActions:
     def __call__(
         self, observations: Sequence[Any], noise: Sequence[np.random.Generator | None]
     ) -> np.ndarray:
+        if self.rows is not None:
+            return self._drawn_rows(observations, noise)
         out = []
         with th.no_grad():
             if self.batched:
@@ -302,6 +311,28 @@ class _SampledActions:
                     action = np.clip(action, self.low, self.high)
                 out.append(action)
         return np.stack(out)
+
+    def _drawn_rows(
+        self, observations: Sequence[Any], noise: Sequence[np.random.Generator | None]
+    ) -> np.ndarray:
+        """`__call__` through `gaussian_rows`: the draws row by row from each episode's
+        generator, the arithmetic after them elementwise over all rows (IEEE, so each row's
+        the same as alone)."""
+        assert self.rows is not None
+        stacked = np.stack([np.asarray(obs) for obs in observations])
+        with th.no_grad():
+            means, stds = self.rows(th.as_tensor(stacked).reshape((len(stacked), -1)).float())
+        mean, std = means.numpy(), stds.numpy()
+        eps = np.empty_like(mean)
+        for i, rng in enumerate(noise):
+            assert rng is not None  # every lane's episode has started
+            eps[i] = rng.standard_normal(mean.shape[1])
+        actions = (mean + std * eps).reshape((len(stacked), *self.action_shape))
+        if self.squash:
+            return np.asarray(self.policy.unscale_action(np.tanh(actions)))
+        if self.clip:
+            return np.clip(actions, self.low, self.high)
+        return actions
 
 
 class _Lane:

@@ -28,6 +28,7 @@ tests/training/ check by inspecting the buffers:
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
@@ -603,34 +604,92 @@ def deterministic_rows(policy: Any) -> Callable[[th.Tensor], th.Tensor] | None:
     it has alone). It only skips the per-call work around the products. Returns None where
     `deterministic_actor` does, or when a layer has no bias.
     """
+    plans = _mean_plans(policy)
+    if plans is None:
+        return None
+    hidden, mean, squash = plans
+    plan = hidden + mean + ((("tanh", None),) if squash else ())
+    return functools.partial(_run_rows, plan)
+
+
+def _mean_plans(policy: Any) -> tuple[_RowPlan, _RowPlan, bool] | None:
+    """`_row_plan`s of the hidden layers and of the mean head of `_deterministic_parts`,
+    and whether the policy squashes; None where either has no row plan."""
     parts = _deterministic_parts(policy)
     if parts is None:
         return None
     net, head, squash = parts
+    hidden = _row_plan(net)
+    mean = _row_plan(th.nn.Sequential(head))
+    if hidden is None or mean is None:
+        return None
+    return hidden, mean, squash
+
+
+def gaussian_rows(policy: Any) -> Callable[[th.Tensor], tuple[th.Tensor, th.Tensor]] | None:
+    """The mean and standard deviation of the policy's Gaussian for a batch of feature rows,
+    each row computed on its own, as `deterministic_rows` computes its actions.
+
+    Row i is bitwise what SB3's modules give for row i alone: SAC's
+    `actor.get_action_dist_params` (the log-std head's output clamped to SB3's bounds,
+    then exponentiated), PPO's `get_distribution` (the action head's mean, and the scale
+    `ones_like(mean) * exp(log_std)`). Returns None where `deterministic_rows` does, or for
+    a SAC actor whose log-std head is not one biased `Linear`.
+    """
+    from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN
+
+    plans = _mean_plans(policy)
+    if plans is None:
+        return None
+    hidden, mean_plan, squash = plans
+    if squash:
+        log_std_head = policy.actor.log_std
+        if not isinstance(log_std_head, th.nn.Linear):
+            return None
+        log_std_plan = _row_plan(th.nn.Sequential(log_std_head))
+        if log_std_plan is None:
+            return None
+
+        def sac(features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+            latent = _run_rows(hidden, features)
+            log_std = th.clamp(_run_rows(log_std_plan, latent), LOG_STD_MIN, LOG_STD_MAX)
+            return _run_rows(mean_plan, latent), log_std.exp()
+
+        return sac
+    log_std = policy.log_std
+
+    def ppo(features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        mean = _run_rows(mean_plan, _run_rows(hidden, features))
+        return mean, th.ones_like(mean) * log_std.exp()
+
+    return ppo
+
+
+_RowPlan = tuple[tuple[str, Any], ...]
+
+
+def _row_plan(net: th.nn.Sequential) -> _RowPlan | None:
+    """`_layer_plan` of an MLP for `_run_rows` (each linear step's (bias, weight)); None when
+    a layer has no bias or the first module is not a `Linear`."""
     layers = _layer_plan(net)
-    if not isinstance(net[0], th.nn.Linear) or head.bias is None:
+    if not layers or layers[0][0] != "linear":
         return None
     if any(kind == "linear" and params[1] is None for kind, params in layers):
         return None
-    plan: list[tuple[str, Any]] = [
-        (kind, params[::-1] if params is not None else None) for kind, params in layers
-    ]
-    plan.append(("linear", (head.bias, head.weight)))
-    if squash:
-        plan.append(("tanh", None))
+    return tuple((kind, params[::-1] if params is not None else None) for kind, params in layers)
 
-    def rows(features: th.Tensor) -> th.Tensor:
-        # Layer by layer: each row's product alone, the activation (elementwise, so the
-        # same per row) once over the stacked fresh products.
-        x = features
-        for kind, params in plan:
-            if kind == "linear":
-                bias, weight = params
-                x = th.stack([th.addmv(bias, weight, row) for row in x.unbind(0)])
-            elif kind == "tanh":
-                x = x.tanh_()
-            else:
-                x = x.relu_()
-        return x
 
-    return rows
+def _run_rows(plan: _RowPlan, features: th.Tensor) -> th.Tensor:
+    """The plan on each row alone, layer by layer: each row's product with the batch-1
+    kernel (`addmv`), the activation (elementwise, so the same per row) once over the
+    stacked fresh products."""
+    x = features
+    for kind, params in plan:
+        if kind == "linear":
+            bias, weight = params
+            x = th.stack([th.addmv(bias, weight, row) for row in x.unbind(0)])
+        elif kind == "tanh":
+            x = x.tanh_()
+        else:
+            x = x.relu_()
+    return x

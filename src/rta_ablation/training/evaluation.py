@@ -691,9 +691,9 @@ def _joint_policy(
     lanes' observations, in their order (the batch it computes alone).
 
     With deterministic actions the observations are stacked once for all owners, each
-    owner's forward pass takes its rows of them, and the post-processing, elementwise, runs
-    once over all rows when the owners' is the same function: every action is bitwise the
-    owner's alone, without an owner's per-call work for each of them.
+    owner's forward pass takes a copy of its rows of them, and the post-processing,
+    elementwise, runs once over all rows when the owners' is the same function: every
+    action is bitwise the owner's alone, without an owner's per-call work for each of them.
     """
     policies = [e._policy(model) for e, model in pairs]
 

@@ -38,9 +38,10 @@ from rta_ablation.experiment.cost import (
     LinearCost,
     StepCosts,
     evaluation_mode,
+    mode_suffix,
 )
 from rta_ablation.rows import ACTION_MODES, DETERMINISTIC_ACTIONS
-from rta_ablation.training.config import FORWARD_MODES, PER_ROW_FORWARD
+from rta_ablation.training.config import FORWARD_MODES
 from rta_ablation.training.fast_paths import FAST, FastPaths
 
 logger = logging.getLogger(__name__)
@@ -645,8 +646,7 @@ def measure(progress: Callable[[str], None] | None = None, paths: FastPaths = FA
                 # Sampled actions for SAC, whose grid block evaluates with them.
                 readings = ACTION_MODES if algo == "sac" else (DETERMINISTIC_ACTIONS,)
                 for forward, actions in itertools.product(FORWARD_MODES, readings):
-                    mode = evaluation_mode(forward, actions)
-                    suffix = "" if mode == PER_ROW_FORWARD else f"/{mode}"
+                    suffix = mode_suffix(evaluation_mode(forward, actions))
                     vector = _vector_evaluation(learner, name, forward, actions)
                     if vector is not None:
                         units[f"vector/{algo}/{env_name}/{name}{suffix}"] = vector

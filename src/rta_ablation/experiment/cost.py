@@ -141,7 +141,7 @@ class StepCosts:
         """One episode step of a vectorised evaluation of `algo` on `env` under
         `filter_name` with the policy's `forward` mode (`evaluation_mode`), or None
         where that mode does not step as arrays or was not measured."""
-        return self.vector_step.get(f"{algo}/{env}/{filter_name}{_mode_suffix(forward)}")
+        return self.vector_step.get(f"{algo}/{env}/{filter_name}{mode_suffix(forward)}")
 
     def vector_in_group(
         self, algo: str, env: str, filter_name: str, forward: str, size: int
@@ -153,7 +153,7 @@ class StepCosts:
         part f shared by the group, c(K) = p + f / K, the line through the two
         measurements; without a group measurement, as alone."""
         alone = self.vector(algo, env, filter_name, forward)
-        key = f"{algo}/{env}/{filter_name}{_mode_suffix(forward)}"
+        key = f"{algo}/{env}/{filter_name}{mode_suffix(forward)}"
         together = self.vector_group_step.get(key)
         if alone is None or together is None or size <= 1:
             return alone
@@ -274,7 +274,8 @@ def evaluation_mode(forward: str, actions: str = DETERMINISTIC_ACTIONS) -> str:
     return forward if actions == DETERMINISTIC_ACTIONS else f"{actions}/{forward}"
 
 
-def _mode_suffix(mode: str) -> str:
+def mode_suffix(mode: str) -> str:
+    """The calibration key's ending for an `evaluation_mode` ("" for the default)."""
     return "" if mode == PER_ROW else f"/{mode}"
 
 
@@ -405,7 +406,7 @@ def _work_mode(work: Work, costs: StepCosts) -> str:
     (PPO's; a calibration older than sampled modes) is priced as deterministic."""
     mode = evaluation_mode(work.forward, work.actions)
     measured = any(
-        key.startswith(f"{work.algo}/{work.env}/") and key.endswith(_mode_suffix(mode))
+        key.startswith(f"{work.algo}/{work.env}/") and key.endswith(mode_suffix(mode))
         for key in costs.vector_step
     )
     return mode if measured or mode == work.forward else work.forward

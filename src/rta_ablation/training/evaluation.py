@@ -695,9 +695,11 @@ def _joint_policy(
     elementwise, runs once over all rows when the owners' is the same function: every
     action is bitwise the owner's alone, without an owner's per-call work for each of them.
     """
-    policies = [e._policy(model) for e, model in pairs]
+    policies: list[Callable[[Sequence[_Lane]], np.ndarray]] = []
 
     def each(running: Sequence[_Lane]) -> np.ndarray:
+        if not policies:  # built only where needed: the deterministic path has its own
+            policies.extend(e._policy(model) for e, model in pairs)
         out: list[Any] = [None] * len(running)
         for owner, where in _owners(running).items():
             actions = policies[owner]([running[i] for i in where])

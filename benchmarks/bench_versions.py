@@ -18,7 +18,10 @@ Both checkouts must write the same periodic evaluation rows (checked, and printe
 Kind by kind, the two checkouts train at the same time, one runner each with `--workers`
 worker processes (so both see the same machine; `--one-at-a-time` runs them one after the
 other instead); `--repeats` runs the whole comparison again and the medians are reported.
-Prints one line per kind and the totals with their ratio; `--out` writes the table.
+Prints one line per kind and the totals with their ratio, for the whole trainings and for
+their periodic evaluations alone (each run's `eval_time_s`); `--out` writes the table.
+`--sac-seeds K` with `--new-args=--seeds-per-process=K` prices the SAC kinds as groups of K
+seeds (PPO trains alone: one seed per PPO kind is enough).
 
     git worktree add ../old dd63dab
     python benchmarks/bench_versions.py --old ../old/src --new src --grid configs/grid.yaml
@@ -146,12 +149,19 @@ def start_checkout(
     )
 
 
-def finish_checkout(src: Path, process: Any, results: Path) -> float:
-    """Seconds per training step of the trainings the runner `process` wrote to `results`."""
-    _, stderr = process.communicate()
-    if process.returncode != 0:
-        raise SystemExit(f"{src}: {' '.join(process.args)} failed:\n{stderr[-2000:]}")
+@dataclass(frozen=True)
+class Measured:
+    """A runner's trainings of one kind: seconds per training step, in all and of their
+    periodic evaluations (provenance `eval_time_s`)."""
+
+    per_step: float
+    eval_per_step: float
+
+
+def measured(results: Path) -> Measured:
+    """What the runs under `results` cost per training step (see `Measured`)."""
     steps = 0
+    evaluation = 0.0
     seen: set[str] = set()
     walls: dict[str, float] = {}
     for prov_file in sorted(results.glob("runs/*/provenance.json")):
@@ -160,14 +170,23 @@ def finish_checkout(src: Path, process: Any, results: Path) -> float:
             continue
         seen.add(prov["started"])
         steps += prov["timesteps"]
+        evaluation += prov.get("eval_time_s", 0.0)
         # The trainings of one group share its process: the group's wall time, once (its
-        # last member's, which runs from the group's start).
+        # last member's, which runs from the group's start). Each member's evaluation time
+        # is its share of the evaluations played together, so those add up.
         key = (prov.get("group") or {}).get("started") or prov["started"]
         walls[key] = max(walls.get(key, 0.0), prov["wall_time_s"])
-    seconds = sum(walls.values())
     if not steps:
-        raise SystemExit(f"{src}: no finished training under {results}")
-    return seconds / steps
+        raise SystemExit(f"no finished training under {results}")
+    return Measured(sum(walls.values()) / steps, evaluation / steps)
+
+
+def finish_checkout(src: Path, process: Any, results: Path) -> Measured:
+    """What the trainings the runner `process` wrote to `results` cost per step."""
+    _, stderr = process.communicate()
+    if process.returncode != 0:
+        raise SystemExit(f"{src}: {' '.join(process.args)} failed:\n{stderr[-2000:]}")
+    return measured(results)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -211,6 +230,13 @@ def main(argv: list[str] | None = None) -> int:
         "--seeds", type=int, default=1, help="trainings of each kind (the grid's first seeds)"
     )
     parser.add_argument(
+        "--sac-seeds",
+        type=int,
+        default=None,
+        help="trainings of each SAC kind (default: --seeds); more than one forms the groups "
+        "of --new-args=--seeds-per-process=K",
+    )
+    parser.add_argument(
         "--old-args",
         nargs="+",
         default=[],
@@ -243,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
         flush=True,
     )
     per_step: dict[tuple[Kind, str], list[float]] = {}
+    eval_per_step: dict[tuple[Kind, str], list[float]] = {}
     identical: dict[Kind, bool] = {}
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bench_versions_") as tmp:
@@ -250,7 +277,8 @@ def main(argv: list[str] | None = None) -> int:
             for i, kind in enumerate(kinds):
                 budget = short_budget(kind, args)
                 grid_file = Path(tmp) / f"kind{i}.yaml"
-                grid_file.write_text(yaml.safe_dump(tiny_grid(kind, grid_data, budget, args.seeds)))
+                seeds = args.sac_seeds if kind.algo == "sac" and args.sac_seeds else args.seeds
+                grid_file.write_text(yaml.safe_dump(tiny_grid(kind, grid_data, budget, seeds)))
                 figures = []
                 rows_of: dict[str, list[str]] = {}
                 folders = {name: Path(tmp) / f"r{repeat}_{i}_{name}" for name in checkouts}
@@ -264,8 +292,10 @@ def main(argv: list[str] | None = None) -> int:
                         running[name].wait()
                 for name, src in checkouts.items():
                     value = finish_checkout(src, running[name], folders[name])
-                    per_step.setdefault((kind, name), []).append(value)
-                    figures.append(f"{name} {1.0 / value:7.1f} steps/s")
+                    per_step.setdefault((kind, name), []).append(value.per_step)
+                    eval_per_step.setdefault((kind, name), []).append(value.eval_per_step)
+                    share = value.eval_per_step / value.per_step
+                    figures.append(f"{name} {1.0 / value.per_step:7.1f} steps/s ({share:.0%} eval)")
                     rows_of[name] = eval_rows(folders[name])
                 same = rows_of["old"] == rows_of["new"]
                 identical[kind] = identical.get(kind, True) and same
@@ -281,6 +311,7 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = []
     totals = {name: 0.0 for name in checkouts}
+    eval_totals = {name: 0.0 for name in checkouts}
     for kind in kinds:
         row: dict[str, Any] = {
             "algo": kind.algo,
@@ -296,6 +327,9 @@ def main(argv: list[str] | None = None) -> int:
             row[f"{name}_steps_per_s"] = 1.0 / sec
             row[f"{name}_cpu_h"] = counts[kind] * full_steps[kind] * sec / 3600.0
             totals[name] += row[f"{name}_cpu_h"]
+            eval_sec = statistics.median(eval_per_step[(kind, name)])
+            row[f"{name}_eval_cpu_h"] = counts[kind] * full_steps[kind] * eval_sec / 3600.0
+            eval_totals[name] += row[f"{name}_eval_cpu_h"]
         row["speedup"] = row["old_cpu_h"] / row["new_cpu_h"]
         row["rows_identical"] = identical[kind]
         rows.append(row)
@@ -318,6 +352,10 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"total: old {totals['old']:,.0f} CPU-h, new {totals['new']:,.0f} CPU-h, "
         f"{totals['old'] / totals['new']:.2f}x lower"
+    )
+    print(
+        f"of which periodic evaluation: old {eval_totals['old']:,.1f} CPU-h, new "
+        f"{eval_totals['new']:,.1f} CPU-h, {eval_totals['old'] / eval_totals['new']:.2f}x lower"
     )
     if set(kinds) == set(counts):
         for workers in args.wall_workers:

@@ -63,3 +63,33 @@ def test_makespan_starts_each_training_on_the_first_free_core(
     bench: ModuleType, durations: list[float], workers: int, expected: float
 ) -> None:
     assert bench.makespan(durations, workers) == expected
+
+
+def _provenance(folder: Path, name: str, **fields: object) -> None:
+    import json
+
+    run = folder / "runs" / name
+    run.mkdir(parents=True)
+    (run / "provenance.json").write_text(json.dumps(fields), encoding="utf-8")
+
+
+def test_a_groups_wall_time_counts_once_and_its_members_evaluations_add_up(
+    bench: ModuleType, tmp_path: Path
+) -> None:
+    group = {"started": "g"}
+    # two members of one group (the second ran to the group's end), and one training alone
+    # shared by two runs (one provenance copied into both)
+    _provenance(tmp_path, "a", started="a", timesteps=100, wall_time_s=30.0, eval_time_s=4.0,
+                group=group)  # fmt: skip
+    _provenance(tmp_path, "b", started="b", timesteps=100, wall_time_s=40.0, eval_time_s=4.0,
+                group=group)  # fmt: skip
+    for name in ("c1", "c2"):
+        _provenance(tmp_path, name, started="c", timesteps=200, wall_time_s=60.0, eval_time_s=12.0)
+    found = bench.measured(tmp_path)
+    assert found.per_step == pytest.approx((40.0 + 60.0) / 400)
+    assert found.eval_per_step == pytest.approx((4.0 + 4.0 + 12.0) / 400)
+
+
+def test_no_finished_training_is_an_error(bench: ModuleType, tmp_path: Path) -> None:
+    with pytest.raises(SystemExit, match="no finished training"):
+        bench.measured(tmp_path)

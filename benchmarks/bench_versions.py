@@ -181,6 +181,11 @@ def measured(results: Path) -> Measured:
     return Measured(sum(walls.values()) / steps, evaluation / steps)
 
 
+def median_per_step(values: Sequence[Measured]) -> float:
+    """The median over repeats of the seconds per training step."""
+    return statistics.median(m.per_step for m in values)
+
+
 def finish_checkout(src: Path, process: Any, results: Path) -> Measured:
     """What the trainings the runner `process` wrote to `results` cost per step."""
     _, stderr = process.communicate()
@@ -268,8 +273,7 @@ def main(argv: list[str] | None = None) -> int:
         + ("side by side" if args.side_by_side else "one checkout at a time"),
         flush=True,
     )
-    per_step: dict[tuple[Kind, str], list[float]] = {}
-    eval_per_step: dict[tuple[Kind, str], list[float]] = {}
+    measures: dict[tuple[Kind, str], list[Measured]] = {}
     identical: dict[Kind, bool] = {}
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bench_versions_") as tmp:
@@ -292,8 +296,7 @@ def main(argv: list[str] | None = None) -> int:
                         running[name].wait()
                 for name, src in checkouts.items():
                     value = finish_checkout(src, running[name], folders[name])
-                    per_step.setdefault((kind, name), []).append(value.per_step)
-                    eval_per_step.setdefault((kind, name), []).append(value.eval_per_step)
+                    measures.setdefault((kind, name), []).append(value)
                     share = value.eval_per_step / value.per_step
                     figures.append(f"{name} {1.0 / value.per_step:7.1f} steps/s ({share:.0%} eval)")
                     rows_of[name] = eval_rows(folders[name])
@@ -323,11 +326,11 @@ def main(argv: list[str] | None = None) -> int:
             "steps_per_training": full_steps[kind],
         }
         for name in checkouts:
-            sec = statistics.median(per_step[(kind, name)])
+            sec = median_per_step(measures[(kind, name)])
             row[f"{name}_steps_per_s"] = 1.0 / sec
             row[f"{name}_cpu_h"] = counts[kind] * full_steps[kind] * sec / 3600.0
             totals[name] += row[f"{name}_cpu_h"]
-            eval_sec = statistics.median(eval_per_step[(kind, name)])
+            eval_sec = statistics.median(m.eval_per_step for m in measures[(kind, name)])
             row[f"{name}_eval_cpu_h"] = counts[kind] * full_steps[kind] * eval_sec / 3600.0
             eval_totals[name] += row[f"{name}_eval_cpu_h"]
         row["speedup"] = row["old_cpu_h"] / row["new_cpu_h"]
@@ -353,15 +356,18 @@ def main(argv: list[str] | None = None) -> int:
         f"total: old {totals['old']:,.0f} CPU-h, new {totals['new']:,.0f} CPU-h, "
         f"{totals['old'] / totals['new']:.2f}x lower"
     )
+    eval_ratio = (
+        f"{eval_totals['old'] / eval_totals['new']:.2f}x lower" if eval_totals["new"] else "-"
+    )
     print(
         f"of which periodic evaluation: old {eval_totals['old']:,.1f} CPU-h, new "
-        f"{eval_totals['new']:,.1f} CPU-h, {eval_totals['old'] / eval_totals['new']:.2f}x lower"
+        f"{eval_totals['new']:,.1f} CPU-h, {eval_ratio}"
     )
     if set(kinds) == set(counts):
         for workers in args.wall_workers:
             walls = {
                 name: makespan(
-                    [full_steps[k] * statistics.median(per_step[(k, name)]) for k in order],
+                    [full_steps[k] * median_per_step(measures[(k, name)]) for k in order],
                     workers,
                 )
                 for name in checkouts

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -66,8 +67,6 @@ def test_makespan_starts_each_training_on_the_first_free_core(
 
 
 def _provenance(folder: Path, name: str, **fields: object) -> None:
-    import json
-
     run = folder / "runs" / name
     run.mkdir(parents=True)
     (run / "provenance.json").write_text(json.dumps(fields), encoding="utf-8")

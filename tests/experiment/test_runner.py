@@ -72,13 +72,19 @@ def _check_complete(grid: Path, results: Path) -> None:
 def test_a_killed_runner_resumes_and_runs_everything_exactly_once(
     tiny_grid: Path, tmp_path: Path
 ) -> None:
+    # Trainings long enough (16 rollouts each) that the kill lands mid-grid on a fast
+    # machine too: with the tiny grid's 2 rollouts, a fast core finished all four
+    # trainings between two polls.
+    grid = yaml.safe_load(tiny_grid.read_text(encoding="utf-8"))
+    grid["overrides"].update({"total_timesteps": 512, "evaluation.every": 512})
+    tiny_grid.write_text(yaml.safe_dump(grid), encoding="utf-8")
     results = tmp_path / "results"
     proc = _runner(tiny_grid, results)
     deadline = time.monotonic() + 240
     while not list(finished_runs(results)):
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline, "no run finished in time"
-        time.sleep(0.2)
+        time.sleep(0.02)
     os.killpg(proc.pid, signal.SIGKILL)  # the whole process group, as a power loss would
     proc.wait()
     done_before = {

@@ -185,21 +185,31 @@ def test_a_training_writes_the_same_files_either_way(tmp_path: Path, spec: dict[
 
 
 @pytest.mark.parametrize(
-    ("algo", "activation"),
-    [("ppo", "tanh"), ("ppo", "relu"), ("sac", "relu"), ("sac", "tanh")],
+    ("env", "algo", "activation", "n"),
+    [
+        ("docking3d", "ppo", "tanh", 6),
+        ("docking3d", "ppo", "relu", 6),
+        ("docking3d", "sac", "relu", 6),
+        ("docking3d", "sac", "tanh", 6),
+        # 4 inputs and 1 to 40 rows: layers the stacked product computes (`stacked_rows`).
+        ("docking2d", "sac", "relu", 1),
+        ("docking2d", "sac", "relu", 40),
+        ("docking2d", "ppo", "tanh", 40),
+    ],
 )
 def test_the_lean_actor_is_sb3s_deterministic_prediction_row_by_row(
-    algo: str, activation: str
+    env: str, algo: str, activation: str, n: int
 ) -> None:
     from rta_ablation.training.sb3_hooks import deterministic_actor, deterministic_rows
 
-    config = _config("docking3d", algo, "none", {"max_steps": 5})
+    config = _config(env, algo, "none", {"max_steps": 5})
     config = apply_overrides(config, {f"{algo}.activation": activation})
     model = _bold_policy(config)
     actor = deterministic_actor(model.policy)
     rows = deterministic_rows(model.policy)
     assert actor is not None and rows is not None
-    obs = th.as_tensor(np.random.default_rng(0).normal(size=(6, 6)).astype(np.float32))
+    size = model.observation_space.shape[0]
+    obs = th.as_tensor(np.random.default_rng(0).normal(size=(n, size)).astype(np.float32))
     for _ in range(2):
         with th.no_grad():
             predicted = [model.policy._predict(row, deterministic=True) for row in obs.split(1)]
@@ -212,3 +222,24 @@ def test_the_lean_actor_is_sb3s_deterministic_prediction_row_by_row(
             # Parameters change in place (as an optimizer step does): the actor follows.
             for parameter in model.policy.parameters():
                 parameter.mul_(1.1)
+
+
+def test_stacked_rows_are_each_rows_own_product_wherever_found_exact() -> None:
+    from rta_ablation.training.sb3_hooks import stacked_is_exact, stacked_rows
+
+    generator = th.Generator().manual_seed(11)
+    for size_in, size_out in [(3, 64), (4, 64), (6, 64), (64, 64), (64, 2), (256, 256), (256, 3)]:
+        weight = th.randn(size_out, size_in, generator=generator) * 0.2
+        bias = th.randn(size_out, generator=generator)
+        for n in (1, 2, 9, 40, 200):
+            # Other values than the check's, a strided input too (the kernel, not the data,
+            # decides the rounding).
+            wide = th.randn(n, 2 * size_in, generator=generator) * 30.0
+            for rows in (wide[:, :size_in].contiguous(), wide[:, size_in:]):
+                exact = stacked_is_exact(size_in, size_out, n)
+                expected = th.stack([th.addmv(bias, weight, row) for row in rows.unbind(0)])
+                got = stacked_rows(bias, weight, rows)
+                if exact:
+                    assert th.equal(got, expected), (size_in, size_out, n)
+                else:  # only rounding tells them apart
+                    assert th.allclose(got, expected, rtol=1e-5, atol=1e-4)

@@ -89,6 +89,30 @@ def test_trainings_evaluated_together_get_their_rows_alone(
         assert min(min(s) for s in solves) > 100
     # The wall time went to the evaluators' own clocks.
     assert all(e.seconds > 0 for e in together)
+    # Each memoryless filter (the simplexes) is one vector form for every training's rows.
+    plan = together[0]._vector[plans[0]]
+    for source, rta in enumerate(FILTERS, start=2):
+        rules = {id(plan.filters[(owner, source)]) for owner in range(len(SEEDS))}
+        assert len(rules) == (1 if rta.endswith("simplex") else len(SEEDS))
+
+
+def test_memoryless_filters_built_alike_share_a_vector_form_and_no_others() -> None:
+    # Three trainings with the explicit simplex: two on the paper's profile, one on act3.
+    base = _config("docking2d", "sac", "explicit_simplex", {"max_steps": 80, **ACT3})
+    trainings = [
+        [dataclasses.replace(base, seed=3)],
+        [dataclasses.replace(base, seed=4, rta_profile="act3")],
+        [dataclasses.replace(base, seed=5)],
+    ]
+    models = [_bold_policy(c[0]) for c in trainings]
+    alone = [Evaluator.for_runs(c) for c in trainings]
+    expected = [_csv(e, e.evaluate(m, "train", 0, 4)) for e, m in zip(alone, models, strict=True)]
+    together = [Evaluator.for_runs(c) for c in trainings]
+    got = evaluate_together(list(zip(together, models, strict=True)), "train", 0, 4)
+    assert [_csv(e, rows) for e, rows in zip(together, got, strict=True)] == expected
+    (plan,) = [v for k, v in together[0]._vector.items() if k[0] == "together" and v]
+    ids = [id(plan.filters[(owner, 1)]) for owner in range(3)]
+    assert ids[0] == ids[2] != ids[1]
 
 
 def test_evaluators_that_cannot_share_a_plan_play_one_after_another() -> None:

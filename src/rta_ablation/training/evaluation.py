@@ -539,6 +539,14 @@ class Evaluator:
             for labels, own in zip(self.labels, with_rta, strict=True)
         ]
 
+    def _filter_key(self, source: int) -> Hashable | None:
+        """What the filter of env source `source` is built from (see `_RTAEnvs.key`), with
+        the evaluation's noise setting; None for the source without RTA."""
+        factory = self.factories[source]
+        if not isinstance(factory, _RTAEnvs):
+            return None
+        return (factory.key(), self.noise)
+
     def _env(self, source: int, slot: int) -> gym.Env[Any, Any]:
         """Instance `slot` of the env source `source`, built when first needed."""
         pool = self._envs[source]
@@ -806,7 +814,8 @@ def evaluate_together(
     cache_key = ("together", *(id(e) for e in evaluators), keys)
     if cache_key not in first._vector:
         first._vector[cache_key] = vector_plan(
-            {key: evaluators[key[0]]._env(key[1], 0) for key in keys}
+            {key: evaluators[key[0]]._env(key[1], 0) for key in keys},
+            {key: evaluators[key[0]]._filter_key(key[1]) for key in keys},
         )
     plan = first._vector[cache_key]
     if plan is None:
@@ -879,6 +888,14 @@ class _RTAEnvs:
         self.config = config
         self.plant = plant
         self.shared: RTAFilter | None = None
+
+    def key(self) -> str:
+        """The settings the run's filter is built from (`make_rta_env`: the filter, its
+        profile and parameters, the nominal env that is its model, the modules imported
+        first), equal for two runs whose filters are built alike."""
+        c = self.config
+        parts = (c.env, c.task_variant, c.env_overrides, c.rta, c.rta_profile, c.rta_params)
+        return repr((*parts, tuple(c.imports)))
 
     def __call__(self) -> gym.Env[Any, Any]:
         env = make_rta_env(self.config, self.shared, plant=self.plant)

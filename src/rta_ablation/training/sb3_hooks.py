@@ -681,15 +681,55 @@ def _row_plan(net: th.nn.Sequential) -> _RowPlan | None:
 
 def _run_rows(plan: _RowPlan, features: th.Tensor) -> th.Tensor:
     """The plan on each row alone, layer by layer: each row's product with the batch-1
-    kernel (`addmv`), the activation (elementwise, so the same per row) once over the
+    kernel (`addmv`, or the stacked product `stacked_rows` where `stacked_is_exact` finds
+    it bitwise the same), the activation (elementwise, so the same per row) once over the
     stacked fresh products."""
     x = features
     for kind, params in plan:
         if kind == "linear":
             bias, weight = params
-            x = th.stack([th.addmv(bias, weight, row) for row in x.unbind(0)])
+            size_out, size_in = weight.shape
+            if weight.is_contiguous() and stacked_is_exact(size_in, size_out, len(x)):
+                x = stacked_rows(bias, weight, x)
+            else:
+                x = th.stack([th.addmv(bias, weight, row) for row in x.unbind(0)])
         elif kind == "tanh":
             x = x.tanh_()
         else:
             x = x.relu_()
     return x
+
+
+def stacked_rows(bias: th.Tensor, weight: th.Tensor, rows: th.Tensor) -> th.Tensor:
+    """`addmv(bias, weight, row)` for each row of `rows` (n × in) in one call: a batched
+    product of n one-row matrices with the same (out × in) weight, no copy of it. MKL
+    hands each one-row product to its matrix-vector kernel for most layer shapes, so
+    each row is then bitwise the row's `addmv`; `stacked_is_exact` checks it per shape."""
+    n, size = rows.shape
+    out = th.bmm(rows.contiguous().unsqueeze(1), weight.t().expand(n, size, weight.shape[0]))
+    return out.squeeze(1) + bias
+
+
+_STACKED_EXACT: dict[tuple[int, int, int, int], bool] = {}
+"""`stacked_is_exact`'s findings, per (in, out, rows, torch threads)."""
+
+
+def stacked_is_exact(size_in: int, size_out: int, n: int) -> bool:
+    """Whether `stacked_rows` of n rows through an (out × in) float32 layer gives bitwise
+    each row's `addmv`, on this machine and thread count: checked once per shape, on random
+    rows, weights and biases from a generator of its own (torch's global stream is not
+    touched). The kernel MKL picks depends on the shape (on one AVX-512 CPU, 64 → 64 and
+    4 → 64 layers are exact, 64 → 2 and 6 → 64 are not), not on the values, so the shapes
+    that fail keep the row-by-row products."""
+    key = (size_in, size_out, n, th.get_num_threads())
+    found = _STACKED_EXACT.get(key)
+    if found is None:
+        generator = th.Generator().manual_seed(0x5EED)
+        weight = th.randn(size_out, size_in, generator=generator)
+        bias = th.randn(size_out, generator=generator)
+        rows = th.randn(n, size_in, generator=generator) * 4.0
+        with th.no_grad():
+            expected = th.stack([th.addmv(bias, weight, row) for row in rows.unbind(0)])
+            found = bool(th.equal(stacked_rows(bias, weight, rows), expected))
+        _STACKED_EXACT[key] = found
+    return found

@@ -56,14 +56,25 @@ class VectorPlan:
         return rule is not None and rule.ordered
 
 
-def vector_plan(envs: Mapping[Hashable, gym.Env[Any, Any]]) -> VectorPlan | None:
+def vector_plan(
+    envs: Mapping[Hashable, gym.Env[Any, Any]],
+    same_filter: Mapping[Hashable, Hashable] | None = None,
+) -> VectorPlan | None:
     """The plan for the sources `envs` (each source's first instance: bare, or under one
     enabled RTA wrapper), or None when they cannot share one vector plant: some env without
-    a vector form, or sources on plants with different parameters."""
+    a vector form, or sources on plants with different parameters.
+
+    `same_filter`: per source, a key equal for sources whose filters were built from the
+    same settings (the filter, its profile and parameters, the env it models). Sources
+    whose `memoryless` filters have equal keys, on the same wrapper rules, share one vector
+    form: their rows are filtered in one call. A memoryless filter's results depend on its
+    arguments only, and two filters built from the same settings are the same function, so
+    each row is what its own filter gives it."""
     plant: Any = None
     batch: EnvBatch | None = None
     filters: dict[Hashable, _Filtered | None] = {}
     scalar: set[Hashable] = set()
+    shared: dict[Hashable, _Filtered] = {}
     for index, env in envs.items():
         inner = env
         if isinstance(env, RTAWrapper):
@@ -82,7 +93,13 @@ def vector_plan(envs: Mapping[Hashable, gym.Env[Any, Any]]) -> VectorPlan | None
         if not isinstance(env, RTAWrapper):
             filters[index] = None
         elif memoryless(env.rta):
-            filters[index] = _Filtered(BatchWrapper(env.rta), env._penalty, env._penalty_in_return)
+            key = None if same_filter is None else same_filter.get(index)
+            rules = (key, env._penalty, env._penalty_in_return)
+            if key is None or rules not in shared:
+                rule = _Filtered(BatchWrapper(env.rta), env._penalty, env._penalty_in_return)
+                if key is not None:
+                    shared[rules] = rule
+            filters[index] = rule if key is None else shared[rules]
         elif state_guarded(env.rta):
             filters[index] = _Filtered(
                 BatchWrapper(env.rta), env._penalty, env._penalty_in_return, ordered=True

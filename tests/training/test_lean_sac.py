@@ -198,3 +198,33 @@ def test_models_the_lean_update_does_not_cover_train_with_sb3() -> None:
         assert not lean_update_eligible(model)
         model.learn(20)
         assert model._n_updates == 10 and model._lean_networks is None
+
+
+def test_a_deep_copy_of_a_lean_policy_rolls_out_with_its_own_parameters() -> None:
+    import copy
+
+    config, _ = resolve_config(RunSpec(env="docking2d", algo="sac", seed=5, overrides=_TINY))
+    model = build_learner(config).model
+    assert isinstance(model, LeanSAC) and "forward" in vars(model.policy.actor)
+    twin = copy.deepcopy(model.policy)
+    with th.no_grad():
+        for parameter in twin.parameters():
+            parameter.mul_(1.5)
+    obs = np.random.default_rng(2).normal(size=(3, 4)).astype(np.float32)
+    for deterministic in (True, False):
+        actions = []
+        for policy, forward in (
+            (model.policy, None),
+            (twin, None),
+            (twin, type(twin.actor).forward.__get__(twin.actor)),  # SB3's own pass of the copy
+        ):
+            th.manual_seed(3)
+            with th.no_grad():
+                tensor = th.as_tensor(obs)
+                actions.append((forward or policy.actor)(tensor, deterministic=deterministic))
+        assert not th.equal(actions[0], actions[1])
+        assert th.equal(actions[1], actions[2])
+    # The mode switch is the copy's own too.
+    model.policy.set_training_mode(False)
+    twin.set_training_mode(True)
+    assert twin.training and twin.actor.training and not model.policy.training

@@ -36,6 +36,7 @@ optimizers other than plain Adam) train with SB3's `train()` unchanged.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+import types
 from functools import reduce
 from typing import Any, NamedTuple, cast
 
@@ -335,30 +336,37 @@ def install_lean_rollout(policy: SACPolicy) -> None:
     the mean when deterministic), so actions and the random stream are bitwise SB3's.
     `set_training_mode`, which SB3 calls twice per environment step and which visits every
     module, returns at once when the policy is in that mode already: the eligible networks
-    compute the same in either mode.
+    compute the same in either mode. Both are methods bound to the actor and the policy
+    (their layers kept on the actor), so a deep copy of the policy runs its own parameters.
     """
     actor = policy.actor
-    latent_pi = _layers(actor.latent_pi)
-    mu = _layers(actor.mu)
-    log_std_net = _layers(cast(nn.Module, actor.log_std))
+    actor._lean_layers = (  # type: ignore[assignment]
+        _layers(actor.latent_pi),
+        _layers(actor.mu),
+        _layers(cast(nn.Module, actor.log_std)),
+    )
+    actor.forward = types.MethodType(_lean_actor_forward, actor)  # type: ignore[method-assign]
+    policy.set_training_mode = types.MethodType(  # type: ignore[method-assign]
+        _lean_set_training_mode, policy
+    )
 
-    def forward(obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
-        latent = _mlp(latent_pi, obs.float().flatten(1))
-        mean = _mlp(mu, latent)
-        if deterministic:
-            return th.tanh(mean)
-        log_std = th.clamp(_mlp(log_std_net, latent), LOG_STD_MIN, LOG_STD_MAX)
-        eps = th.empty(mean.shape, dtype=mean.dtype, device=mean.device).normal_()
-        return th.tanh(mean + eps * log_std.exp())
 
-    sb3_set_training_mode = policy.set_training_mode
+def _lean_actor_forward(actor: Any, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
+    """`install_lean_rollout`'s actor `forward`."""
+    latent_pi, mu, log_std_net = actor._lean_layers
+    latent = _mlp(latent_pi, obs.float().flatten(1))
+    mean = _mlp(mu, latent)
+    if deterministic:
+        return th.tanh(mean)
+    log_std = th.clamp(_mlp(log_std_net, latent), LOG_STD_MIN, LOG_STD_MAX)
+    eps = th.empty(mean.shape, dtype=mean.dtype, device=mean.device).normal_()
+    return th.tanh(mean + eps * log_std.exp())
 
-    def set_training_mode(mode: bool) -> None:
-        if policy.training != mode:
-            sb3_set_training_mode(mode)
 
-    actor.forward = forward  # type: ignore[method-assign,assignment]
-    policy.set_training_mode = set_training_mode  # type: ignore[method-assign]
+def _lean_set_training_mode(policy: Any, mode: bool) -> None:
+    """`install_lean_rollout`'s `set_training_mode`: SB3's, only when the mode changes."""
+    if policy.training != mode:
+        type(policy).set_training_mode(policy, mode)
 
 
 class Batches(NamedTuple):

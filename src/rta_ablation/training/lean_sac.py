@@ -35,8 +35,8 @@ optimizers other than plain Adam) train with SB3's `train()` unchanged.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
 import types
+from collections.abc import Callable, Sequence
 from functools import reduce
 from typing import Any, NamedTuple, cast
 

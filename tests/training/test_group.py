@@ -302,3 +302,33 @@ def test_why_not_stackable_names_the_reason() -> None:
     assert "shape" in why_not_stackable(_models([1]) + _models([2], **{"sac.net_arch": [32]}))
     with pytest.raises(ValueError, match="cannot stack"):
         SeedStack(_models([1]) + auto)
+
+
+@pytest.mark.parametrize("activation", [th.relu, th.tanh])
+def test_stacked_layers_in_place_are_the_out_of_place_ones_and_their_gradients(
+    activation: Any,
+) -> None:
+    from rta_ablation.training.stacked_sac import _mlp
+
+    generator = th.Generator().manual_seed(4)
+    shapes = [(5, 16), (16, 16), (16, 1)]
+    leaves = [
+        (th.randn(6, i, o, generator=generator), th.randn(6, 1, o, generator=generator))
+        for i, o in shapes
+    ]
+    x = th.randn(6, 32, 5, generator=generator)
+    results = []
+    for in_place in (True, False):
+        params = [(w.clone().requires_grad_(), b.clone().requires_grad_()) for w, b in leaves]
+        layers = [(w, b, activation if k < 2 else None) for k, (w, b) in enumerate(params)]
+        if in_place:
+            out = _mlp(layers, x)
+        else:
+            out = x
+            for w, b, act in layers:
+                out = th.baddbmm(b, out, w)
+                out = act(out) if act is not None else out
+        (out**2).sum().backward()
+        results.append([out.detach(), *(t.grad for pair in params for t in pair)])
+    for a, b in zip(*results, strict=True):
+        assert th.equal(a, b)

@@ -492,12 +492,22 @@ class _Alpha:
 _BATCH_FIELDS = ("observations", "actions", "next_observations", "discounts", "rewards")
 
 
+_IN_PLACE: dict[Callable[[th.Tensor], th.Tensor], Callable[[th.Tensor], th.Tensor]] = {
+    th.relu: th.relu_,
+    th.tanh: th.tanh_,
+}
+"""The activations' in-place forms: the same values, and autograd's backward of the in-place
+form is the out-of-place one's (both save the result); writing into the product's fresh
+output spares allocating and first touching an activation-sized tensor per layer."""
+
+
 def _mlp(layers: Sequence[_Stacked], x: th.Tensor) -> th.Tensor:
-    """A stacked MLP: x (G, batch, in) -> (G, batch, out), one `baddbmm` per layer."""
+    """A stacked MLP: x (G, batch, in) -> (G, batch, out), one `baddbmm` per layer, each
+    activation in place on the product (`baddbmm`'s backward does not use its output)."""
     for weight_t, bias, activation in layers:
         x = th.baddbmm(bias, x, weight_t)
         if activation is not None:
-            x = activation(x)
+            x = _IN_PLACE.get(activation, activation)(x)
     return x
 
 

@@ -404,3 +404,36 @@ def test_lean_forward_matches_sb3_call_by_call() -> None:
                 assert th.equal(th.randn(1), after)  # the same random draws were consumed
             for e, g in zip(expected, got, strict=True):
                 assert e.shape == g.shape and th.equal(e, g)
+
+
+def test_provenance_records_the_code_as_the_training_found_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A commit made while the training runs (here: the tree's answer changes once the first
+    # evaluation has played) does not reach the run's provenance.
+    import subprocess
+
+    from rta_ablation.training import evaluation, provenance
+
+    tree = {"commit": "a" * 40, "status": ""}
+
+    def fake_git(args: list[str], **kwargs: object) -> subprocess.CompletedProcess[str]:
+        out = tree["commit"] if "rev-parse" in args else tree["status"]
+        return subprocess.CompletedProcess(args, 0, stdout=out + "\n", stderr="")
+
+    evaluate = evaluation.Evaluator.evaluate
+
+    def committing(self: evaluation.Evaluator, *args: object, **kwargs: object) -> object:
+        tree.update(commit="b" * 40, status=" M src/x.py")
+        return evaluate(self, *args, **kwargs)  # type: ignore[arg-type]
+
+    provenance._git_state.cache_clear()
+    monkeypatch.setattr(provenance.subprocess, "run", fake_git)
+    monkeypatch.setattr(evaluation.Evaluator, "evaluate", committing)
+    try:
+        result = train(_spec(tmp_path, algo="sac", overrides=sac_overrides(40)))
+    finally:
+        provenance._git_state.cache_clear()
+    recorded = json.loads((result.run_dir / "provenance.json").read_text())
+    assert tree["commit"] == "b" * 40  # the tree did change during the training
+    assert recorded["git_commit"] == "a" * 40 and recorded["git_dirty"] is False

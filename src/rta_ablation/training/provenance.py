@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import subprocess
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,8 +30,9 @@ class Provenance:
 
     Attributes:
         versions: installed version of each package that can change results.
-        git_commit: commit of the source tree, None outside a git checkout.
-        git_dirty: the source tree had uncommitted changes to tracked files.
+        git_commit: commit of the source tree when the process's first training started
+            (`git_state`), None outside a git checkout.
+        git_dirty: the source tree had uncommitted changes to tracked files then.
         host: host name.
         platform: OS and machine.
         python: Python version.
@@ -92,12 +94,25 @@ def installed_versions(names: Sequence[str]) -> dict[str, str]:
 
 
 def package_versions() -> dict[str, str]:
-    """Installed versions of the packages that can change results."""
+    """Installed versions of the packages that can change results, as this process first
+    read them (`open_session` reads them when its first training starts)."""
+    return dict(_package_versions())
+
+
+@functools.cache
+def _package_versions() -> dict[str, str]:
     return installed_versions(VERSIONED_PACKAGES)
 
 
 def git_state() -> dict[str, Any]:
-    """`git_commit` and `git_dirty` of the source tree (None outside a git checkout)."""
+    """`git_commit` and `git_dirty` of the source tree (None outside a git checkout), as this
+    process first found them: `open_session` asks when the process's first training starts,
+    so a run records the code it ran, not a commit made while it trained."""
+    return dict(_git_state())
+
+
+@functools.cache
+def _git_state() -> dict[str, Any]:
     here = str(Path(__file__).resolve().parent)
     try:
         commit = subprocess.run(

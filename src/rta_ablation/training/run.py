@@ -431,6 +431,10 @@ def open_session(
 ) -> Session:
     """Build the training's model and callbacks, or take them up from its checkpoint."""
     t0 = time.perf_counter()
+    # The code and packages this process runs, read before it trains (the provenance
+    # records them, not the tree's state when the training ends).
+    git_state()
+    package_versions()
     runs, tmps = prepared.runs, prepared.tmps
     configs = [r.config for r in runs]
     first = configs[0]

@@ -18,24 +18,24 @@ blocks:
     algo: sac
     rta: [explicit_simplex, implicit_simplex, explicit_asif, implicit_asif]
     config: baseline
-    seeds: [1630, 2241]
+    seeds: [1630, 2241, 2320]
   - env: docking2d
     algo: sac
     rta: explicit_simplex
     config: rta_punishment
-    seeds: [1630, 2241]
+    seeds: [1630, 2241, 2320]
   - env: docking2d
     algo: sac
     rta: [explicit_simplex, implicit_simplex, explicit_asif, implicit_asif]
     config: baseline_punishment
-    seeds: [1630, 2241]
+    seeds: [1630, 2241, 2320]
   - env: docking2d
     algo: sac
     rta: implicit_simplex
     config: rta_punishment
-    seeds: [1630, 2241]
+    seeds: [1630, 2241, 2320]
   - env: docking2d
     algo: sac
     rta: explicit_simplex
     config: rta_no_punishment
-    seeds: [1630, 2241]
+    seeds: [1630, 2241, 2320]

@@ -44,3 +44,10 @@ blocks:
     rta: explicit_simplex
     config: rta_punishment
     seeds: [2320]
+  # Beyond the required cells: baseline_punishment with the four filters, three seeds
+  # trained together as one group (`seeds_per_process`, docs/training.md).
+  - env: docking3d
+    algo: sac
+    rta: [explicit_simplex, implicit_simplex, explicit_asif, implicit_asif]
+    config: baseline_punishment
+    seeds: [1630, 2241, 2320]

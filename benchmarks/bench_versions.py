@@ -12,7 +12,9 @@ and one for those that train without one (represented by `baseline`, evaluated w
 filter the grid pairs it with, as the runner does). A group's cost per training step,
 periodic evaluations included (the final evaluation is cut to one episode per arm), times
 its trainings' steps gives its CPU-seconds; the grid's CPU-hours are the sum. Setup (model
-building, process start) is left out on both sides alike.
+building, process start) is left out on both sides alike: older checkouts start a
+training's clock after building its model, newer ones before it and record how long it took
+(provenance `setup_time_s`, subtracted here).
 
 Both checkouts must write the same periodic evaluation rows (checked, and printed per kind).
 Kind by kind, the two checkouts train at the same time, one runner each with `--workers`
@@ -164,6 +166,7 @@ def measured(results: Path) -> Measured:
     evaluation = 0.0
     seen: set[str] = set()
     walls: dict[str, float] = {}
+    setups: dict[str, float] = {}
     for prov_file in sorted(results.glob("runs/*/provenance.json")):
         prov = json.loads(prov_file.read_text(encoding="utf-8"))
         if prov["started"] in seen:  # agents of one shared training copy one provenance
@@ -176,9 +179,13 @@ def measured(results: Path) -> Measured:
         # is its share of the evaluations played together, so those add up.
         key = (prov.get("group") or {}).get("started") or prov["started"]
         walls[key] = max(walls.get(key, 0.0), prov["wall_time_s"])
+        # Building the model and callbacks: outside a checkout's clock until the clock
+        # moved before it; its provenance then says how long it took (`setup_time_s`,
+        # the members' of a group one after another at its start), which comes off here.
+        setups[key] = setups.get(key, 0.0) + prov.get("setup_time_s", 0.0)
     if not steps:
         raise SystemExit(f"no finished training under {results}")
-    return Measured(sum(walls.values()) / steps, evaluation / steps)
+    return Measured(sum(walls[k] - setups[k] for k in walls) / steps, evaluation / steps)
 
 
 def median_per_step(values: Sequence[Measured]) -> float:

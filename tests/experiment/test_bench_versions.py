@@ -89,6 +89,20 @@ def test_a_groups_wall_time_counts_once_and_its_members_evaluations_add_up(
     assert found.eval_per_step == pytest.approx((4.0 + 4.0 + 12.0) / 400)
 
 
+def test_recorded_setup_comes_off_the_wall_time(bench: ModuleType, tmp_path: Path) -> None:
+    # A group of two whose members built their models one after the other (1.5 s and 1 s),
+    # and a training alone of a checkout that records no setup.
+    group = {"started": "g"}
+    _provenance(tmp_path / "new", "a", started="a", timesteps=100, wall_time_s=30.0,
+                eval_time_s=4.0, setup_time_s=1.5, group=group)  # fmt: skip
+    _provenance(tmp_path / "new", "b", started="b", timesteps=100, wall_time_s=40.0,
+                eval_time_s=4.0, setup_time_s=1.0, group=group)  # fmt: skip
+    _provenance(tmp_path / "old", "c", started="c", timesteps=200, wall_time_s=60.0,
+                eval_time_s=12.0)  # fmt: skip
+    assert bench.measured(tmp_path / "new").per_step == pytest.approx((40.0 - 2.5) / 200)
+    assert bench.measured(tmp_path / "old").per_step == pytest.approx(60.0 / 200)
+
+
 def test_no_finished_training_is_an_error(bench: ModuleType, tmp_path: Path) -> None:
     with pytest.raises(SystemExit, match="no finished training"):
         bench.measured(tmp_path)

@@ -437,3 +437,9 @@ def test_provenance_records_the_code_as_the_training_found_it(
     recorded = json.loads((result.run_dir / "provenance.json").read_text())
     assert tree["commit"] == "b" * 40  # the tree did change during the training
     assert recorded["git_commit"] == "a" * 40 and recorded["git_dirty"] is False
+
+
+def test_provenance_records_the_setup_inside_the_training_time(tmp_path: Path) -> None:
+    result = train(_spec(tmp_path, algo="sac", overrides=sac_overrides(40)))
+    recorded = json.loads((result.run_dir / "provenance.json").read_text())
+    assert 0.0 < recorded["setup_time_s"] < recorded["train_time_s"] <= recorded["wall_time_s"]

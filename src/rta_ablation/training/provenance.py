@@ -47,6 +47,11 @@ class Provenance:
         preset_file: the preset YAML the hyperparameters came from.
         learning_components: reward components summed into the learning reward.
         env_id: the versioned Gymnasium id of the run's env.
+        setup_time_s: wall time this process took to build the training's model, env and
+            callbacks (or to load its checkpoint) before its first step (s); part of
+            `train_time_s` and `wall_time_s`. The first training of a process includes
+            torch's one-time imports (about 1 s for the first `Adam`). 0 in provenance
+            written before the field existed.
         checkpoints: `checkpoint_every`, checkpoints written, their wall time (s) and last
             size (bytes), and the steps of the checkpoints the training resumed from.
         group: for a training trained in a group with others in one process
@@ -76,6 +81,7 @@ class Provenance:
     preset_file: str
     learning_components: tuple[str, ...]
     env_id: str = ""
+    setup_time_s: float = 0.0
     checkpoints: dict[str, Any] = dataclasses.field(default_factory=dict)
     group: dict[str, Any] = dataclasses.field(default_factory=dict)
 

@@ -393,6 +393,8 @@ class Session:
         preset_file: the preset YAML recorded in the provenance.
         training: the model and callbacks, fresh or taken up from a checkpoint.
         t0: when this process took the training up (`time.perf_counter`).
+        setup_s: the seconds `open_session` took (building the model and callbacks, or
+            loading the checkpoint).
         group: what the provenance records of a group the training is trained in
             (`training.group`); empty for a training alone.
     """
@@ -402,6 +404,7 @@ class Session:
     training: _Training
     t0: float
     group: dict[str, Any] = dataclasses.field(default_factory=dict)
+    setup_s: float = 0.0
 
     @property
     def configs(self) -> list[RunConfig]:
@@ -449,7 +452,8 @@ def open_session(
             first.trained_timesteps,
             first.total_timesteps,
         )
-    return Session(prepared, preset_file or runs[0].preset_file, run, t0)
+    setup_s = time.perf_counter() - t0
+    return Session(prepared, preset_file or runs[0].preset_file, run, t0, setup_s=setup_s)
 
 
 def learn(session: Session) -> None:
@@ -508,6 +512,7 @@ def close_session(
         preset_file=session.preset_file,
         learning_components=run.rewriter.components,
         env_id=env_id(model.get_env().envs[0]),  # type: ignore[union-attr]
+        setup_time_s=session.setup_s,
         checkpoints=saver.summary() if saver is not None else {"checkpoint_every": 0},
         group=dict(session.group),
     )

@@ -53,13 +53,6 @@ def _trained(stdout: str) -> int:
     return int(match.group(1))
 
 
-def _started_times(results: Path) -> list[str]:
-    return [
-        json.loads((run / "provenance.json").read_text())["started"]
-        for run in finished_runs(results)
-    ]
-
-
 def _check_complete(grid: Path, results: Path) -> None:
     plan = plan_grid(load_grid(grid), results)
     assert all(is_done(runs_dir(results) / a.folder) for a in plan.agents)
@@ -118,8 +111,15 @@ def test_two_runners_on_one_folder_never_run_a_training_twice(
     assert first.returncode == 0 and second.returncode == 0, (err1, err2)
     _check_complete(tiny_grid, results)
     assert _trained(out1) + _trained(out2) == 4
-    # The two agents of a shared training carry its start time: 4 trainings, 4 times.
-    assert len(set(_started_times(results))) == 4
+    # The agents of each training carry its one start time (a training run twice would
+    # leave its agents two). Start times of different trainings may coincide: the two
+    # runners step in lockstep on two cores, to the microsecond at times.
+    plan = plan_grid(load_grid(tiny_grid), results)
+    started: dict[str, set[str]] = {}
+    for agent in plan.agents:
+        record = json.loads((runs_dir(results) / agent.folder / "provenance.json").read_text())
+        started.setdefault(agent.training_id, set()).add(record["started"])
+    assert len(started) == 4 and all(len(times) == 1 for times in started.values())
 
 
 def test_a_failing_training_is_recorded_and_the_grid_goes_on(

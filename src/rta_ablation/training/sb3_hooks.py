@@ -703,9 +703,9 @@ def _run_rows(plan: _RowPlan, features: th.Tensor) -> th.Tensor:
 def stacked_rows(bias: th.Tensor, weight: th.Tensor, rows: th.Tensor) -> th.Tensor:
     """`addmv(bias, weight, row)` for each row of `rows` (n × in) in one call: a batched
     product of n one-row matrices with the same (out × in) weight and bias, no copy of
-    either (`baddbmm` of stride-0 views). MKL
-    hands each one-row product to its matrix-vector kernel for most layer shapes, so
-    each row is then bitwise the row's `addmv`; `stacked_is_exact` checks it per shape."""
+    either (`baddbmm` of stride-0 views). MKL hands each one-row product to its
+    matrix-vector kernel for most layer shapes, so each row is then bitwise the row's
+    `addmv`; `stacked_is_exact` checks it per shape."""
     n, size = rows.shape
     out_size = weight.shape[0]
     return th.baddbmm(

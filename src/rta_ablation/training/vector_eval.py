@@ -94,12 +94,13 @@ def vector_plan(
             filters[index] = None
         elif memoryless(env.rta):
             key = None if same_filter is None else same_filter.get(index)
-            rules = (key, env._penalty, env._penalty_in_return)
-            if key is None or rules not in shared:
+            share = None if key is None else (key, env._penalty, env._penalty_in_return)
+            rule = shared.get(share) if share is not None else None
+            if rule is None:
                 rule = _Filtered(BatchWrapper(env.rta), env._penalty, env._penalty_in_return)
-                if key is not None:
-                    shared[rules] = rule
-            filters[index] = rule if key is None else shared[rules]
+                if share is not None:
+                    shared[share] = rule
+            filters[index] = rule
         elif state_guarded(env.rta):
             filters[index] = _Filtered(
                 BatchWrapper(env.rta), env._penalty, env._penalty_in_return, ordered=True

@@ -39,3 +39,17 @@ blocks:
     rta: explicit_simplex
     config: rta_no_punishment
     seeds: [1630, 2241, 2320]
+  # Beyond the required cells, each trained as one group of three seeds
+  # (`seeds_per_process`, docs/training.md): rta_corrected_action with the explicit simplex
+  # (conclusions 2 and 4 against PPO's cell), rta_punishment with the explicit ASIF
+  # (conclusions 3 and 4).
+  - env: docking2d
+    algo: sac
+    rta: explicit_simplex
+    config: rta_corrected_action
+    seeds: [1630, 2241, 2320]
+  - env: docking2d
+    algo: sac
+    rta: explicit_asif
+    config: rta_punishment
+    seeds: [1630, 2241, 2320]

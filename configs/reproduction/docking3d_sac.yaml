@@ -51,3 +51,15 @@ blocks:
     rta: [explicit_simplex, implicit_simplex, explicit_asif, implicit_asif]
     config: baseline_punishment
     seeds: [1630, 2241, 2320]
+  # rta_no_punishment and rta_corrected_action with the explicit simplex, each one group of
+  # three seeds (conclusions 1, 2, 4 and 5).
+  - env: docking3d
+    algo: sac
+    rta: explicit_simplex
+    config: rta_no_punishment
+    seeds: [1630, 2241, 2320]
+  - env: docking3d
+    algo: sac
+    rta: explicit_simplex
+    config: rta_corrected_action
+    seeds: [1630, 2241, 2320]

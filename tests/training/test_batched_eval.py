@@ -243,3 +243,41 @@ def test_stacked_rows_are_each_rows_own_product_wherever_found_exact() -> None:
                     assert th.equal(got, expected), (size_in, size_out, n)
                 else:  # only rounding tells them apart
                     assert th.allclose(got, expected, rtol=1e-5, atol=1e-4)
+
+
+def test_batch_rows_are_each_rows_own_product_wherever_found_exact() -> None:
+    from rta_ablation.training import sb3_hooks
+    from rta_ablation.training.sb3_hooks import batch_is_exact, batch_rows
+
+    generator = th.Generator().manual_seed(12)
+    shapes = [(6, 64), (64, 2), (64, 3), (64, 1), (256, 1), (64, 64)]
+    for size_in, size_out in shapes:
+        weight = th.randn(size_out, size_in, generator=generator) * 0.2
+        bias = th.randn(size_out, generator=generator)
+        for n in (1, 2, 9, 40, 200):
+            wide = th.randn(n, 2 * size_in, generator=generator) * 30.0
+            for rows in (wide[:, :size_in].contiguous(), wide[:, size_in:]):
+                expected = th.stack([th.addmv(bias, weight, row) for row in rows.unbind(0)])
+                if not sb3_hooks._batch_applies(bias, weight, rows):  # no MKL here
+                    assert not batch_is_exact(size_in, size_out, n)
+                    continue
+                before = (bias.clone(), weight.clone(), rows.clone())
+                got = batch_rows(bias, weight, rows)
+                assert got.shape == expected.shape and got.is_contiguous()
+                # The output is a buffer of its own: bias, weight and rows stay as they were.
+                for tensor, copy in zip((bias, weight, rows), before, strict=True):
+                    assert th.equal(tensor, copy)
+                if batch_is_exact(size_in, size_out, n):
+                    assert th.equal(got, expected), (size_in, size_out, n)
+                else:
+                    assert th.allclose(got, expected, rtol=1e-5, atol=1e-4)
+    # The call bypasses autograd: never taken where a graph would be recorded.
+    weight = th.randn(2, 64, requires_grad=True)
+    bias = th.randn(2)
+    rows = th.randn(3, 64)
+    assert not sb3_hooks._batch_applies(bias, weight, rows)
+    with th.no_grad():
+        assert sb3_hooks._batch_applies(bias, weight, rows) is (
+            sb3_hooks._sgemm_batch() is not None
+        )
+    assert not sb3_hooks._batch_applies(bias.double(), weight.detach().double(), rows.double())

@@ -683,8 +683,8 @@ def _row_plan(net: th.nn.Sequential) -> _RowPlan | None:
 
 def _run_rows(plan: _RowPlan, features: th.Tensor) -> th.Tensor:
     """The plan on each row alone, layer by layer: each row's product with the batch-1
-    kernel (`addmv`; or all rows in one call where a check finds it bitwise the same: the
-    stacked product `stacked_rows`, else MKL's batch `batch_rows`), the activation (elementwise, so the same per row) once over the
+    kernel (`addmv`, or the stacked product `stacked_rows` where `stacked_is_exact` finds
+    it bitwise the same), the activation (elementwise, so the same per row) once over the
     stacked fresh products."""
     x = features
     for kind, params in plan:
@@ -793,34 +793,19 @@ def batch_is_exact(size_in: int, size_out: int, n: int) -> bool:
     each row's `addmv` on this machine and thread count, checked once per shape as
     `stacked_is_exact` checks `stacked_rows` (on one AVX2 CPU it holds for the shapes
     `stacked_rows` misses: the 64 → 2 and 64 → 3 heads, 6 → 64, 256 → 1)."""
-    return _found_exact(_BATCH_EXACT, 0xBA7C, batch_rows, size_in, size_out, n, _batch_applies)
-
-
-def _found_exact(
-    cache: dict[tuple[int, int, int, int], bool],
-    seed: int,
-    product: Callable[[th.Tensor, th.Tensor, th.Tensor], th.Tensor],
-    size_in: int,
-    size_out: int,
-    n: int,
-    applies: Callable[[th.Tensor, th.Tensor, th.Tensor], bool] | None = None,
-) -> bool:
-    """Whether `product(bias, weight, rows)` is bitwise each row's `addmv` for this shape,
-    row count and thread count: looked up in `cache`, else checked once on random rows,
-    weights and biases from a generator of its own (torch's global stream is not touched)."""
     key = (size_in, size_out, n, th.get_num_threads())
-    found = cache.get(key)
+    found = _BATCH_EXACT.get(key)
     if found is None:
-        generator = th.Generator().manual_seed(seed)
+        generator = th.Generator().manual_seed(0xBA7C)
         weight = th.randn(size_out, size_in, generator=generator)
         bias = th.randn(size_out, generator=generator)
         rows = th.randn(n, size_in, generator=generator) * 4.0
         with th.no_grad():
             expected = th.stack([th.addmv(bias, weight, row) for row in rows.unbind(0)])
-            found = (applies is None or applies(bias, weight, rows)) and bool(
-                th.equal(product(bias, weight, rows), expected)
+            found = _batch_applies(bias, weight, rows) and bool(
+                th.equal(batch_rows(bias, weight, rows), expected)
             )
-        cache[key] = found
+        _BATCH_EXACT[key] = found
     return found
 
 
@@ -850,4 +835,15 @@ def stacked_is_exact(size_in: int, size_out: int, n: int) -> bool:
     touched). The kernel MKL picks depends on the shape (on one AVX-512 CPU, 64 → 64 and
     4 → 64 layers are exact, 64 → 2 and 6 → 64 are not), not on the values, so the shapes
     that fail keep the row-by-row products."""
-    return _found_exact(_STACKED_EXACT, 0x5EED, stacked_rows, size_in, size_out, n)
+    key = (size_in, size_out, n, th.get_num_threads())
+    found = _STACKED_EXACT.get(key)
+    if found is None:
+        generator = th.Generator().manual_seed(0x5EED)
+        weight = th.randn(size_out, size_in, generator=generator)
+        bias = th.randn(size_out, generator=generator)
+        rows = th.randn(n, size_in, generator=generator) * 4.0
+        with th.no_grad():
+            expected = th.stack([th.addmv(bias, weight, row) for row in rows.unbind(0)])
+            found = bool(th.equal(stacked_rows(bias, weight, rows), expected))
+        _STACKED_EXACT[key] = found
+    return found

@@ -28,10 +28,8 @@ tests/training/ check by inspecting the buffers:
 
 from __future__ import annotations
 
-import ctypes
 import functools
 import math
-import os
 from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
 
@@ -691,11 +689,8 @@ def _run_rows(plan: _RowPlan, features: th.Tensor) -> th.Tensor:
         if kind == "linear":
             bias, weight = params
             size_out, size_in = weight.shape
-            n = len(x)
-            if weight.is_contiguous() and stacked_is_exact(size_in, size_out, n):
+            if weight.is_contiguous() and stacked_is_exact(size_in, size_out, len(x)):
                 x = stacked_rows(bias, weight, x)
-            elif _batch_applies(bias, weight, x) and batch_is_exact(size_in, size_out, n):
-                x = batch_rows(bias, weight, x)
             else:
                 x = th.stack([th.addmv(bias, weight, row) for row in x.unbind(0)])
         elif kind == "tanh":
@@ -703,110 +698,6 @@ def _run_rows(plan: _RowPlan, features: th.Tensor) -> th.Tensor:
         else:
             x = x.relu_()
     return x
-
-
-def _find_sgemm_batch() -> Any:
-    """MKL's `cblas_sgemm_batch` inside torch's CPU library, or None (another BLAS, another
-    platform): looked up once."""
-    try:
-        library = ctypes.CDLL(os.path.join(os.path.dirname(th.__file__), "lib", "libtorch_cpu.so"))
-        return library.cblas_sgemm_batch
-    except (OSError, AttributeError):
-        return None
-
-
-_SGEMM_BATCH: list[Any] = []
-"""`_find_sgemm_batch`'s result, once looked up."""
-
-_ROW_MAJOR, _NO_TRANS, _TRANS = 101, 111, 112
-"""CBLAS's constants: row-major layout, A as it is, B transposed."""
-
-
-def _sgemm_batch() -> Any:
-    if not _SGEMM_BATCH:
-        _SGEMM_BATCH.append(_find_sgemm_batch())
-    return _SGEMM_BATCH[0]
-
-
-def _batch_applies(bias: th.Tensor, weight: th.Tensor, rows: th.Tensor) -> bool:
-    """Whether `batch_rows` can take these tensors: MKL found, float32 CPU tensors, a
-    contiguous weight and bias, and no graph to record (the call bypasses autograd)."""
-    return (
-        _sgemm_batch() is not None
-        and rows.dtype == weight.dtype == bias.dtype == th.float32
-        and rows.device.type == weight.device.type == bias.device.type == "cpu"
-        and weight.is_contiguous()
-        and bias.is_contiguous()
-        and not (th.is_grad_enabled() and (weight.requires_grad or rows.requires_grad))
-    )
-
-
-def batch_rows(bias: th.Tensor, weight: th.Tensor, rows: th.Tensor) -> th.Tensor:
-    """`addmv(bias, weight, row)` for each row of `rows` (n × in) in one call of MKL's
-    `cblas_sgemm_batch`: n one-row products (1 × in) · (in × out) against the same weight,
-    each added to its own copy of the bias. Torch's own batched product hands products this
-    small to a loop of its own; MKL's batch hands each to the kernel `addmv` uses, so each
-    row is then bitwise the row's `addmv` (`batch_is_exact` checks it per shape). Only for
-    tensors `_batch_applies` to."""
-    n, size_in = rows.shape
-    size_out = weight.shape[0]
-    x = rows.contiguous()
-    out = th.empty(n, size_out)  # a fresh buffer: MKL writes into it
-    out.copy_(bias.expand(n, size_out))
-    a = np.arange(n, dtype=np.uint64) * np.uint64(4 * size_in) + np.uint64(x.data_ptr())
-    c = np.arange(n, dtype=np.uint64) * np.uint64(4 * size_out) + np.uint64(out.data_ptr())
-    b = np.full(n, weight.data_ptr(), dtype=np.uint64)
-
-    def one(value: int) -> Any:
-        return (ctypes.c_int * 1)(value)
-
-    def scalar(value: float) -> Any:
-        return (ctypes.c_float * 1)(value)
-
-    _sgemm_batch()(
-        ctypes.c_int(_ROW_MAJOR),
-        one(_NO_TRANS),
-        one(_TRANS),
-        one(1),
-        one(size_out),
-        one(size_in),
-        scalar(1.0),
-        ctypes.c_void_p(a.ctypes.data),
-        one(size_in),
-        ctypes.c_void_p(b.ctypes.data),
-        one(size_in),
-        scalar(1.0),
-        ctypes.c_void_p(c.ctypes.data),
-        one(size_out),
-        ctypes.c_int(1),
-        one(n),
-    )
-    return out
-
-
-_BATCH_EXACT: dict[tuple[int, int, int, int], bool] = {}
-"""`batch_is_exact`'s findings, per (in, out, rows, torch threads)."""
-
-
-def batch_is_exact(size_in: int, size_out: int, n: int) -> bool:
-    """Whether `batch_rows` of n rows through an (out × in) float32 layer gives bitwise
-    each row's `addmv` on this machine and thread count, checked once per shape as
-    `stacked_is_exact` checks `stacked_rows` (on one AVX2 CPU it holds for the shapes
-    `stacked_rows` misses: the 64 → 2 and 64 → 3 heads, 6 → 64, 256 → 1)."""
-    key = (size_in, size_out, n, th.get_num_threads())
-    found = _BATCH_EXACT.get(key)
-    if found is None:
-        generator = th.Generator().manual_seed(0xBA7C)
-        weight = th.randn(size_out, size_in, generator=generator)
-        bias = th.randn(size_out, generator=generator)
-        rows = th.randn(n, size_in, generator=generator) * 4.0
-        with th.no_grad():
-            expected = th.stack([th.addmv(bias, weight, row) for row in rows.unbind(0)])
-            found = _batch_applies(bias, weight, rows) and bool(
-                th.equal(batch_rows(bias, weight, rows), expected)
-            )
-        _BATCH_EXACT[key] = found
-    return found
 
 
 def stacked_rows(bias: th.Tensor, weight: th.Tensor, rows: th.Tensor) -> th.Tensor:

@@ -1,5 +1,6 @@
 """Evaluations of several trainings stepped together (`evaluation.evaluate_together`): each
-training's rows are byte-identical to its evaluation alone."""
+training's rows are byte-identical to its evaluation alone, or with `forward: batched` (one
+stacked forward pass for every training's policy) the same episodes up to rounding."""
 
 from __future__ import annotations
 
@@ -7,7 +8,11 @@ import dataclasses
 from typing import Any
 
 import pytest
+import torch as th
 
+from rta_ablation.rows import DETERMINISTIC_ACTIONS, SAMPLED_ACTIONS, EpisodeRow
+from rta_ablation.training import apply_overrides
+from rta_ablation.training import evaluation as evaluation_module
 from rta_ablation.training.config import BATCHED_FORWARD, RunConfig
 from rta_ablation.training.evaluation import Evaluator, evaluate_together
 from tests.training.test_batched_eval import _bold_policy, _config, _csv
@@ -50,8 +55,6 @@ def _two_evaluations(play: Any, evaluators: list[Evaluator]) -> list[list[str]]:
     [
         ("docking2d", "sac", "per_row", False, False),
         ("docking3d", "ppo", "per_row", False, False),
-        ("docking2d", "ppo", BATCHED_FORWARD, False, False),
-        ("docking3d", "sac", BATCHED_FORWARD, False, False),
         ("docking3d", "sac", "per_row", True, False),
         # The first training's actions unclipped, the others' clipped: each owner's own
         # post-processing, not one for all.
@@ -94,6 +97,103 @@ def test_trainings_evaluated_together_get_their_rows_alone(
     for source, rta in enumerate(FILTERS, start=2):
         rules = {id(plan.filters[(owner, source)]) for owner in range(len(SEEDS))}
         assert len(rules) == (1 if rta.endswith("simplex") else len(SEEDS))
+
+
+@pytest.mark.parametrize(
+    ("env", "algo", "actions"),
+    [
+        ("docking2d", "ppo", DETERMINISTIC_ACTIONS),
+        ("docking3d", "sac", DETERMINISTIC_ACTIONS),
+        ("docking2d", "sac", SAMPLED_ACTIONS),
+        ("docking3d", "ppo", SAMPLED_ACTIONS),
+    ],
+)
+def test_batched_trainings_evaluated_together_run_one_stacked_pass(
+    env: str, algo: str, actions: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    trainings = [
+        [apply_overrides(c, {"evaluation.actions": actions}) for c in configs]
+        for configs in _trainings(env, algo, ("none", *FILTERS), steps=120)
+    ]
+    models = [_bold_policy(configs[0]) for configs in trainings]
+    # The first training's actions unclipped: each owner's own post-processing.
+    raw = [algo == "ppo" and i == 0 for i in range(len(trainings))]
+
+    def rows_of(forward: str, together: bool) -> list[list[EpisodeRow]]:
+        evaluators = [
+            _prepare(c, False, forward, raw=r) for c, r in zip(trainings, raw, strict=True)
+        ]
+        pairs = list(zip(evaluators, models, strict=True))
+        if together:
+            return _flat(evaluate_together(pairs, "train", 0, 4))
+        return _flat([e.evaluate(m, "train", 0, 4) for e, m in pairs])
+
+    stacked: list[int] = []
+    found = evaluation_module._stacked_policy
+
+    def spied(pairs: Any) -> Any:
+        policy = found(pairs)
+        stacked.append(policy is not None)
+        return policy
+
+    monkeypatch.setattr(evaluation_module, "_stacked_policy", spied)
+    per_row = rows_of("per_row", together=False)
+    alone = rows_of(BATCHED_FORWARD, together=False)
+    got = rows_of(BATCHED_FORWARD, together=True)
+    assert stacked == [True]  # one joint evaluation, through the stacked pass
+    for expected in (alone, per_row):
+        for a, b in zip(expected, got, strict=True):
+            keys = ("rta", "seed", "phase", "eval_rta", "episode", "eval_seed", "actions")
+            assert [getattr(a, k) for k in keys] == [getattr(b, k) for k in keys]
+            assert (a.success, a.termination_reason, a.length) == (
+                b.success,
+                b.termination_reason,
+                b.length,
+            )
+            assert abs(a.return_ - b.return_) <= 1e-6 * max(1.0, abs(a.return_))
+
+
+def _flat(per_pair: list[list[list[EpisodeRow]]]) -> list[EpisodeRow]:
+    return [row for per_run in per_pair for rows in per_run for row in rows]
+
+
+def test_stacked_policies_compute_each_policys_own_actions() -> None:
+    from rta_ablation.training.sb3_hooks import (
+        deterministic_actor,
+        gaussian_rows,
+        stacked_actions,
+        stacked_gaussians,
+    )
+
+    for env, algo in (("docking2d", "sac"), ("docking3d", "ppo")):
+        configs = [c[0] for c in _trainings(env, algo, ("none",), steps=10)]
+        policies = [_bold_policy(c).policy for c in configs]
+        size = policies[0].observation_space.shape[0]
+        counts = (3, 1, 5)  # uneven rows: the shorter owners padded
+        rows = [th.randn(n, size, generator=th.Generator().manual_seed(n)) for n in counts]
+        x = th.zeros(len(policies), max(counts), size)
+        for k, r in enumerate(rows):
+            x[k, : len(r)] = r
+        with th.no_grad():
+            acts = stacked_actions(policies)
+            gauss = stacked_gaussians(policies)
+            assert acts is not None and gauss is not None
+            got = acts(x)
+            means, stds = gauss(x)
+            for k, (policy, r) in enumerate(zip(policies, rows, strict=True)):
+                actor, dist = deterministic_actor(policy), gaussian_rows(policy)
+                assert actor is not None and dist is not None
+                assert th.allclose(got[k, : len(r)], actor(r), rtol=1e-5, atol=1e-6)
+                mean, std = dist(r)
+                assert th.allclose(means[k, : len(r)], mean, rtol=1e-5, atol=1e-6)
+                assert th.allclose(stds[k, : len(r)], std, rtol=1e-5, atol=1e-6)
+            # Each slice is its own policy's: the policies differ.
+            assert not th.allclose(got[0, :1], got[1, :1], atol=1e-3)
+    # Policies of different architectures have no stacked form.
+    sac = _bold_policy(_trainings("docking2d", "sac", ("none",), 10)[0][0]).policy
+    sac3 = _bold_policy(_trainings("docking3d", "sac", ("none",), 10)[0][0]).policy
+    assert stacked_actions([sac, sac3]) is None
+    assert stacked_gaussians([sac, sac3]) is None
 
 
 def test_memoryless_filters_built_alike_share_a_vector_form_and_no_others() -> None:

@@ -34,6 +34,8 @@ from rta_ablation.training.sb3_hooks import (
     deterministic_actor,
     deterministic_rows,
     gaussian_rows,
+    stacked_actions,
+    stacked_gaussians,
 )
 
 logger = logging.getLogger(__name__)
@@ -327,12 +329,20 @@ class _SampledActions:
         for i, rng in enumerate(noise):
             assert rng is not None  # every lane's episode has started
             eps[i] = rng.standard_normal(mean.shape[1])
-        actions = (mean + std * eps).reshape((len(stacked), *self.action_shape))
+        return self.finish((mean + std * eps).reshape((len(stacked), *self.action_shape)))
+
+    def finish(self, actions: np.ndarray) -> np.ndarray:
+        """The post-processing of drawn actions, elementwise: SAC's tanh and unscaling, or
+        the clipping to the action bounds (none with `raw_actions`)."""
         if self.squash:
             return np.asarray(self.policy.unscale_action(np.tanh(actions)))
         if self.clip:
             return np.clip(actions, self.low, self.high)
         return actions
+
+    def finish_key(self) -> tuple[Any, ...]:
+        """Equal for two instances whose `finish` is the same elementwise function."""
+        return (self.squash, self.clip, self.low.tobytes(), self.high.tobytes(), self.low.dtype)
 
 
 class _Lane:
@@ -703,6 +713,9 @@ def _joint_policy(
     elementwise, runs once over all rows when the owners' is the same function: every
     action is bitwise the owner's alone, without an owner's per-call work for each of them.
     """
+    stacked = _stacked_policy(pairs)
+    if stacked is not None:
+        return stacked
     policies: list[Callable[[Sequence[_Lane]], np.ndarray]] = []
 
     def each(running: Sequence[_Lane]) -> np.ndarray:
@@ -749,6 +762,112 @@ def _joint_policy(
     return deterministic
 
 
+def _stacked_policy(
+    pairs: Sequence[tuple[Evaluator, BaseAlgorithm]],
+) -> Callable[[Sequence[_Lane]], np.ndarray] | None:
+    """With `forward: batched` for every owner, the actions of a joint evaluation's running
+    lanes from one forward pass of all the owners' policies stacked (`sb3_hooks.
+    stacked_actions`, `stacked_gaussians`: one batched product per layer for every owner's
+    rows, in place of one pass per owner), each owner's post-processing and each lane's own
+    noise as alone. Not bitwise an owner's batch alone (the products round differently),
+    as `batched` is not the rows'. None where the owners differ in forward mode, action
+    reading or architecture, or have no stacked form: `_joint_policy` then runs them one
+    owner at a time."""
+    evaluators = [e for e, _ in pairs]
+    readings = {e.actions for e in evaluators}
+    if len(pairs) < 2 or len(readings) != 1:
+        return None
+    if any(e.forward != BATCHED_FORWARD for e in evaluators):
+        return None
+    policies = [model.policy for _, model in pairs]
+    shapes = {(p.observation_space.shape, p.action_space.shape) for p in policies}
+    if len(shapes) != 1:
+        return None
+    ((obs_shape, action_shape),) = shapes
+    size = int(np.prod(obs_shape or ()))
+    shape: tuple[int, ...] = tuple(action_shape or ())
+    count = len(pairs)
+    if readings == {SAMPLED_ACTIONS}:
+        gaussians = stacked_gaussians(policies)
+        if gaussians is None:
+            return None
+        samplers = [_SampledActions(m, e.raw_actions, batched=True) for e, m in pairs]
+        return _StackedLanes(count, size, shape, samplers).drawn(gaussians)
+    actions = stacked_actions(policies)
+    if actions is None:
+        return None
+    finishers = [_RowActions(m, e.raw_actions, batched=True) for e, m in pairs]
+    return _StackedLanes(count, size, shape, finishers).deterministic(actions)
+
+
+class _StackedLanes:
+    """`_stacked_policy`'s per-lockstep work: the owners' rows stacked for one forward
+    pass, and each owner's post-processing of its actions."""
+
+    def __init__(
+        self,
+        count: int,
+        size: int,
+        action_shape: tuple[int, ...],
+        finishers: Sequence[_RowActions | _SampledActions],
+    ) -> None:
+        self.count, self.size, self.action_shape = count, size, action_shape
+        self.finishers = finishers
+        self.one_finish = len({f.finish_key() for f in finishers}) == 1
+
+    def stack(self, running: Sequence[_Lane]) -> tuple[th.Tensor, np.ndarray, np.ndarray]:
+        """The owners' rows as a count × rows × features stack (zero rows pad the owners
+        with fewer lanes), with each lane's owner and slot in it."""
+        n = len(running)
+        owners = np.fromiter((lane.owner for lane in running), dtype=np.intp, count=n)
+        counts = np.bincount(owners, minlength=self.count)
+        order = np.argsort(owners, kind="stable")
+        slots = np.empty_like(owners)
+        slots[order] = np.arange(n) - np.repeat(np.cumsum(counts) - counts, counts)
+        x = np.zeros((self.count, int(counts.max()), self.size), dtype=np.float32)
+        observations = np.stack([np.asarray(lane.obs) for lane in running])
+        x[owners, slots] = observations.reshape(n, self.size)
+        return th.from_numpy(x), owners, slots
+
+    def finish(self, raw: np.ndarray, owners: np.ndarray) -> np.ndarray:
+        """Each owner's post-processing of its rows (once over all when it is the same)."""
+        raw = raw.reshape((len(owners), *self.action_shape))
+        if self.one_finish:
+            return self.finishers[0].finish(raw)
+        out = np.empty_like(raw)
+        for owner in np.unique(owners):
+            where = owners == owner
+            out[where] = self.finishers[owner].finish(raw[where])
+        return out
+
+    def deterministic(
+        self, actions: Callable[[th.Tensor], th.Tensor]
+    ) -> Callable[[Sequence[_Lane]], np.ndarray]:
+        def policy(running: Sequence[_Lane]) -> np.ndarray:
+            x, owners, slots = self.stack(running)
+            with th.no_grad():
+                out = actions(x).numpy()
+            return self.finish(out[owners, slots], owners)
+
+        return policy
+
+    def drawn(
+        self, gaussians: Callable[[th.Tensor], tuple[th.Tensor, th.Tensor]]
+    ) -> Callable[[Sequence[_Lane]], np.ndarray]:
+        def policy(running: Sequence[_Lane]) -> np.ndarray:
+            x, owners, slots = self.stack(running)
+            with th.no_grad():
+                means, stds = gaussians(x)
+            mean, std = means.numpy()[owners, slots], stds.numpy()[owners, slots]
+            eps = np.empty_like(mean)
+            for i, lane in enumerate(running):
+                assert lane.noise is not None  # every lane's episode has started
+                eps[i] = lane.noise.standard_normal(mean.shape[1])
+            return self.finish(mean + std * eps, owners)
+
+        return policy
+
+
 def _rows(positions: list[int]) -> slice | list[int]:
     """`positions` as a slice when they are consecutive (a view, not a copy)."""
     if positions[-1] - positions[0] + 1 == len(positions):
@@ -777,9 +896,13 @@ def evaluate_together(
     same steps.
 
     Each pair's lanes step in the same locksteps as they would alone, its policy computes
-    the actions of its own running lanes in one call per lockstep (the same batch as alone,
-    so `forward: batched` too is unchanged), and each filter's vector form decides its own
-    rows: so every row is byte-identical to the pair's evaluation alone. What the pairs
+    the actions of its own running lanes in one call per lockstep (with `forward: per_row`
+    each row on its own, bitwise as alone), and each filter's vector form decides its own
+    rows: so every row is byte-identical to the pair's evaluation alone. With `forward:
+    batched` for every pair the pairs' policies run as one stacked forward pass per lockstep
+    (`_stacked_policy`), whose products round differently from one pair's batch alone: the
+    rows then differ from the pair's alone in the last bits, as `batched` rows differ from
+    `per_row` ones. What the pairs
     share is each lockstep's vector step of the plant, the filters' array arithmetic over
     more rows at once and the bookkeeping. Pairs that cannot share one vector plan (an
     evaluator not batched and vectorised, envs without a vector form or on different

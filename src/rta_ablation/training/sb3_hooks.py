@@ -636,8 +636,6 @@ def gaussian_rows(policy: Any) -> Callable[[th.Tensor], tuple[th.Tensor, th.Tens
     `ones_like(mean) * exp(log_std)`). Returns None where `deterministic_rows` does, or for
     a SAC actor whose log-std head is not one biased `Linear`.
     """
-    from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN
-
     plans = _mean_plans(policy)
     if plans is None:
         return None
@@ -649,18 +647,35 @@ def gaussian_rows(policy: Any) -> Callable[[th.Tensor], tuple[th.Tensor, th.Tens
         log_std_plan = _row_plan(th.nn.Sequential(log_std_head))
         if log_std_plan is None:
             return None
+        return _gaussian(_run_rows, hidden, mean_plan, log_std_plan, None)
+    return _gaussian(_run_rows, hidden, mean_plan, None, policy.log_std)
+
+
+def _gaussian(
+    run: Callable[[Any, th.Tensor], th.Tensor],
+    hidden: Any,
+    mean: Any,
+    log_std_head: Any,
+    log_std: th.Tensor | None,
+) -> Callable[[th.Tensor], tuple[th.Tensor, th.Tensor]]:
+    """The Gaussian's mean and standard deviation through `run` of the layer plans: SAC's
+    (`log_std_head` given: its output clamped to SB3's bounds, then exponentiated) or
+    PPO's (the scale `ones_like(mean) * exp(log_std)`)."""
+    from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN
+
+    if log_std_head is not None:
 
         def sac(features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-            latent = _run_rows(hidden, features)
-            log_std = th.clamp(_run_rows(log_std_plan, latent), LOG_STD_MIN, LOG_STD_MAX)
-            return _run_rows(mean_plan, latent), log_std.exp()
+            latent = run(hidden, features)
+            log_stds = th.clamp(run(log_std_head, latent), LOG_STD_MIN, LOG_STD_MAX)
+            return run(mean, latent), log_stds.exp()
 
         return sac
-    log_std = policy.log_std
+    assert log_std is not None
 
     def ppo(features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        mean = _run_rows(mean_plan, _run_rows(hidden, features))
-        return mean, th.ones_like(mean) * log_std.exp()
+        means = run(mean, run(hidden, features))
+        return means, th.ones_like(means) * log_std.exp()
 
     return ppo
 
@@ -738,3 +753,97 @@ def stacked_is_exact(size_in: int, size_out: int, n: int) -> bool:
             found = bool(th.equal(stacked_rows(bias, weight, rows), expected))
         _STACKED_EXACT[key] = found
     return found
+
+
+_StackedLayer = tuple[str, Any]
+
+
+def _stack_plans(plans: list[_RowPlan]) -> tuple[_StackedLayer, ...] | None:
+    """The layers of K `_row_plan`s of one architecture as stacked parameters for
+    `_run_stacked`: per linear step (biases K × 1 × out, weights K × in × out), copies taken
+    now; None when the plans' steps or shapes differ."""
+    first = plans[0]
+    if any(len(plan) != len(first) for plan in plans):
+        return None
+    layers: list[_StackedLayer] = []
+    for j, (kind, params) in enumerate(first):
+        if any(plan[j][0] != kind for plan in plans):
+            return None
+        if kind != "linear":
+            layers.append((kind, None))
+            continue
+        shape = params[1].shape
+        if any(plan[j][1][1].shape != shape for plan in plans):
+            return None
+        with th.no_grad():
+            bias = th.stack([plan[j][1][0] for plan in plans]).unsqueeze(1)
+            weight = th.stack([plan[j][1][1] for plan in plans]).transpose(1, 2).contiguous()
+        layers.append((kind, (bias, weight)))
+    return tuple(layers)
+
+
+def _run_stacked(layers: tuple[_StackedLayer, ...], x: th.Tensor) -> th.Tensor:
+    """`_stack_plans`' layers on a K × rows × in stack: one batched product per layer for
+    all K policies (`baddbmm`), the activations in place over it."""
+    for kind, params in layers:
+        if kind == "linear":
+            x = th.baddbmm(params[0], x, params[1])
+        elif kind == "tanh":
+            x = x.tanh_()
+        else:
+            x = x.relu_()
+    return x
+
+
+def stacked_actions(policies: list[Any]) -> Callable[[th.Tensor], th.Tensor] | None:
+    """The deterministic actions (before SB3's clipping or unscaling) of K policies of one
+    architecture in one forward pass: takes a K × rows × features float tensor, policy k's
+    rows in its k-th slice, and returns the K × rows × action tensor.
+
+    The policies' parameters are copied when this is called (a snapshot: call it again
+    after they change). Each layer is one batched product for all K policies, so an action
+    is `deterministic_actor`'s up to rounding, not bitwise: the products round differently
+    from one policy's own batch (`evaluation.forward: batched`). Returns None where
+    `deterministic_rows` does for one of them, or when their layers differ in kind or shape.
+    """
+    plans = [_mean_plans(policy) for policy in policies]
+    if not plans or any(plan is None for plan in plans):
+        return None
+    found = [plan for plan in plans if plan is not None]
+    if len({plan[2] for plan in found}) != 1:
+        return None
+    squash = found[0][2]
+    stacked = _stack_plans([hidden + mean for hidden, mean, _ in found])
+    if stacked is None:
+        return None
+    if squash:
+        stacked = (*stacked, ("tanh", None))
+    return functools.partial(_run_stacked, stacked)
+
+
+def stacked_gaussians(
+    policies: list[Any],
+) -> Callable[[th.Tensor], tuple[th.Tensor, th.Tensor]] | None:
+    """`gaussian_rows`' mean and standard deviation for K policies of one architecture in
+    one forward pass, as `stacked_actions` computes their actions (K × rows × features in,
+    two K × rows × action tensors out; a snapshot of the parameters; up to rounding SB3's
+    modules, not bitwise). Returns None where `gaussian_rows` or `stacked_actions` does."""
+    if any(gaussian_rows(policy) is None for policy in policies) or not policies:
+        return None
+    plans = [_mean_plans(policy) for policy in policies]
+    found = [plan for plan in plans if plan is not None]
+    if len({plan[2] for plan in found}) != 1:
+        return None
+    hidden = _stack_plans([plan[0] for plan in found])
+    mean = _stack_plans([plan[1] for plan in found])
+    if hidden is None or mean is None:
+        return None
+    if found[0][2]:
+        heads = [_row_plan(th.nn.Sequential(policy.actor.log_std)) for policy in policies]
+        log_std = _stack_plans([head for head in heads if head is not None])
+        if log_std is None:
+            return None
+        return _gaussian(_run_stacked, hidden, mean, log_std, None)
+    with th.no_grad():
+        scales = th.stack([policy.log_std for policy in policies]).unsqueeze(1)
+    return _gaussian(_run_stacked, hidden, mean, None, scales)

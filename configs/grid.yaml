@@ -10,10 +10,16 @@
 # reading the paper's SAC numbers follow (docs/reproduction.md, "Which evaluation reading the
 # paper's numbers follow"); PPO keeps deterministic actions, the two readings being alike
 # there. Remove the SAC blocks' overrides for deterministic SAC evaluations.
+# Evaluations run one forward pass per lockstep for all running episodes, and for all the
+# seeds of a SAC group (`evaluation.forward: batched`): the grid's evaluations cost about half
+# as much, and their rows differ from the bitwise per-row pass in the last bits (returns within
+# a few 1e-6, every episode's outcome the same in the benchmarks; docs/training.md, "A batched
+# forward pass"). `evaluation.forward: per_row` here gives the bitwise rows.
 name: paper
 preset: spinup
 rta_profile: paper
 task_variant: act3
+overrides: {evaluation.forward: batched}
 seeds: [1630, 2241, 2320, 2990, 3281, 4930, 5640, 8005, 9348, 9462]
 blocks:
   - env: pendulum

@@ -23,7 +23,10 @@ other instead); `--repeats` runs the whole comparison again and the medians are 
 Prints one line per kind and the totals with their ratio, for the whole trainings and for
 their periodic evaluations alone (each run's `eval_time_s`); `--out` writes the table.
 `--sac-seeds K` with `--new-args=--seeds-per-process=K` prices the SAC kinds as groups of K
-seeds (PPO trains alone: one seed per PPO kind is enough).
+seeds (PPO trains alone: one seed per PPO kind is enough). The grid's own `overrides` are
+not carried over (an older checkout may not know them); `--new-overrides KEY=VALUE ...`
+(and `--old-overrides`) set run settings on one side, e.g. `evaluation.forward=batched`,
+whose rows then differ from the old side's (the comparison says so).
 
     git worktree add ../old dd63dab
     python benchmarks/bench_versions.py --old ../old/src --new src --grid configs/grid.yaml
@@ -115,9 +118,15 @@ def short_budget(kind: Kind, args: argparse.Namespace) -> int:
     return int(args.sac_steps)
 
 
-def tiny_grid(kind: Kind, grid: dict[str, Any], budget: int, seeds: int = 1) -> dict[str, Any]:
+def tiny_grid(
+    kind: Kind,
+    grid: dict[str, Any],
+    budget: int,
+    seeds: int = 1,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """A grid file of `seeds` trainings of `kind` (the grid's first seeds), with the grid's
-    top-level settings."""
+    top-level settings (not its overrides: `extra`, dotted keys, are added instead)."""
     config = FILTER_REPRESENTATIVE if kind.trained_with else SHARED_REPRESENTATIVE
     rtas = [kind.trained_with] if kind.trained_with else list(kind.eval_rtas)
     out: dict[str, Any] = {k: grid[k] for k in ("rta_profile", "task_variant") if k in grid}
@@ -125,9 +134,23 @@ def tiny_grid(kind: Kind, grid: dict[str, Any], budget: int, seeds: int = 1) -> 
         name="bench",
         preset=kind.preset,
         seeds=list(grid["seeds"][:seeds]),
-        overrides={"total_timesteps": budget, "evaluation.final_episodes": 1},
+        overrides={"total_timesteps": budget, "evaluation.final_episodes": 1, **(extra or {})},
         blocks=[{"env": kind.env, "algo": kind.algo, "rta": rtas, "config": config}],
     )
+    return out
+
+
+def parse_overrides(pairs: Sequence[str], parser: argparse.ArgumentParser | None) -> dict[str, Any]:
+    """`KEY=VALUE` pairs as dotted-key overrides (the values read as YAML)."""
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            message = f"an override is KEY=VALUE; got {pair!r}"
+            if parser is None:
+                raise ValueError(message)
+            parser.error(message)
+        out[key] = yaml.safe_load(value)
     return out
 
 
@@ -260,8 +283,19 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         help="extra arguments of the new checkout's runner, e.g. --new-args=--seeds-per-process=4",
     )
+    for side in ("old", "new"):
+        parser.add_argument(
+            f"--{side}-overrides",
+            nargs="+",
+            default=[],
+            metavar="KEY=VALUE",
+            help=f"dotted-key run settings of the {side} checkout's trainings (YAML values), "
+            "e.g. evaluation.forward=batched",
+        )
     parser.add_argument("--out", type=Path, default=None, help="write the per-kind table (CSV)")
     args = parser.parse_args(argv)
+    old_overrides = parse_overrides(args.old_overrides, parser)
+    new_overrides = parse_overrides(args.new_overrides, parser)
 
     grid_data = yaml.safe_load(args.grid.read_text(encoding="utf-8"))
     counts, full_steps, order = grid_kinds(args.grid, args.presets)
@@ -287,9 +321,14 @@ def main(argv: list[str] | None = None) -> int:
         for repeat in range(args.repeats):
             for i, kind in enumerate(kinds):
                 budget = short_budget(kind, args)
-                grid_file = Path(tmp) / f"kind{i}.yaml"
                 seeds = args.sac_seeds if kind.algo == "sac" and args.sac_seeds else args.seeds
-                grid_file.write_text(yaml.safe_dump(tiny_grid(kind, grid_data, budget, seeds)))
+                grid_files = {}
+                for name in checkouts:
+                    grid_files[name] = Path(tmp) / f"kind{i}_{name}.yaml"
+                    extra = new_overrides if name == "new" else old_overrides
+                    grid_files[name].write_text(
+                        yaml.safe_dump(tiny_grid(kind, grid_data, budget, seeds, extra))
+                    )
                 figures = []
                 rows_of: dict[str, list[str]] = {}
                 folders = {name: Path(tmp) / f"r{repeat}_{i}_{name}" for name in checkouts}
@@ -297,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
                 for name, src in checkouts.items():
                     extra = args.new_args if name == "new" else args.old_args
                     running[name] = start_checkout(
-                        src, grid_file, folders[name], args.workers, extra
+                        src, grid_files[name], folders[name], args.workers, extra
                     )
                     if not args.side_by_side:
                         running[name].wait()

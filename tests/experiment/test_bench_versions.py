@@ -54,6 +54,16 @@ def test_a_kind_runs_as_one_training_of_its_representative(bench: ModuleType) ->
     ]
     shared = next(k for k in counts if k.algo == "sac" and not k.trained_with)
     assert bench.tiny_grid(shared, grid, 3000)["blocks"][0]["config"] == "baseline"
+    # One side's own settings, and the grid's overrides never carried over.
+    grid["overrides"] = {"evaluation.forward": "batched"}
+    extra = bench.parse_overrides(["evaluation.forward=batched", "sac.batch_size=64"], None)
+    assert extra == {"evaluation.forward": "batched", "sac.batch_size": 64}
+    assert bench.tiny_grid(kind, grid, 10564, extra=extra)["overrides"] == {
+        "total_timesteps": 10564,
+        "evaluation.final_episodes": 1,
+        **extra,
+    }
+    assert "evaluation.forward" not in bench.tiny_grid(kind, grid, 10564)["overrides"]
 
 
 @pytest.mark.parametrize(

@@ -165,6 +165,23 @@ def episode_row(
     )
 
 
+def _finish_key(squash: bool, clip: bool, low: np.ndarray, high: np.ndarray) -> tuple[Any, ...]:
+    """What decides an action post-processing's elementwise function (`finish_key`)."""
+    return (squash, clip, low.tobytes(), high.tobytes(), low.dtype)
+
+
+def _drawn(
+    mean: np.ndarray, std: np.ndarray, noise: Sequence[np.random.Generator | None]
+) -> np.ndarray:
+    """`mean + std * ε` per row, ε from the row's episode generator (float32 arithmetic, as
+    SB3's `rsample`)."""
+    eps = np.empty_like(mean)
+    for i, rng in enumerate(noise):
+        assert rng is not None  # every lane's episode has started
+        eps[i] = rng.standard_normal(mean.shape[1])
+    return mean + std * eps
+
+
 class _RowActions:
     """The deterministic actions of a batch of observations, each bitwise what the sequential
     evaluation computes for it alone.
@@ -233,7 +250,7 @@ class _RowActions:
 
     def finish_key(self) -> tuple[Any, ...]:
         """Equal for two instances whose `finish` is the same elementwise function."""
-        return (self.squash, self.clip, self.low.tobytes(), self.high.tobytes(), self.low.dtype)
+        return _finish_key(self.squash, self.clip, self.low, self.high)
 
 
 class _SampledActions:
@@ -325,11 +342,8 @@ class _SampledActions:
         with th.no_grad():
             means, stds = self.rows(th.as_tensor(stacked).reshape((len(stacked), -1)).float())
         mean, std = means.numpy(), stds.numpy()
-        eps = np.empty_like(mean)
-        for i, rng in enumerate(noise):
-            assert rng is not None  # every lane's episode has started
-            eps[i] = rng.standard_normal(mean.shape[1])
-        return self.finish((mean + std * eps).reshape((len(stacked), *self.action_shape)))
+        drawn = _drawn(mean, std, noise)
+        return self.finish(drawn.reshape((len(stacked), *self.action_shape)))
 
     def finish(self, actions: np.ndarray) -> np.ndarray:
         """The post-processing of drawn actions, elementwise: SAC's tanh and unscaling, or
@@ -342,7 +356,7 @@ class _SampledActions:
 
     def finish_key(self) -> tuple[Any, ...]:
         """Equal for two instances whose `finish` is the same elementwise function."""
-        return (self.squash, self.clip, self.low.tobytes(), self.high.tobytes(), self.low.dtype)
+        return _finish_key(self.squash, self.clip, self.low, self.high)
 
 
 class _Lane:
@@ -859,11 +873,7 @@ class _StackedLanes:
             with th.no_grad():
                 means, stds = gaussians(x)
             mean, std = means.numpy()[owners, slots], stds.numpy()[owners, slots]
-            eps = np.empty_like(mean)
-            for i, lane in enumerate(running):
-                assert lane.noise is not None  # every lane's episode has started
-                eps[i] = lane.noise.standard_normal(mean.shape[1])
-            return self.finish(mean + std * eps, owners)
+            return self.finish(_drawn(mean, std, [lane.noise for lane in running]), owners)
 
         return policy
 

@@ -95,8 +95,11 @@ def test_trainings_evaluated_together_get_their_rows_alone(
     # Each memoryless filter (the simplexes) is one vector form for every training's rows.
     plan = together[0]._vector[plans[0]]
     for source, rta in enumerate(FILTERS, start=2):
-        rules = {id(plan.filters[(owner, source)]) for owner in range(len(SEEDS))}
-        assert len(rules) == (1 if rta.endswith("simplex") else len(SEEDS))
+        rules = [plan.filters[(owner, source)] for owner in range(len(SEEDS))]
+        assert len({id(rule) for rule in rules}) == (1 if rta.endswith("simplex") else len(SEEDS))
+        # Each ASIF keeps its own instance (its memory) and presolves with its alikes.
+        if rta.endswith("asif"):
+            assert len({rule.alike for rule in rules}) == 1 and rules[0].alike is not None
 
 
 @pytest.mark.parametrize(

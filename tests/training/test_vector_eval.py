@@ -19,6 +19,7 @@ from rta_ablation.rta.batch import (
     OrderedRows,
     RowByRow,
     WouldChangeState,
+    apply_together,
     filter_batch,
 )
 from rta_ablation.training import apply_overrides
@@ -163,6 +164,61 @@ def test_an_asif_with_its_memory_held_refuses_only_the_steps_that_solve() -> Non
             assert rta.qp.solves == before
             assert np.array_equal(result.u_actual, rta.filter(state, desired).u_actual)
     assert refused > 10 and answered > 10
+
+
+@pytest.mark.parametrize("name", ["explicit_asif", "implicit_asif"])
+@pytest.mark.parametrize("env_name", ["docking2d", "docking3d"])
+def test_asifs_built_alike_presolve_together_as_each_alone(
+    env_name: str, name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Three filters built alike, each with its own memory (OSQP's warm start), and a copy
+    # of each applied alone: one presolve for all, then the same rows passed on to each
+    # filter, and the same outcomes and held rows, bitwise.
+    env = make_env(env_name, **ACT3)
+    rng = np.random.default_rng(5)
+    pieces, alone = [], []
+    for i, k in enumerate((700, 1, 1300)):
+        states, desired = _filter_inputs(env.action_space.shape[0], k, seed=20 + i)
+        desired[::97] = np.nan  # a diverging policy's rows go to the backup
+        free = rng.random(k) < 0.5
+        pieces.append((BatchWrapper(make(name, env, profile="act3")), states, desired, free))
+        alone.append(BatchWrapper(make(name, env, profile="act3")))
+    presolved: list[int] = []
+    passed_on: dict[int, int] = {}
+    presolve, ordered = ASIFRows.presolve, OrderedRows.filter_ordered
+
+    def count_presolve(self: ASIFRows, states: np.ndarray, *args: Any) -> Any:
+        presolved.append(states.shape[0])
+        return presolve(self, states, *args)
+
+    def count_passed(self: OrderedRows, states: np.ndarray, *args: Any) -> Any:
+        passed_on[id(self.rta)] = passed_on.get(id(self.rta), 0) + states.shape[0]
+        return ordered(self, states, *args)
+
+    monkeypatch.setattr(ASIFRows, "presolve", count_presolve)
+    monkeypatch.setattr(OrderedRows, "filter_ordered", count_passed)
+    got, held = apply_together(pieces)
+    assert presolved == [sum(int(np.isfinite(p[2]).all(axis=1).sum()) for p in pieces)]
+    start = 0
+    for (wrapper, states, desired, free), own in zip(pieces, alone, strict=True):
+        want_rows, want_held = own.apply(states, desired, free)
+        part = slice(start, start + states.shape[0])
+        start = part.stop
+        assert want_held is not None and np.array_equal(held[part], want_held)
+        go = ~want_held
+        for field, want in zip(got, want_rows, strict=True):
+            assert np.array_equal(field[part][go], want[go], equal_nan=True)
+        assert passed_on.get(id(wrapper.rta), 0) == passed_on.get(id(own.rta), 0)
+        assert wrapper.rta.qp.solves == own.rta.qp.solves
+    assert start == held.shape[0]
+    assert sum(passed_on.values()) > 20  # rows the closed forms leave to each filter
+    assert 0.05 < got.intervened.mean() < 0.95
+    # A filter whose closed forms are off presolves nothing: every piece goes alone.
+    pieces[1][0].rta.projection_shortcut = False
+    presolved.clear()
+    again, held_again = apply_together(pieces)
+    assert len(presolved) == 2 and held_again.shape == held.shape
+    assert np.array_equal(again.intervened[~held_again], got.intervened[~held_again])
 
 
 def test_noisy_envs_and_the_pendulum_keep_the_batched_path() -> None:

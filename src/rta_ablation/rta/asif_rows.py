@@ -19,7 +19,7 @@ import numpy as np
 from rta_ablation.envs.batch import BoolArray, exact_rows, rows_dot, rows_matvec
 from rta_ablation.envs.interface import FloatArray
 from rta_ablation.rta.asif import _ROW_SLACK, INTERVENTION_TOLERANCE, ExplicitASIF, ImplicitASIF
-from rta_ablation.rta.batch import FilteredRows, OrderedRows
+from rta_ablation.rta.batch import FilteredRows, OrderedRows, Presolved
 from rta_ablation.rta.qp import PROJECTION_SLACK
 
 
@@ -111,12 +111,18 @@ class ASIFRows(OrderedRows):
         out, _ = self.filter_ordered(states, u_desired, np.ones(states.shape[0], dtype=bool))
         return out
 
-    def filter_ordered(
-        self, states: FloatArray, u_desired: FloatArray, free: BoolArray
-    ) -> tuple[FilteredRows, BoolArray]:
+    def presolves(self) -> bool:
+        """Whether `presolve` decides any row (the closed forms are on)."""
+        return bool(self.asif.projection_shortcut)
+
+    def presolve(self, states: FloatArray, u_desired: FloatArray) -> Presolved:
+        """The rows decided without the filter's memory: for each row its action and
+        whether the filter intervened (both defined where decided), and whether it is
+        decided. A function of the rows and of the settings the filter was built from only
+        (`rta.batch.Presolving`), each row the same in any batch."""
         k = states.shape[0]
-        if not self.asif.projection_shortcut:  # switched off after the vector form was built
-            return super().filter_ordered(states, u_desired, free)
+        if not self.presolves():  # switched off after the vector form was built
+            return u_desired.copy(), np.zeros(k, dtype=bool), np.zeros(k, dtype=bool)
         u_c = np.minimum(np.maximum(u_desired, self.low), self.high)
         fast, g, b, slack = self.rows(states, u_c)
         decided = fast & (slack.min(axis=1) >= -_ROW_SLACK)
@@ -132,7 +138,13 @@ class ASIFRows(OrderedRows):
             u_actual[todo[ok]] = u_p[ok]
             decided[todo[ok]] = True
         change = np.sqrt(rows_dot(u_actual - u_desired))
-        intervened = change > INTERVENTION_TOLERANCE
+        return u_actual, change > INTERVENTION_TOLERANCE, decided
+
+    def filter_ordered(
+        self, states: FloatArray, u_desired: FloatArray, free: BoolArray
+    ) -> tuple[FilteredRows, BoolArray]:
+        k = states.shape[0]
+        u_actual, intervened, decided = self.presolve(states, u_desired)
         rest = np.flatnonzero(~decided)
         if rest.size:
             out, held = super().filter_ordered(states[rest], u_desired[rest], free[rest])

@@ -12,6 +12,7 @@ sequential evaluation's order.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from contextlib import AbstractContextManager
 from typing import NamedTuple, Protocol, runtime_checkable
 
@@ -133,6 +134,27 @@ class OrderedRows:
         return FilteredRows(u_actual, intervened, infeasible), held
 
 
+Presolved = tuple[FloatArray, BoolArray, BoolArray]
+"""What `Presolving.presolve` gives k rows: their actions and whether the filter intervened
+(both defined where decided), and which rows it decided."""
+
+
+@runtime_checkable
+class Presolving(Protocol):
+    """An ordered vector form (an `OrderedRows`, which filters the rows it leaves) that
+    decides some rows without the filter's memory, as a function of the rows and of the
+    settings the filter was built from only: two filters built alike then decide those rows
+    alike, and one call serves both (`apply_together`)."""
+
+    def presolves(self) -> bool:
+        """Whether `presolve` decides any row at present."""
+        ...
+
+    def presolve(self, states: FloatArray, u_desired: FloatArray) -> Presolved:
+        """The rows decided without the filter's memory, each row the same in any batch."""
+        ...
+
+
 def filter_batch(rta: RTAFilter) -> FilterBatch:
     """The filter's own vector form if it declares one, else `RowByRow`."""
     own = rta.batch() if isinstance(rta, BatchableFilter) else None
@@ -160,6 +182,13 @@ class BatchWrapper:
         self.ordered = (own or OrderedRows(rta)) if state_guarded(rta) else None
         """The rows filtered in the sequential order (`OrderedRows`), for a filter with
         memory that guards it; None otherwise."""
+        self._presolving = self.ordered if isinstance(self.ordered, Presolving) else None
+        """The ordered vector form when it presolves (`Presolving`); None otherwise."""
+
+    def presolving(self) -> Presolving | None:
+        """The ordered vector form when it presolves rows at present (`Presolving`)."""
+        rows = self._presolving
+        return rows if rows is not None and rows.presolves() else None
 
     def apply(
         self, states: FloatArray, actions: NDArray[np.floating], free: BoolArray | None = None
@@ -191,3 +220,60 @@ class BatchWrapper:
             infeasible[valid] = out.infeasible
             correction[valid] = np.sqrt(rows_dot(out.u_actual - u_desired[valid]))
         return WrappedRows(u_actual, intervened, infeasible, correction), held
+
+
+def apply_together(
+    pieces: Sequence[tuple[BatchWrapper, FloatArray, NDArray[np.floating], BoolArray]],
+) -> tuple[WrappedRows, BoolArray]:
+    """`wrapper.apply(states, actions, free)` for each piece, as one set of rows (the pieces'
+    rows in order): the rows of filters built alike (the same settings; with memory, each
+    its own) presolved in one call. The first filter's `Presolving.presolve` decides every
+    piece's valid rows, then each filter filters the rest of its own rows in its own order
+    (`OrderedRows`). A presolved row depends on its state, its action and the filters'
+    settings only, so each row is what its own `apply` gives it. Pieces whose filters do not
+    all presolve at present are applied one by one."""
+    forms = [wrapper.presolving() for wrapper, *_ in pieces]
+    desired = np.concatenate([np.asarray(p[2], dtype=np.float64) for p in pieces])
+    lead = forms[0]
+    if lead is None or any(form is None for form in forms):
+        return _joined([wrapper.apply(s, u, free) for wrapper, s, u, free in pieces])
+    states = np.concatenate([p[1] for p in pieces])
+    free = np.concatenate([p[3] for p in pieces])
+    owner = np.repeat(np.arange(len(pieces)), [p[1].shape[0] for p in pieces])
+    k = desired.shape[0]
+    invalid = ~np.isfinite(desired.sum(axis=1))
+    valid = np.flatnonzero(~invalid)
+    u_actual = np.empty_like(desired)
+    intervened = invalid.copy()
+    infeasible = np.zeros(k, dtype=bool)
+    correction = np.full(k, np.nan)
+    held = np.zeros(k, dtype=bool)
+    for i in np.flatnonzero(invalid):
+        u_actual[i] = pieces[owner[i]][0].rta.backup(states[i])
+    if valid.size:
+        u_valid = desired[valid]
+        u_pre, changed, decided = lead.presolve(states[valid], u_valid)
+        u_actual[valid], intervened[valid] = u_pre, changed
+        rest = valid[~decided]
+        if rest.size:
+            for piece in np.unique(owner[rest]).tolist():
+                rows = rest[owner[rest] == piece]
+                form = forms[piece]
+                assert form is not None
+                out, stopped = OrderedRows.filter_ordered(
+                    form, states[rows], desired[rows], free[rows]
+                )
+                u_actual[rows], intervened[rows] = out.u_actual, out.intervened
+                infeasible[rows], held[rows] = out.infeasible, stopped
+        correction[valid] = np.sqrt(rows_dot(u_actual[valid] - u_valid))
+    return WrappedRows(u_actual, intervened, infeasible, correction), held
+
+
+def _joined(
+    outcomes: Sequence[tuple[WrappedRows, BoolArray | None]],
+) -> tuple[WrappedRows, BoolArray]:
+    """Several `BatchWrapper.apply` outcomes (with `free`) as one set of rows."""
+    fields = zip(*(rows for rows, _ in outcomes), strict=True)
+    held = [h for _, h in outcomes if h is not None]
+    assert len(held) == len(outcomes)
+    return WrappedRows(*(np.concatenate(field) for field in fields)), np.concatenate(held)

@@ -22,7 +22,7 @@ from rta_ablation.envs.batch import EnvBatch, env_batch
 from rta_ablation.envs.interface import INTERVENTION_TERM
 from rta_ablation.rows import EpisodeRow
 from rta_ablation.rta import RTAWrapper, memoryless
-from rta_ablation.rta.batch import BatchWrapper, state_guarded
+from rta_ablation.rta.batch import BatchWrapper, apply_together, state_guarded
 
 
 @dataclass
@@ -35,6 +35,10 @@ class _Filtered:
     penalty: float
     penalty_in_return: bool
     ordered: bool = False
+    alike: Hashable | None = None
+    """For an ordered filter: a key equal for the sources whose filters were built from the
+    same settings (`vector_plan`'s `same_filter`), whose rows a lockstep presolves in one
+    call (`rta.batch.apply_together`); None: its rows go alone."""
 
 
 @dataclass
@@ -69,7 +73,9 @@ def vector_plan(
     whose `memoryless` filters have equal keys, on the same wrapper rules, share one vector
     form: their rows are filtered in one call. A memoryless filter's results depend on its
     arguments only, and two filters built from the same settings are the same function, so
-    each row is what its own filter gives it."""
+    each row is what its own filter gives it. Filters with memory keep one instance each;
+    those with equal keys presolve their rows in one call (`rta.batch.apply_together`),
+    the part of a filter's work that does not use its memory."""
     plant: Any = None
     batch: EnvBatch | None = None
     filters: dict[Hashable, _Filtered | None] = {}
@@ -102,8 +108,10 @@ def vector_plan(
                     shared[share] = rule
             filters[index] = rule
         elif state_guarded(env.rta):
+            key = None if same_filter is None else same_filter.get(index)
+            alike = None if key is None else (key, env._penalty, env._penalty_in_return)
             filters[index] = _Filtered(
-                BatchWrapper(env.rta), env._penalty, env._penalty_in_return, ordered=True
+                BatchWrapper(env.rta), env._penalty, env._penalty_in_return, True, alike
             )
         else:
             scalar.add(index)
@@ -209,7 +217,7 @@ def play_vectorised(
             if rule is not None:
                 groups.setdefault(id(rule), []).append(position)
         held: list[int] = []
-        results = []
+        calls: dict[Hashable, list[tuple[np.ndarray, _Filtered, np.ndarray | None]]] = {}
         for positions in groups.values():
             where = np.array(positions, dtype=np.intp)
             rule = rules[int(ks[where[0]])]
@@ -227,7 +235,21 @@ def play_vectorised(
                     where, free = where[~again], free[~again]
                     if not where.size:
                         continue
-            got, stopped = rule.wrapper.apply(plan.batch.states(ks[where]), u[where], free)
+            family = rule.alike if rule.alike is not None else id(rule)
+            calls.setdefault(family, []).append((where, rule, free))
+        results = []
+        for members in calls.values():
+            where, rule, free = members[0]
+            if len(members) > 1:  # only ordered filters have a family: each has its `free`
+                pieces = []
+                for at, member, own in members:
+                    assert own is not None
+                    pieces.append((member.wrapper, plan.batch.states(ks[at]), u[at], own))
+                where = np.concatenate([at for at, _, _ in members])
+                got, together = apply_together(pieces)
+                stopped: np.ndarray | None = together
+            else:
+                got, stopped = rule.wrapper.apply(plan.batch.states(ks[where]), u[where], free)
             if stopped is not None and stopped.any():
                 held += where[stopped].tolist()
             results.append((where, rule, got, stopped))

@@ -16,7 +16,11 @@ building, process start) is left out on both sides alike: older checkouts start 
 training's clock after building its model, newer ones before it and record how long it took
 (provenance `setup_time_s`, subtracted here).
 
-Both checkouts must write the same periodic evaluation rows (checked, and printed per kind).
+The periodic evaluation rows of the two checkouts are compared row by row, matched by name
+(`compare_rows`): byte-identical, within the batched forward pass's documented bound (the
+same success, termination reason and length, returns within 1e-6 relative), or different;
+counted apart at timestep 0, where both sides evaluate their initial policies, so that
+trainings that are not bitwise alike (SAC seeds trained as a group) are compared there.
 Kind by kind, the two checkouts train at the same time, one runner each with `--workers`
 worker processes (so both see the same machine; `--one-at-a-time` runs them one after the
 other instead); `--repeats` runs the whole comparison again and the medians are reported.
@@ -37,6 +41,7 @@ whose rows then differ from the old side's (the comparison says so).
 from __future__ import annotations
 
 import argparse
+import csv
 import heapq
 import json
 import os
@@ -154,12 +159,86 @@ def parse_overrides(pairs: Sequence[str], parser: argparse.ArgumentParser | None
     return out
 
 
-def eval_rows(results: Path) -> list[str]:
-    """The periodic evaluation rows of every run under `results`, sorted (to compare)."""
-    lines: list[str] = []
+ROW_KEY = ("env", "algo", "rta", "config", "seed", "preset", "phase", "timestep", "eval_rta",
+           "episode", "eval_seed")  # fmt: skip
+"""The fields that name an evaluation row (run ids differ where the settings do)."""
+OUTCOME = ("success", "termination_reason", "length")
+RETURN_BOUND = 1e-6
+"""The documented bound of a batched forward pass: returns within 1e-6 relative."""
+
+
+def eval_rows(results: Path) -> dict[tuple[str, ...], dict[str, str]]:
+    """The periodic evaluation rows of every run under `results`, by `ROW_KEY`."""
+    rows: dict[tuple[str, ...], dict[str, str]] = {}
     for path in results.glob("runs/*/train_eval.csv"):
-        lines.extend(path.read_text(encoding="utf-8").splitlines()[1:])
-    return sorted(lines)
+        with path.open(newline="", encoding="utf-8") as handle:
+            for row in csv.DictReader(handle):
+                rows[tuple(row[k] for k in ROW_KEY)] = row
+    return rows
+
+
+@dataclass(frozen=True)
+class RowComparison:
+    """How one side's evaluation rows compare with the other's, row by row (matched by
+    `ROW_KEY`): byte-identical, within the bound (the same `OUTCOME`, returns within
+    `RETURN_BOUND` relative), or different; `first`: the counts at the first evaluation
+    (timestep 0, before any update: both sides' policies are their initial ones), where
+    trainings that are not bitwise alike (SAC seeds trained as a group) can still be
+    compared; `unmatched`: rows of one side only."""
+
+    identical: int
+    within: int
+    differ: int
+    unmatched: int
+    first: tuple[int, int, int]
+    worst: float
+
+    @property
+    def same(self) -> bool:
+        return self.within == self.differ == self.unmatched == 0
+
+    def describe(self) -> str:
+        i, w, d = self.first
+        text = (
+            f"rows at t=0: {i} identical, {w} within bound, {d} differ; all {self.identical} / "
+            f"{self.within} / {self.differ}"
+        )
+        if self.within:
+            text += f" (max |rel. d return| within {self.worst:.1e})"
+        return text + (f", {self.unmatched} unmatched" if self.unmatched else "")
+
+
+def compare_rows(
+    old: dict[tuple[str, ...], dict[str, str]], new: dict[tuple[str, ...], dict[str, str]]
+) -> RowComparison:
+    """`RowComparison` of two sides' `eval_rows`."""
+    counts: Counter[str] = Counter()
+    first: Counter[str] = Counter()
+    worst = 0.0
+    at = ROW_KEY.index("timestep")
+    for key in old.keys() & new.keys():
+        a, b = old[key], new[key]
+        if all(a[f] == b[f] for f in a.keys() & b.keys()):  # a newer side may add columns
+            verdict = "identical"
+        else:
+            ra, rb = float(a["return"]), float(b["return"])
+            rel = abs(ra - rb) / max(1.0, abs(ra))
+            if all(a[f] == b[f] for f in OUTCOME) and rel <= RETURN_BOUND:
+                verdict = "within"
+                worst = max(worst, rel)
+            else:
+                verdict = "differ"
+        counts[verdict] += 1
+        if key[at] == "0":
+            first[verdict] += 1
+    return RowComparison(
+        counts["identical"],
+        counts["within"],
+        counts["differ"],
+        len(old.keys() ^ new.keys()),
+        (first["identical"], first["within"], first["differ"]),
+        worst,
+    )
 
 
 def start_checkout(
@@ -315,7 +394,7 @@ def main(argv: list[str] | None = None) -> int:
         flush=True,
     )
     measures: dict[tuple[Kind, str], list[Measured]] = {}
-    identical: dict[Kind, bool] = {}
+    comparisons: dict[Kind, list[RowComparison]] = {}
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bench_versions_") as tmp:
         for repeat in range(args.repeats):
@@ -330,7 +409,7 @@ def main(argv: list[str] | None = None) -> int:
                         yaml.safe_dump(tiny_grid(kind, grid_data, budget, seeds, extra))
                     )
                 figures = []
-                rows_of: dict[str, list[str]] = {}
+                rows_of: dict[str, dict[tuple[str, ...], dict[str, str]]] = {}
                 folders = {name: Path(tmp) / f"r{repeat}_{i}_{name}" for name in checkouts}
                 running: dict[str, Any] = {}
                 for name, src in checkouts.items():
@@ -346,11 +425,9 @@ def main(argv: list[str] | None = None) -> int:
                     share = value.eval_per_step / value.per_step
                     figures.append(f"{name} {1.0 / value.per_step:7.1f} steps/s ({share:.0%} eval)")
                     rows_of[name] = eval_rows(folders[name])
-                same = rows_of["old"] == rows_of["new"]
-                identical[kind] = identical.get(kind, True) and same
-                figures.append(
-                    f"{len(rows_of['new'])} evaluation rows " + ("identical" if same else "DIFFER")
-                )
+                compared = compare_rows(rows_of["old"], rows_of["new"])
+                comparisons.setdefault(kind, []).append(compared)
+                figures.append(f"{len(rows_of['new'])} evaluation rows: " + compared.describe())
                 elapsed = time.perf_counter() - started
                 print(
                     f"[{elapsed / 60:5.1f} min] repeat {repeat}, {kind.label}, {budget} steps: "
@@ -380,7 +457,11 @@ def main(argv: list[str] | None = None) -> int:
             row[f"{name}_eval_cpu_h"] = counts[kind] * full_steps[kind] * eval_sec / 3600.0
             eval_totals[name] += row[f"{name}_eval_cpu_h"]
         row["speedup"] = row["old_cpu_h"] / row["new_cpu_h"]
-        row["rows_identical"] = identical[kind]
+        done = comparisons[kind]
+        row["rows_identical"] = all(c.same for c in done)
+        for field, index in (("identical", 0), ("within_bound", 1), ("differ", 2)):
+            row[f"rows_t0_{field}"] = sum(c.first[index] for c in done)
+        row["rows_differ"] = sum(c.differ for c in done)
         rows.append(row)
 
     print(f"\nmedians of {args.repeats} repeat(s); CPU-hours of the grid's trainings of each kind:")
@@ -392,11 +473,21 @@ def main(argv: list[str] | None = None) -> int:
             f"{row['new_steps_per_s']:9.1f} {row['old_cpu_h']:10.1f} {row['new_cpu_h']:10.1f} "
             f"{row['speedup']:5.2f}x"
         )
-    differ = [kind.label for kind in kinds if not identical[kind]]
+
+    def total(field: str) -> int:
+        return sum(int(row[field]) for row in rows)
+
     print(
-        "periodic evaluation rows: identical in every kind"
-        if not differ
-        else f"periodic evaluation rows DIFFER in {len(differ)} kind(s): {'; '.join(differ)}"
+        "periodic evaluation rows at t=0 (both sides' initial policies): "
+        f"{total('rows_t0_identical')} identical, {total('rows_t0_within_bound')} within the "
+        f"bound (same success, termination reason and length; returns within {RETURN_BOUND:g} "
+        f"relative), {total('rows_t0_differ')} differ"
+    )
+    same = [kind.label for kind, row in zip(kinds, rows, strict=True) if row["rows_identical"]]
+    print(
+        f"all periodic evaluation rows identical in {len(same)} of {len(kinds)} kinds; "
+        f"{total('rows_differ')} rows differ in all (later rows of trainings that are not "
+        "bitwise alike, such as SAC seeds trained as a group, compare different policies)"
     )
     print(
         f"total: old {totals['old']:,.0f} CPU-h, new {totals['new']:,.0f} CPU-h, "

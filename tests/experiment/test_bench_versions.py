@@ -116,3 +116,42 @@ def test_recorded_setup_comes_off_the_wall_time(bench: ModuleType, tmp_path: Pat
 def test_no_finished_training_is_an_error(bench: ModuleType, tmp_path: Path) -> None:
     with pytest.raises(SystemExit, match="no finished training"):
         bench.measured(tmp_path)
+
+
+def _eval_csv(folder: Path, rows: list[dict[str, object]]) -> None:
+    run = folder / "runs" / "run-1"
+    run.mkdir(parents=True)
+    fields = list(rows[0])
+    lines = [",".join(fields)] + [",".join(str(r[f]) for f in fields) for r in rows]
+    (run / "train_eval.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def test_rows_compare_by_name_as_identical_within_the_bound_or_different(
+    bench: ModuleType, tmp_path: Path
+) -> None:
+    def row(t: int, episode: int, ret: float, length: int = 100, **extra: object) -> dict:
+        named = dict(zip(bench.ROW_KEY, ["docking2d", "sac", "none", "baseline", 1, "spinup",
+                                         "train", t, False, episode, 7], strict=True))  # fmt: skip
+        return {**named, "return": ret, "length": length, "success": False,
+                "termination_reason": "timeout", **extra}  # fmt: skip
+
+    old = [row(0, 0, -10.0), row(0, 1, -20.0), row(0, 2, -5.0), row(10, 0, -3.0),
+           row(10, 1, -3.0), row(10, 2, -1.0)]  # fmt: skip
+    new = [
+        row(0, 0, -10.0),
+        row(0, 1, -20.0 * (1 + 5e-7)),  # within the bound
+        row(0, 2, -5.0, length=99),  # another outcome
+        row(10, 0, -3.0 + 1e-5),  # beyond the bound
+        row(10, 1, -3.0),
+    ]
+    for r in new:  # a column the old side lacks: identical rows stay identical
+        r["extra_column"] = 1
+    _eval_csv(tmp_path / "old", old)
+    _eval_csv(tmp_path / "new", new)
+    got = bench.compare_rows(bench.eval_rows(tmp_path / "old"), bench.eval_rows(tmp_path / "new"))
+    assert (got.identical, got.within, got.differ, got.unmatched) == (2, 1, 2, 1)
+    assert got.first == (1, 1, 1) and not got.same
+    assert 4e-7 < got.worst <= 5e-7 + 1e-12
+    assert "rows at t=0: 1 identical, 1 within bound, 1 differ" in got.describe()
+    same = bench.compare_rows(bench.eval_rows(tmp_path / "old"), bench.eval_rows(tmp_path / "old"))
+    assert same.same and same.first == (3, 0, 0)

@@ -14,7 +14,9 @@
 # seeds of a SAC group (`evaluation.forward: batched`): the grid's evaluations cost about half
 # as much, and their rows differ from the bitwise per-row pass in the last bits (returns within
 # a few 1e-6, every episode's outcome the same in the benchmarks; docs/training.md, "A batched
-# forward pass"). `evaluation.forward: per_row` here gives the bitwise rows.
+# forward pass"). `evaluation.forward: per_row` here gives the bitwise rows. The pendulum
+# blocks keep `per_row`: under the implicit simplex the pendulum's returns move by up to 0.3 %
+# with the last bits of the actions (docs/training.md), and its evaluations cost little.
 name: paper
 preset: spinup
 rta_profile: paper
@@ -24,11 +26,12 @@ seeds: [1630, 2241, 2320, 2990, 3281, 4930, 5640, 8005, 9348, 9462]
 blocks:
   - env: pendulum
     algo: ppo
+    overrides: {evaluation.forward: per_row}
     rta: implicit_simplex
     config: [baseline, rta_no_punishment, rta_punishment, rta_corrected_action]
   - env: pendulum
     algo: sac
-    overrides: {evaluation.actions: sampled}
+    overrides: {evaluation.actions: sampled, evaluation.forward: per_row}
     rta: implicit_simplex
     config: [baseline, rta_no_punishment, rta_punishment, rta_corrected_action]
   - env: [docking2d, docking3d]

@@ -46,6 +46,10 @@ def test_paper_grid_axes() -> None:
     }
     docking = [a.config for a in plan.agents if a.config.env != "pendulum"]
     assert len({(c.rta, c.configuration) for c in docking}) == 20
+    # Docking evaluates with the batched forward pass; the pendulum, whose returns under its
+    # filter move with the actions' last bits, with the bitwise one.
+    assert {c.evaluation.forward for c in docking} == {"batched"}
+    assert {c.evaluation.forward for c in pendulum} == {"per_row"}
     # Paper budgets come from the presets: 100 PPO epochs of 10564 steps on docking.
     assert {c.total_timesteps for c in docking if c.algo == "ppo"} == {1_056_400}
     # The reading that reproduces the paper's docking cells; Spinning Up's semantics except

@@ -19,7 +19,7 @@ import numpy as np
 from rta_ablation.envs.batch import BoolArray, exact_rows, rows_dot, rows_matvec
 from rta_ablation.envs.interface import FloatArray
 from rta_ablation.rta.asif import _ROW_SLACK, INTERVENTION_TOLERANCE, ExplicitASIF, ImplicitASIF
-from rta_ablation.rta.batch import FilteredRows, OrderedRows, Presolved
+from rta_ablation.rta.batch import FilteredRows, OrderedRows, Presolved, filter_left
 from rta_ablation.rta.qp import PROJECTION_SLACK
 
 
@@ -143,18 +143,9 @@ class ASIFRows(OrderedRows):
     def filter_ordered(
         self, states: FloatArray, u_desired: FloatArray, free: BoolArray
     ) -> tuple[FilteredRows, BoolArray]:
-        k = states.shape[0]
-        u_actual, intervened, decided = self.presolve(states, u_desired)
-        rest = np.flatnonzero(~decided)
-        if rest.size:
-            out, held = super().filter_ordered(states[rest], u_desired[rest], free[rest])
-            u_actual[rest], intervened[rest] = out.u_actual, out.intervened
-            infeasible = np.zeros(k, dtype=bool)
-            infeasible[rest] = out.infeasible
-            all_held = np.zeros(k, dtype=bool)
-            all_held[rest] = held
-            return FilteredRows(u_actual, intervened, infeasible), all_held
-        return FilteredRows(u_actual, intervened, np.zeros(k, dtype=bool)), np.zeros(k, dtype=bool)
+        owner = np.zeros(states.shape[0], dtype=np.intp)
+        presolved = self.presolve(states, u_desired)
+        return filter_left([self], owner, states, u_desired, free, presolved)
 
     def _project(
         self, u_d: FloatArray, g: FloatArray, b: FloatArray

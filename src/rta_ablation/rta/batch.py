@@ -12,9 +12,9 @@ sequential evaluation's order.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import AbstractContextManager
-from typing import NamedTuple, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -195,31 +195,77 @@ class BatchWrapper:
     ) -> tuple[WrappedRows, BoolArray | None]:
         """The rows' outcomes, and with `free` (rows that may use the filter's memory; see
         `OrderedRows`) which rows are held: their outcomes are undefined."""
-        u_desired = np.asarray(actions, dtype=np.float64)
-        invalid = ~np.isfinite(u_desired.sum(axis=1))
-        # Every row is valid but for a diverging policy: then only the valid ones are
-        # filtered (a slice keeps the common case free of copies).
-        valid = np.flatnonzero(~invalid) if invalid.any() else slice(None)
-        u_actual = np.empty_like(u_desired)
-        intervened = invalid.copy()
-        infeasible = np.zeros(u_desired.shape[0], dtype=bool)
-        correction = np.full(u_desired.shape[0], np.nan)
-        held = None if free is None else np.zeros(u_desired.shape[0], dtype=bool)
-        for i in np.flatnonzero(invalid):
-            u_actual[i] = self.rta.backup(states[i])
-        if not invalid.all():
+
+        def decide(s: FloatArray, u: FloatArray, valid: Any) -> tuple[FilteredRows, Any]:
             if free is None:
-                out = self.rows.filter_rows(states[valid], u_desired[valid])
-            else:
-                assert self.ordered is not None and held is not None
-                out, held[valid] = self.ordered.filter_ordered(
-                    states[valid], u_desired[valid], free[valid]
-                )
-            u_actual[valid] = out.u_actual
-            intervened[valid] = out.intervened
-            infeasible[valid] = out.infeasible
-            correction[valid] = np.sqrt(rows_dot(out.u_actual - u_desired[valid]))
-        return WrappedRows(u_actual, intervened, infeasible, correction), held
+                return self.rows.filter_rows(s, u), None
+            assert self.ordered is not None
+            return self.ordered.filter_ordered(s, u, free[valid])
+
+        backup = self.rta.backup
+        return _wrapped(states, actions, lambda i: backup(states[i]), decide, free is not None)
+
+
+def _wrapped(
+    states: FloatArray,
+    actions: NDArray[np.floating],
+    backup: Callable[[int], FloatArray],
+    decide: Callable[[FloatArray, FloatArray, Any], tuple[FilteredRows, BoolArray | None]],
+    ordered: bool,
+) -> tuple[WrappedRows, BoolArray | None]:
+    """`RTAWrapper`'s rules for k rows: row i with a non-finite desired action gets
+    `backup(i)`; the valid rows (an index) go to `decide(states, actions, index)`, which
+    gives their outcomes and, when `ordered`, the held rows (else None)."""
+    u_desired = np.asarray(actions, dtype=np.float64)
+    k = u_desired.shape[0]
+    invalid = ~np.isfinite(u_desired.sum(axis=1))
+    # Every row is valid but for a diverging policy: then only the valid ones are
+    # filtered (a slice keeps the common case free of copies).
+    valid = np.flatnonzero(~invalid) if invalid.any() else slice(None)
+    u_actual = np.empty_like(u_desired)
+    intervened = invalid.copy()
+    infeasible = np.zeros(k, dtype=bool)
+    correction = np.full(k, np.nan)
+    held = np.zeros(k, dtype=bool) if ordered else None
+    for i in np.flatnonzero(invalid):
+        u_actual[i] = backup(int(i))
+    if not invalid.all():
+        out, stopped = decide(states[valid], u_desired[valid], valid)
+        u_actual[valid] = out.u_actual
+        intervened[valid] = out.intervened
+        infeasible[valid] = out.infeasible
+        correction[valid] = np.sqrt(rows_dot(out.u_actual - u_desired[valid]))
+        if held is not None:
+            held[valid] = stopped
+    return WrappedRows(u_actual, intervened, infeasible, correction), held
+
+
+def filter_left(
+    forms: Sequence[OrderedRows],
+    owner: NDArray[np.intp],
+    states: FloatArray,
+    u_desired: FloatArray,
+    free: BoolArray,
+    presolved: Presolved,
+) -> tuple[FilteredRows, BoolArray]:
+    """The outcomes of presolved rows (`Presolving.presolve`) and the held rows: each row
+    the presolve left goes to its owner's form (`forms[owner[i]]`), in order, as
+    `OrderedRows.filter_ordered`."""
+    u_actual, intervened, decided = presolved
+    k = states.shape[0]
+    infeasible = np.zeros(k, dtype=bool)
+    held = np.zeros(k, dtype=bool)
+    rest = np.flatnonzero(~decided)
+    if rest.size:
+        owners = owner[rest]
+        for piece in np.unique(owners).tolist():
+            rows = rest[owners == piece]
+            out, stopped = OrderedRows.filter_ordered(
+                forms[piece], states[rows], u_desired[rows], free[rows]
+            )
+            u_actual[rows], intervened[rows] = out.u_actual, out.intervened
+            infeasible[rows], held[rows] = out.infeasible, stopped
+    return FilteredRows(u_actual, intervened, infeasible), held
 
 
 def apply_together(
@@ -229,44 +275,32 @@ def apply_together(
     rows in order): the rows of filters built alike (the same settings; with memory, each
     its own) presolved in one call. The first filter's `Presolving.presolve` decides every
     piece's valid rows, then each filter filters the rest of its own rows in its own order
-    (`OrderedRows`). A presolved row depends on its state, its action and the filters'
+    (`filter_left`). A presolved row depends on its state, its action and the filters'
     settings only, so each row is what its own `apply` gives it. Pieces whose filters do not
     all presolve at present are applied one by one."""
     forms = [wrapper.presolving() for wrapper, *_ in pieces]
-    desired = np.concatenate([np.asarray(p[2], dtype=np.float64) for p in pieces])
-    lead = forms[0]
-    if lead is None or any(form is None for form in forms):
+    present = [form for form in forms if form is not None]
+    if len(present) < len(forms):
         return _joined([wrapper.apply(s, u, free) for wrapper, s, u, free in pieces])
     states = np.concatenate([p[1] for p in pieces])
     free = np.concatenate([p[3] for p in pieces])
     owner = np.repeat(np.arange(len(pieces)), [p[1].shape[0] for p in pieces])
-    k = desired.shape[0]
-    invalid = ~np.isfinite(desired.sum(axis=1))
-    valid = np.flatnonzero(~invalid)
-    u_actual = np.empty_like(desired)
-    intervened = invalid.copy()
-    infeasible = np.zeros(k, dtype=bool)
-    correction = np.full(k, np.nan)
-    held = np.zeros(k, dtype=bool)
-    for i in np.flatnonzero(invalid):
-        u_actual[i] = pieces[owner[i]][0].rta.backup(states[i])
-    if valid.size:
-        u_valid = desired[valid]
-        u_pre, changed, decided = lead.presolve(states[valid], u_valid)
-        u_actual[valid], intervened[valid] = u_pre, changed
-        rest = valid[~decided]
-        if rest.size:
-            for piece in np.unique(owner[rest]).tolist():
-                rows = rest[owner[rest] == piece]
-                form = forms[piece]
-                assert form is not None
-                out, stopped = OrderedRows.filter_ordered(
-                    form, states[rows], desired[rows], free[rows]
-                )
-                u_actual[rows], intervened[rows] = out.u_actual, out.intervened
-                infeasible[rows], held[rows] = out.infeasible, stopped
-        correction[valid] = np.sqrt(rows_dot(u_actual[valid] - u_valid))
-    return WrappedRows(u_actual, intervened, infeasible, correction), held
+    lead = present[0]
+    orders = [form for form in present if isinstance(form, OrderedRows)]
+    assert len(orders) == len(present)  # a presolving form is an ordered one
+
+    def decide(s: FloatArray, u: FloatArray, valid: Any) -> tuple[FilteredRows, BoolArray]:
+        return filter_left(orders, owner[valid], s, u, free[valid], lead.presolve(s, u))
+
+    rows, held = _wrapped(
+        states,
+        np.concatenate([p[2] for p in pieces]),
+        lambda i: pieces[owner[i]][0].rta.backup(states[i]),
+        decide,
+        ordered=True,
+    )
+    assert held is not None
+    return rows, held
 
 
 def _joined(

@@ -240,14 +240,14 @@ def play_vectorised(
         results = []
         for members in calls.values():
             where, rule, free = members[0]
+            stopped: np.ndarray | None
             if len(members) > 1:  # only ordered filters have a family: each has its `free`
                 pieces = []
                 for at, member, own in members:
                     assert own is not None
                     pieces.append((member.wrapper, plan.batch.states(ks[at]), u[at], own))
                 where = np.concatenate([at for at, _, _ in members])
-                got, together = apply_together(pieces)
-                stopped: np.ndarray | None = together
+                got, stopped = apply_together(pieces)
             else:
                 got, stopped = rule.wrapper.apply(plan.batch.states(ks[where]), u[where], free)
             if stopped is not None and stopped.any():
